@@ -1,0 +1,99 @@
+"""lsg-db: an embedded graph database for Layered Semantic Graphs.
+
+The store keeps a mission's LSG (layers Target > Level > Pose > Feature, each lower local graph
+nested in a node of the layer above) in an embedded Kùzu-family database, mirrors it in memory
+for planning, and answers questions about it at any mission time.
+
+>>> from lsg_db import MissionStore, Layer                          # doctest: +SKIP
+>>> store = MissionStore.open("missions/two-car", read_only=True)   # doctest: +SKIP
+>>> store.local_graph(Layer.TARGET).labels                          # doctest: +SKIP
+('agent', 'car-0', 'car-1')
+"""
+
+from __future__ import annotations
+
+from ._engine import ENGINES, EngineConfig, engine_name
+from ._errors import (
+    CypherError,
+    CypherSyntaxError,
+    DuplicateLabelError,
+    EngineError,
+    EngineMismatchError,
+    LSGError,
+    MissingExtraError,
+    MissionExistsError,
+    MissionLockedError,
+    MissionNotFoundError,
+    QueryTimeoutError,
+    ReadOnlyError,
+    SchemaVersionError,
+    StatusTransitionError,
+    TransactionError,
+    UnknownNodeError,
+    ValidationError,
+)
+from ._mirror import LocalGraph
+from ._mission import Manifest
+from ._model import (
+    Agent,
+    Edge,
+    EdgeKind,
+    Feature,
+    FeatureEdge,
+    Layer,
+    Level,
+    LevelEdge,
+    Node,
+    Pose,
+    PoseEdge,
+    Status,
+    Target,
+    TargetEdge,
+)
+from ._schema import Schema, default_schema
+from ._stats import LayerStats
+from ._store import LSGView, MissionStore, Transaction
+
+__all__ = [
+    "ENGINES",
+    "Agent",
+    "CypherError",
+    "CypherSyntaxError",
+    "DuplicateLabelError",
+    "Edge",
+    "EdgeKind",
+    "EngineConfig",
+    "EngineError",
+    "EngineMismatchError",
+    "Feature",
+    "FeatureEdge",
+    "LSGError",
+    "LSGView",
+    "Layer",
+    "LayerStats",
+    "Level",
+    "LevelEdge",
+    "LocalGraph",
+    "Manifest",
+    "MissingExtraError",
+    "MissionExistsError",
+    "MissionLockedError",
+    "MissionNotFoundError",
+    "MissionStore",
+    "Node",
+    "Pose",
+    "PoseEdge",
+    "QueryTimeoutError",
+    "ReadOnlyError",
+    "Schema",
+    "SchemaVersionError",
+    "Status",
+    "StatusTransitionError",
+    "Target",
+    "TargetEdge",
+    "Transaction",
+    "UnknownNodeError",
+    "ValidationError",
+    "default_schema",
+    "engine_name",
+]

@@ -1,0 +1,145 @@
+"""A mission directory on disk: its layout, manifest and writer lock.
+
+::
+
+    MISSION/
+        mission.json     manifest: mission id, engine + version, schema version, created, scenario
+        lsg.db           the graph database (plus the engine's WAL beside it)
+        images/          PNG images of detections and view poses, named by node id
+        writer.lock      held (flock) by the one process writing the mission; holds its PID
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import fcntl
+import json
+import os
+import socket
+import threading
+import uuid
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from ._errors import MissionLockedError, MissionNotFoundError, ValidationError
+
+__all__ = ["Manifest", "MissionPaths", "WriterLock"]
+
+MANIFEST_FORMAT = "lsg-mission"
+
+
+@dataclass(frozen=True)
+class MissionPaths:
+    root: Path
+
+    @property
+    def manifest(self) -> Path:
+        return self.root / "mission.json"
+
+    @property
+    def database(self) -> Path:
+        return self.root / "lsg.db"
+
+    @property
+    def images(self) -> Path:
+        return self.root / "images"
+
+    @property
+    def lock(self) -> Path:
+        return self.root / "writer.lock"
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """What a mission says about itself (``mission.json``)."""
+
+    mission_id: str
+    engine: str
+    engine_version: str
+    schema_version: int
+    created: str
+    scenario: str | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+    lsg_db_version: str = ""
+    format: str = MANIFEST_FORMAT
+
+    @staticmethod
+    def new_id() -> str:
+        return f"{dt.datetime.now(dt.UTC):%Y%m%dT%H%M%S}-{uuid.uuid4().hex[:8]}"
+
+    @staticmethod
+    def now() -> str:
+        return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+
+    def with_schema_version(self, version: int) -> Manifest:
+        return replace(self, schema_version=version)
+
+    def write(self, path: Path) -> None:
+        """Write atomically: a crash leaves the old manifest or the new one, never half."""
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(asdict(self), indent=2, sort_keys=True) + "\n", encoding="utf-8")
+        os.replace(tmp, path)
+
+    @classmethod
+    def read(cls, path: Path) -> Manifest:
+        if not path.is_file():
+            raise MissionNotFoundError(f"no mission at {path.parent} (no {path.name} in it)")
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+            if data.get("format") != MANIFEST_FORMAT:
+                raise ValueError(f"format is {data.get('format')!r}, not {MANIFEST_FORMAT!r}")
+            known = {f for f in cls.__dataclass_fields__}
+            return cls(**{k: v for k, v in data.items() if k in known})
+        except (ValueError, TypeError) as exc:
+            raise ValidationError(f"{path} is not a valid mission manifest: {exc}") from exc
+
+
+_held: set[Path] = set()
+_held_lock = threading.Lock()
+
+
+class WriterLock:
+    """One writer per mission, across processes (``flock``) and within this process.
+
+    The kernel drops the lock when its process dies, so a crashed writer never blocks the next.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path.resolve()
+        self._fd: int | None = None
+
+    def acquire(self) -> None:
+        with _held_lock:
+            if self.path in _held:
+                raise MissionLockedError(
+                    f"mission {self.path.parent} is already open for writing in this process "
+                    f"(PID {os.getpid()}); close it first or open it read-only"
+                )
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.read(fd, 200).decode("utf-8", "replace").strip() or "another process"
+                os.close(fd)
+                raise MissionLockedError(
+                    f"mission {self.path.parent} is being written by {holder}; open it "
+                    f"read-only (read_only=True) or stop that writer"
+                ) from None
+            os.ftruncate(fd, 0)
+            os.write(
+                fd,
+                f"PID {os.getpid()} on {socket.gethostname()} since {Manifest.now()}\n".encode(),
+            )
+            self._fd = fd
+            _held.add(self.path)
+
+    def release(self) -> None:
+        if self._fd is None:
+            return
+        with _held_lock:
+            os.ftruncate(self._fd, 0)
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+            _held.discard(self.path)

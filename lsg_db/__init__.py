@@ -32,6 +32,7 @@ from ._errors import (
     UnknownNodeError,
     ValidationError,
 )
+from ._example import build_two_car_example
 from ._mirror import LocalGraph
 from ._mission import Manifest
 from ._model import (
@@ -50,9 +51,11 @@ from ._model import (
     Target,
     TargetEdge,
 )
+from ._parquet import export_parquet, import_parquet
 from ._schema import Schema, default_schema
 from ._stats import LayerStats
-from ._store import LSGView, MissionStore, Transaction
+from ._store import LSGView, MissionStore, Transaction, migrate_mission
+from ._synthetic import synthetic_lsg
 
 __all__ = [
     "ENGINES",
@@ -92,8 +95,14 @@ __all__ = [
     "Target",
     "TargetEdge",
     "Transaction",
+    "TransactionError",
     "UnknownNodeError",
     "ValidationError",
+    "build_two_car_example",
     "default_schema",
     "engine_name",
+    "export_parquet",
+    "import_parquet",
+    "migrate_mission",
+    "synthetic_lsg",
 ]

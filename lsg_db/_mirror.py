@@ -26,7 +26,7 @@ from ._engine import Engine
 from ._errors import UnknownNodeError, ValidationError
 from ._model import AGENT_TABLE, EdgeKind, Layer, Status
 
-__all__ = ["LocalGraph", "Mirror"]
+__all__ = ["AGENT_TABLE", "LocalGraph", "Mirror"]
 
 FloatArray = npt.NDArray[np.float64]
 NODE_TABLES = (AGENT_TABLE, "Target", "Level", "Pose", "Feature")
@@ -72,7 +72,7 @@ class _Floats:
     def __getitem__(self, i: Any) -> Any:
         return self._buf[: self.n][i]
 
-    def __setitem__(self, i: int, value: Any) -> None:
+    def __setitem__(self, i: Any, value: Any) -> None:
         self._buf[i] = value
 
 
@@ -165,7 +165,9 @@ class LocalGraph:
         return sparse.csr_matrix((np.concatenate([w, w]), (rows, cols)), shape=(n, n))
 
     def position_of(self, node_id: str) -> FloatArray:
-        return self.positions[self.index[node_id]]
+        """3-D position of a node of this graph."""
+        position: FloatArray = self.positions[self.index[node_id]]
+        return position
 
     def edges(self) -> Iterator[tuple[str, str, EdgeKind, float | None]]:
         """Edges as (u, v, kind, weight) with node ids."""
@@ -417,7 +419,8 @@ class Mirror:
 
         times = np.column_stack([floats("t_created"), floats("t_removed"), floats("t_inspected")])
         cols.times.extend(times)
-        self.where.update(zip(ids, zip(itertools.repeat(table), range(start, start + n))))
+        rows = zip(itertools.repeat(table), range(start, start + n))
+        self.where.update(zip(ids, rows, strict=True))
         if table != AGENT_TABLE:
             self.children[Layer.of_table(table)].extend(
                 data.column("parent").combine_chunks(), start)

@@ -345,7 +345,8 @@ class Target:
             raise ValidationError(
                 f"must be (width, height), got {self.image_size!r}", record=r, field="image_size"
             ) from exc
-        size = (_count(r, "image_size", w, positive=True), _count(r, "image_size", h, positive=True))
+        size = (_count(r, "image_size", w, positive=True),
+                _count(r, "image_size", h, positive=True))
         _set(self, "image_size", size)
         if self.mask_area > size[0] * size[1]:
             raise ValidationError(
@@ -382,7 +383,8 @@ class Level:
         _set(self, "parent", _path(r, self.parent))
         _set(self, "index", _count(r, "index", self.index))
         _set(self, "position", _vector(r, "position", self.position, 3))
-        _set(self, "label", _label(r, self.label if self.label is not None else f"Level-{self.index}"))
+        label = self.label if self.label is not None else f"Level-{self.index}"
+        _set(self, "label", _label(r, label))
 
     def node_id(self) -> str:
         return f"{self.parent}/{self.label}"
@@ -409,7 +411,8 @@ class Pose:
         _set(self, "index", _count(r, "index", self.index))
         _set(self, "pose", _pose(r, "pose", self.pose))
         _set(self, "image", _image(r, self.image))
-        _set(self, "label", _label(r, self.label if self.label is not None else f"pose-{self.index}"))
+        label = self.label if self.label is not None else f"pose-{self.index}"
+        _set(self, "label", _label(r, label))
 
     @property
     def position(self) -> Vec3:

@@ -30,7 +30,6 @@ import pyarrow.parquet as pq
 
 from ._bulk import EDGE_COLUMNS, conform_edges, conform_nodes
 from ._errors import MissionExistsError, MissionNotFoundError, ValidationError
-from ._mission import Manifest
 from ._model import AGENT_TABLE, Agent, Layer
 from ._store import MissionStore
 
@@ -77,7 +76,8 @@ def export_parquet(
     }
     nodes, edges = read_mission_tables(store)
     partition = f"mission_id={mission}"
-    for folder in ["missions", *map(_folder, NODE_TABLES), *(l.edge_table.lower() for l in Layer)]:
+    edge_folders = [layer.edge_table.lower() for layer in Layer]
+    for folder in ["missions", *map(_folder, NODE_TABLES), *edge_folders]:
         target = out / folder / partition
         if target.exists():
             raise MissionExistsError(f"{target} exists: mission {mission} is already exported")

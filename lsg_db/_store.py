@@ -187,7 +187,8 @@ class MissionStore(LSGView):
         lock = WriterLock(paths.lock)
         lock.acquire()
         try:
-            eng = Engine(paths.database, name=name, read_only=False, config=config or EngineConfig())
+            eng = Engine(paths.database, name=name, read_only=False,
+                         config=config or EngineConfig())
             manifest = Manifest(
                 mission_id=Manifest.new_id(),
                 engine=name,
@@ -426,7 +427,9 @@ class MissionStore(LSGView):
         mirror = self._mirror
         validate_bulk(
             nodes, edges, existing=mirror.where,
-            existing_parent={nid: mirror.nodes[t].parents[r] for nid, (t, r) in mirror.where.items()},
+            existing_parent={
+                nid: mirror.nodes[t].parents[r] for nid, (t, r) in mirror.where.items()
+            },
         )
         with self._tx_lock:
             eng = self._engine
@@ -645,16 +648,19 @@ class Transaction:
         pinfo = self._info(parent)
         if pinfo.table != layer.parent_table:
             raise ValidationError(
-                f"parent {parent!r} is a {pinfo.table}; a {name} nests in a {layer.parent_table}",
+                f"parent {parent!r} is a {pinfo.table}; a {name} nests in a "
+                f"{layer.parent_table}",
                 record=name, field="parent",
             )
         if not pinfo.alive:
             raise ValidationError(f"parent {parent!r} has been pruned", record=name,
                                   field="parent")
-        node_id = parent + "/" + record.label if table != "Target" else record.label
+        label = record.label
+        assert label is not None  # records fill their default label on construction
+        node_id = f"{parent}/{label}" if table != "Target" else label
         if self._exists(node_id):
             raise DuplicateLabelError(
-                f"label {record.label!r} is already taken in the {layer.name.title()} graph of "
+                f"label {label!r} is already taken in the {layer.name.title()} graph of "
                 f"{parent!r} (by node {node_id!r})", record=name, field="label",
             )
         image_rel = None
@@ -663,14 +669,14 @@ class Transaction:
             self._images.append((self._store.path / image_rel, record.image))
         status = Status.DETECTED if isinstance(record, Target) else None
         position = record.position
-        self._pending[node_id] = _Pending(table, parent, record.label, position, status)
+        self._pending[node_id] = _Pending(table, parent, label, position, status)
         self._statements.append(
             (_create_statement(table), _node_row(record, node_id, parent, self.t, image_rel),
              f"adding {name} {node_id!r}")
         )
         cls = record.cls if isinstance(record, (Target, Feature)) else None
         self._mirror_ops.append(("add_node", (table, node_id), {
-            "label": record.label, "parent": parent, "position": position, "t": self.t,
+            "label": label, "parent": parent, "position": position, "t": self.t,
             "cls": cls, "status": status.value if status else None}))
         return node_id
 
@@ -733,7 +739,8 @@ class Transaction:
         self._edge_keys.add(key)
         self._statements.append((
             f"MATCH (a:{iu.table} {{id: $u}}), (b:{iv.table} {{id: $v}}) "
-            f"CREATE (a)-[:{layer.edge_table} {{kind: $kind, weight: $weight, t_created: $t}}]->(b)",
+            f"CREATE (a)-[:{layer.edge_table} "
+            f"{{kind: $kind, weight: $weight, t_created: $t}}]->(b)",
             {"u": u, "v": v, "kind": edge.kind.value, "weight": weight, "t": self.t},
             f"adding {name} {u!r}–{v!r}",
         ))

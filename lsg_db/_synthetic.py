@@ -68,8 +68,8 @@ def synthetic_lsg(
     rng = np.random.default_rng(seed)
     side = math.ceil(math.sqrt(n_targets))
     idx = np.arange(n_targets)
-    centre = np.column_stack([(idx % side) * spacing, (idx // side) * spacing,
-                              np.zeros(n_targets)]) + [spacing, spacing, 0.75]
+    grid = np.column_stack([(idx % side) * spacing, (idx // side) * spacing, np.zeros(n_targets)])
+    centre = grid + np.array([spacing, spacing, 0.75])
     tids = [f"car-{i}" for i in idx]
     t_target = 1.0 + idx * 10.0
     store = MissionStore.create(path, agent=Agent(label="agent"), scenario="synthetic",
@@ -138,7 +138,7 @@ def synthetic_lsg(
             "Feature": conform_nodes(schema, "Feature", feature_tab),
         }
         # edges
-        gx, gy = idx % side, idx // side
+        gx = idx % side
         right = idx[(gx + 1 < side) & (idx + 1 < n_targets)]
         up = idx[idx + side < n_targets]
         ta = np.concatenate([right, up])

@@ -1,0 +1,39 @@
+# Two commands do everything on a fresh Debian machine:
+#   make mission   set up, then run the main job (writes missions/two-car and prints its LSG)
+#   make test      set up, then run lint, type checks and the tests (ladybug, then kuzu for the store)
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-stamp
+
+.PHONY: setup mission test lint typecheck pytest bench clean
+
+$(STAMP): pyproject.toml scripts/setup-system.sh
+	PY=$(PY) scripts/setup-system.sh
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+mission: setup
+	$(BIN)/lsg example two-car missions/two-car --force
+
+lint: setup
+	$(BIN)/ruff check .
+
+typecheck: setup
+	$(BIN)/mypy
+
+pytest: setup
+	$(BIN)/pytest
+	LSG_ENGINE=kuzu $(BIN)/pytest tests/lsg_db -m "not ladybug_only"
+
+test: lint typecheck pytest
+
+bench: setup
+	$(BIN)/python bench/store.py
+
+clean:
+	rm -rf $(VENV) missions .pytest_cache .mypy_cache .ruff_cache

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Install the Debian packages lsg-db needs, only when they are missing (idempotent).
+set -euo pipefail
+PY=${PY:-python3}
+need=()
+"$PY" -c 'import venv, ensurepip' 2>/dev/null || need+=(python3-venv)
+command -v g++ >/dev/null 2>&1 || need+=(g++)  # pybullet compiles its extension from source
+command -v make >/dev/null 2>&1 || need+=(make)
+[ ${#need[@]} -eq 0 ] && exit 0
+echo "installing Debian packages: ${need[*]}"
+sudo=""
+[ "$(id -u)" -eq 0 ] || sudo=sudo
+$sudo apt-get update -q
+DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q "${need[@]}"

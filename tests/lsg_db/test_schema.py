@@ -1,0 +1,74 @@
+"""The schema files, the version check and the migrations convention."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from lsg_db import MissionStore, Schema, SchemaVersionError, default_schema, migrate_mission
+from lsg_db._schema import SCHEMA_DIR
+
+
+def test_schema_file_declares_the_public_names() -> None:
+    schema = default_schema()
+    assert schema.version == 1
+    nodes, rels = schema.node_tables(), schema.rel_tables()
+    assert {"Agent", "Target", "Level", "Pose", "Feature"} <= nodes.keys()
+    assert set(rels) == {"TARGET_EDGE", "LEVEL_EDGE", "POSE_EDGE", "FEATURE_EDGE"}
+    for table in ("Agent", "Target", "Level", "Pose", "Feature"):
+        cols = dict(nodes[table])
+        assert cols["id"] == "STRING" and cols["position"] == "DOUBLE[3]"
+        assert {"label", "parent", "t_created", "t_removed"} <= cols.keys()
+    assert dict(nodes["Pose"])["pose"] == "DOUBLE[7]"
+    assert dict(nodes["Target"])["status"] == "STRING"
+    for cols in rels.values():
+        assert [c for c, _ in cols] == ["kind", "weight", "t_created"]
+
+
+def v2_schema(tmp_path: Path) -> Schema:
+    """A next schema version: Target gains an ``occluded`` flag."""
+    d = tmp_path / "schema-v2"
+    shutil.copytree(SCHEMA_DIR, d)
+    text = (d / "lsg.cypher").read_text()
+    text = text.replace("schema, version 1.", "schema, version 2.")
+    text = text.replace("    image STRING\n);\n\nCREATE NODE TABLE Level",
+                        "    image STRING,\n    occluded BOOLEAN\n);\n\nCREATE NODE TABLE Level")
+    (d / "lsg.cypher").write_text(text)
+    (d / "migrations" / "v1_to_v2.cypher").write_text(
+        "// add the occlusion flag\nALTER TABLE Target ADD occluded BOOLEAN DEFAULT false;\n")
+    return Schema.load(d)
+
+
+def test_migration_from_v1_to_v2(two_car_path: Path, tmp_path: Path) -> None:
+    shutil.copytree(two_car_path, tmp_path / "m")
+    v2 = v2_schema(tmp_path)
+    assert v2.version == 2 and "occluded" in dict(v2.node_tables()["Target"])
+    with pytest.raises(SchemaVersionError, match="lsg migrate"):
+        MissionStore.open(tmp_path / "m", schema=v2)
+    assert migrate_mission(tmp_path / "m", schema=v2) == 1
+    assert json.loads((tmp_path / "m" / "mission.json").read_text())["schema_version"] == 2
+    with MissionStore.open(tmp_path / "m", schema=v2, read_only=True) as store:
+        rows = store.query("MATCH (t:Target) RETURN t.id, t.occluded ORDER BY t.id").to_pylist()
+        assert [r["t.occluded"] for r in rows] == [False, False, False]
+    assert migrate_mission(tmp_path / "m", schema=v2) == 0
+    with pytest.raises(SchemaVersionError, match="upgrade lsg-db"):
+        MissionStore.open(tmp_path / "m")  # this lsg-db only knows version 1
+
+
+def test_missing_migration_step(two_car_path: Path, tmp_path: Path) -> None:
+    shutil.copytree(two_car_path, tmp_path / "m")
+    v2 = v2_schema(tmp_path)
+    (v2.directory / "migrations" / "v1_to_v2.cypher").unlink()
+    with pytest.raises(SchemaVersionError, match="no migration from schema version 1 to 2"):
+        migrate_mission(tmp_path / "m", schema=Schema(v2.directory, v2.version, v2.statements))
+
+
+def test_badly_named_migration_is_rejected(tmp_path: Path) -> None:
+    d = tmp_path / "schema-bad"
+    shutil.copytree(SCHEMA_DIR, d)
+    (d / "migrations" / "upgrade.cypher").write_text("RETURN 1;")
+    with pytest.raises(SchemaVersionError, match="v<N>_to_v<N"):
+        Schema.load(d)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import threading
@@ -498,9 +499,34 @@ _COLUMNS: dict[str, tuple[str, ...]] = {
 }
 
 
+_NUMERIC = {"t_created": "DOUBLE", "confidence": "DOUBLE", "utility": "DOUBLE",
+            "mask_area": "INT64", "image_width": "INT64", "image_height": "INT64",
+            "level_index": "INT64", "pose_index": "INT64"}
+
+
 def _create_statement(table: str) -> str:
     props = ", ".join(f"{c}: ${c}" for c in _COLUMNS[table])
     return f"CREATE (:{table} {{{props}}})"
+
+
+@functools.cache
+def _unwind_create(table: str) -> str:
+    """One statement creating every row of ``$rows``. Numbers are cast explicitly: a column
+    whose values are all None would otherwise be typed STRING."""
+    props = ", ".join(
+        f"{c}: CAST(r.{c} AS {_NUMERIC[c]})" if c in _NUMERIC else f"{c}: r.{c}"
+        for c in _COLUMNS[table]
+    )
+    return f"UNWIND $rows AS r CREATE (:{table} {{{props}}})"
+
+
+@functools.cache
+def _unwind_edges(edge_table: str, from_table: str, to_table: str) -> str:
+    return (
+        f"UNWIND $rows AS r MATCH (a:{from_table} {{id: r.u}}), (b:{to_table} {{id: r.v}}) "
+        f"CREATE (a)-[:{edge_table} {{kind: r.kind, weight: CAST(r.weight AS DOUBLE), "
+        f"t_created: CAST(r.t AS DOUBLE)}}]->(b)"
+    )
 
 
 def _agent_row(agent: Agent) -> dict[str, Any]:
@@ -580,6 +606,10 @@ class Transaction:
         self._mirror = store._mirror
         self._pending: dict[str, _Pending] = {}
         self._edge_keys: set[tuple[str, str]] = set()
+        # creations are batched per table (one UNWIND statement each: a statement costs far
+        # more to compile than to run); other changes run in order after them
+        self._node_rows: dict[str, list[dict[str, Any]]] = {}
+        self._edge_rows: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
         self._statements: list[tuple[str, dict[str, Any], str]] = []
         self._images: list[tuple[Path, Any]] = []
         self._mirror_ops: list[tuple[str, tuple[Any, ...], dict[str, Any]]] = []
@@ -670,10 +700,8 @@ class Transaction:
         status = Status.DETECTED if isinstance(record, Target) else None
         position = record.position
         self._pending[node_id] = _Pending(table, parent, label, position, status)
-        self._statements.append(
-            (_create_statement(table), _node_row(record, node_id, parent, self.t, image_rel),
-             f"adding {name} {node_id!r}")
-        )
+        self._node_rows.setdefault(table, []).append(
+            _node_row(record, node_id, parent, self.t, image_rel))
         cls = record.cls if isinstance(record, (Target, Feature)) else None
         self._mirror_ops.append(("add_node", (table, node_id), {
             "label": label, "parent": parent, "position": position, "t": self.t,
@@ -737,13 +765,8 @@ class Transaction:
         if weight is None and edge.kind is not EdgeKind.SYMBOLIC:
             weight = math.dist(iu.position, iv.position)
         self._edge_keys.add(key)
-        self._statements.append((
-            f"MATCH (a:{iu.table} {{id: $u}}), (b:{iv.table} {{id: $v}}) "
-            f"CREATE (a)-[:{layer.edge_table} "
-            f"{{kind: $kind, weight: $weight, t_created: $t}}]->(b)",
-            {"u": u, "v": v, "kind": edge.kind.value, "weight": weight, "t": self.t},
-            f"adding {name} {u!r}–{v!r}",
-        ))
+        self._edge_rows.setdefault((layer.edge_table, iu.table, iv.table), []).append(
+            {"u": u, "v": v, "kind": edge.kind.value, "weight": weight, "t": self.t})
         self._mirror_ops.append(("add_edge", (layer, u, v), {
             "kind": edge.kind, "weight": weight, "t": self.t, "graph": graph}))
         return u
@@ -864,7 +887,17 @@ class Transaction:
     def _commit(self) -> None:
         self._check_open()
         self._done = True
-        if not self._statements:
+        statements = [
+            (_unwind_create(table), {"rows": self._node_rows[table]},
+             f"adding {len(self._node_rows[table])} {table} node(s)")
+            for table in _COLUMNS if table in self._node_rows
+        ]
+        statements += [
+            (_unwind_edges(*key), {"rows": rows}, f"adding {len(rows)} {key[0]} edge(s)")
+            for key, rows in self._edge_rows.items()
+        ]
+        statements += self._statements
+        if not statements:
             return
         store = self._store
         eng = store._engine
@@ -876,7 +909,7 @@ class Transaction:
             with eng.lock:
                 eng.execute("BEGIN TRANSACTION", context=f"frame t={self.t:g}")
                 try:
-                    for statement, params, context in self._statements:
+                    for statement, params, context in statements:
                         eng.execute(statement, params, context=f"frame t={self.t:g}: {context}")
                 except LSGError:
                     eng.rollback_quietly()

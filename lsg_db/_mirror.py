@@ -32,6 +32,7 @@ FloatArray = npt.NDArray[np.float64]
 NODE_TABLES = (AGENT_TABLE, "Target", "Level", "Pose", "Feature")
 _KIND_CODES = {EdgeKind.SYMBOLIC: 0, EdgeKind.WEIGHTED: 1, EdgeKind.TRAVERSAL: 2}
 _KINDS = tuple(_KIND_CODES)
+_NO_ORIENTATION = (math.nan, math.nan, math.nan, math.nan)
 
 
 class _Floats:
@@ -87,6 +88,7 @@ class _NodeCols:
         self.cls: list[str | None] = []
         self.status: list[str | None] = []
         self.position = _Floats(3)
+        self.orientation = _Floats(4)  # qx, qy, qz, qw of Agent and Pose nodes; NaN otherwise
         self.times = _Floats(3)  # t_created, t_removed (nan: alive), t_inspected (nan: never)
 
     def __len__(self) -> int:
@@ -111,7 +113,8 @@ class _EdgeCols:
 class LocalGraph:
     """One local graph ``G_l`` nested in its parent (frontier) node.
 
-    Node 0 is always the parent; ``ids[i]``, ``labels[i]`` and ``positions[i]`` describe node i.
+    Node 0 is always the parent; ``ids[i]``, ``labels[i]`` and ``positions[i]`` describe node i;
+    ``orientations[i]`` is its quaternion (qx, qy, qz, qw) for Agent and Pose nodes, NaN otherwise.
     ``edge_index[j]`` holds the two node indices of edge j, ``edge_kind[j]`` its kind and
     ``edge_weight[j]`` its length in metres (NaN for symbolic edges).
 
@@ -127,6 +130,7 @@ class LocalGraph:
     ids: tuple[str, ...]
     labels: tuple[str, ...]
     positions: FloatArray
+    orientations: FloatArray
     edge_index: npt.NDArray[np.int64]
     edge_kind: tuple[EdgeKind, ...]
     edge_weight: FloatArray
@@ -163,6 +167,24 @@ class LocalGraph:
         rows = np.concatenate([ij[:, 0], ij[:, 1]])
         cols = np.concatenate([ij[:, 1], ij[:, 0]])
         return sparse.csr_matrix((np.concatenate([w, w]), (rows, cols)), shape=(n, n))
+
+    @functools.cached_property
+    def neighbours(self) -> tuple[tuple[tuple[int, float], ...], ...]:
+        """For each node, its (neighbour index, length) pairs over weighted and traversal
+        edges: the adjacency lists a graph search walks."""
+        lists: list[list[tuple[int, float]]] = [[] for _ in self.ids]
+        for (i, j), kind, w in zip(self.edge_index.tolist(), self.edge_kind,
+                                   self.edge_weight.tolist(), strict=True):
+            if kind is not EdgeKind.SYMBOLIC:
+                lists[i].append((j, w))
+                lists[j].append((i, w))
+        return tuple(tuple(pairs) for pairs in lists)
+
+    def pose_of(self, node_id: str) -> FloatArray:
+        """7-D pose (x, y, z, qx, qy, qz, qw) of an Agent or Pose node of this graph."""
+        i = self.index[node_id]
+        pose: FloatArray = np.concatenate([self.positions[i], self.orientations[i]])
+        return pose
 
     def position_of(self, node_id: str) -> FloatArray:
         """3-D position of a node of this graph."""
@@ -240,6 +262,7 @@ class Mirror:
         t: float,
         cls: str | None = None,
         status: str | None = None,
+        orientation: tuple[float, float, float, float] | None = None,
     ) -> None:
         cols = self.nodes[table]
         self.where[node_id] = (table, len(cols))
@@ -253,6 +276,7 @@ class Mirror:
         cols.cls.append(cls)
         cols.status.append(status)
         cols.position.append(position)
+        cols.orientation.append(orientation if orientation is not None else _NO_ORIENTATION)
         cols.times.append((t, math.nan, math.nan))
 
     def add_edge(
@@ -328,6 +352,10 @@ class Mirror:
         positions[0] = pcols.position[prow]
         positions[1:] = cols.position[rows]
         positions.flags.writeable = False
+        orientations = np.empty((len(ids), 4))
+        orientations[0] = pcols.orientation[prow]
+        orientations[1:] = cols.orientation[rows]
+        orientations.flags.writeable = False
         index = {node_id: i for i, node_id in enumerate(ids)}
         ecols = self.edges[layer]
         pairs: list[tuple[int, int]] = []
@@ -354,6 +382,7 @@ class Mirror:
             ids=ids,
             labels=labels,
             positions=positions,
+            orientations=orientations,
             edge_index=edge_index,
             edge_kind=tuple(kinds),
             edge_weight=edge_weight,
@@ -378,7 +407,9 @@ class Mirror:
     def _load_nodes(self, table: str, engine: Engine) -> None:
         extra = {
             AGENT_TABLE: "n.position AS position, NULL AS cls, NULL AS status, "
-            "NULL AS t_inspected",
+            "NULL AS t_inspected, n.pose AS pose",
+            "Pose": "n.position AS position, NULL AS cls, NULL AS status, "
+            "NULL AS t_inspected, n.pose AS pose",
             "Target": "n.position AS position, n.class AS cls, n.status AS status, "
             "n.t_inspected AS t_inspected",
             "Feature": "n.position AS position, n.class AS cls, NULL AS status, "
@@ -409,6 +440,11 @@ class Mirror:
             target.extend(data.column(name).to_pylist() if name in names else [None] * n)
         pos = data.column("position").combine_chunks().flatten().to_numpy(zero_copy_only=False)
         cols.position.extend(pos.reshape(n, 3))
+        if "pose" in names:
+            pose = data.column("pose").combine_chunks().flatten().to_numpy(zero_copy_only=False)
+            cols.orientation.extend(pose.reshape(n, 7)[:, 3:])
+        else:
+            cols.orientation.extend(np.full((n, 4), np.nan))
 
         def floats(name: str) -> FloatArray:
             if name not in names:

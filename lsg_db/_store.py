@@ -221,7 +221,7 @@ class MissionStore(LSGView):
             raise
         mirror = Mirror()
         mirror.add_node(AGENT_TABLE, agent.node_id(), label=agent.label, parent=None,
-                        position=agent.position, t=0.0)
+                        position=agent.position, t=0.0, orientation=agent.pose[3:])
         return cls(paths, manifest, eng, mirror, lock=lock, schema=schema)
 
     @classmethod
@@ -479,6 +479,8 @@ def _mirror_columns(table: str, data: pa.Table) -> pa.Table:
         "t_removed": data.column("t_removed"),
         "position": data.column("position"),
     }
+    if "pose" in data.column_names:
+        cols["pose"] = data.column("pose")
     if "class" in data.column_names:
         cols["cls"] = data.column("class")
     if "status" in data.column_names:
@@ -703,9 +705,11 @@ class Transaction:
         self._node_rows.setdefault(table, []).append(
             _node_row(record, node_id, parent, self.t, image_rel))
         cls = record.cls if isinstance(record, (Target, Feature)) else None
+        orientation = record.pose[3:] if isinstance(record, Pose) else None
         self._mirror_ops.append(("add_node", (table, node_id), {
             "label": label, "parent": parent, "position": position, "t": self.t,
-            "cls": cls, "status": status.value if status else None}))
+            "cls": cls, "status": status.value if status else None,
+            "orientation": orientation}))
         return node_id
 
     # ------------------------------------------------------------- edges

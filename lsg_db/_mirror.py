@@ -215,6 +215,7 @@ class Mirror:
         self.graph_edges: dict[Layer, _Groups] = {layer: _Groups() for layer in Layer}
         self._cache: dict[tuple[Layer, str], LocalGraph] = {}
         self.t_last = 0.0
+        self.version = 0  # grows with every change: a key for caches derived from the mirror
 
     # ----------------------------------------------------------------- lookups
     def locate(self, node_id: str) -> tuple[str, int]:
@@ -265,6 +266,7 @@ class Mirror:
         orientation: tuple[float, float, float, float] | None = None,
     ) -> None:
         cols = self.nodes[table]
+        self.version += 1
         self.where[node_id] = (table, len(cols))
         if parent is not None:
             layer = Layer.of_table(table)
@@ -284,6 +286,7 @@ class Mirror:
         graph: str,
     ) -> None:
         cols = self.edges[layer]
+        self.version += 1
         self.graph_edges[layer].append(graph, len(cols))
         cols.u.append(u)
         cols.v.append(v)
@@ -308,6 +311,7 @@ class Mirror:
         self._invalidate_around(table, row)
 
     def _invalidate_around(self, table: str, row: int) -> None:
+        self.version += 1
         cols = self.nodes[table]
         layer = Layer.of_table(table)
         parent = cols.parents[row]
@@ -463,6 +467,7 @@ class Mirror:
         if n:
             self.t_last = max(self.t_last, float(np.nanmax(times[:, :3])))
         self._cache.clear()
+        self.version += 1
 
     def _load_edges(self, layer: Layer, engine: Engine) -> None:
         data = engine.arrow(
@@ -500,6 +505,7 @@ class Mirror:
         self.graph_edges[layer].extend(graph, start)
         self.t_last = max(self.t_last, float(np.nanmax(created)))
         self._cache.clear()
+        self.version += 1
 
     def _id_parent_arrays(self, layer: Layer) -> tuple[pa.Array, pa.Array]:
         """Ids and parents of the tables an edge of ``layer`` can touch, as Arrow arrays."""

@@ -90,6 +90,16 @@ class LSGView:
             parent = self.agent
         return self._mirror.local_graph(layer, parent, self._t)
 
+    @property
+    def version(self) -> int:
+        """Grows with every committed change: a cache key for data derived from the graph."""
+        return self._mirror.version
+
+    @property
+    def cache_key(self) -> tuple[int, int, float | None]:
+        """Equal for two views that show the same graph (same mission, version and time)."""
+        return (id(self._mirror), self._mirror.version, self._t)
+
     def alive(self, node_id: str) -> bool:
         """Whether the node exists and is not pruned (at this view's time)."""
         try:

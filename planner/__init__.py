@@ -1,7 +1,33 @@
-"""Planning for LSG inspection missions; for now the ports to robots and perception."""
+"""Planning over the LSG: hierarchical routes through the nested local graphs, and the ports
+through which the mission loop talks to robots and perception.
+
+>>> from planner import Terminal, plan_route                               # doctest: +SKIP
+>>> route = plan_route(store, robot_pose, Terminal("car-1", "car-1/Level-0",
+...                                                 "car-1/Level-0/pose-10"))
+>>> print(route.table_row("Visit front-bumper-1 in Level-0 of car-1"))     # doctest: +SKIP
+"""
 
 from __future__ import annotations
 
+from ._hierarchical import localise, plan_route, shortest_path
+from ._route import NoRouteError, Place, PlanningError, Route, Segment, Terminal
 from .ports import Frame, Instance, Intrinsics, MoveResult, Robot, Segmenter, as_pose
 
-__all__ = ["Frame", "Instance", "Intrinsics", "MoveResult", "Robot", "Segmenter", "as_pose"]
+__all__ = [
+    "Frame",
+    "Instance",
+    "Intrinsics",
+    "MoveResult",
+    "NoRouteError",
+    "Place",
+    "PlanningError",
+    "Robot",
+    "Route",
+    "Segment",
+    "Segmenter",
+    "Terminal",
+    "as_pose",
+    "localise",
+    "plan_route",
+    "shortest_path",
+]

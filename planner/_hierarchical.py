@@ -1,0 +1,390 @@
+"""Hierarchical path planning over the nested local graphs (paper §"Hierarchical and Semantic
+Path Planning", DESIGN.md §4).
+
+(a) localise the robot in the Target, Level and Pose graphs; (b) plan a landmark route through
+the Target graph; (c) choose frontier nodes for each transition; (d) plan each local route. Leaving
+a target walks its pose graph back to the level node, the level graph to Level-0, then Level-0's
+pose graph to the view pose nearest the next landmark; entering one starts at its Level-0 view pose
+nearest to where the robot comes from. Every search runs over one small local graph from the
+store's in-memory mirror: no Cypher on the planning path.
+
+Choices the paper leaves open, and why:
+
+- A local graph's parent (a level node inside its pose graph) is a place to change layers, never
+  a shortcut: a search may end or start there but does not pass through it (the level node sits
+  at the target's centre, so first pose -> level -> last pose would cut through the car).
+- The agent's edges are symbolic (registrations, not travelled links): the Target-layer route uses
+  traversal edges only. A robot at no view pose starts at the agent node: it goes straight to the
+  first landmark's nearest Level-0 pose (the target was registered from where it stood).
+- Return to base goes through the inspected target nearest to the base, then straight to the base
+  pose; a detected (not yet inspected) target is reached straight from the current target's view
+  pose nearest to it. These straight legs are hand-overs (for the volumetric planner), not graph
+  segments; the paper's Table I shows them as "Nil" on the Target layer.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial import cKDTree
+
+from lsg_db import Layer, LocalGraph, LSGView, Status, UnknownNodeError, ValidationError
+
+from ._route import NoRouteError, Place, PlanningError, Route, Segment, Terminal
+
+__all__ = ["localise", "plan_route", "shortest_path"]
+
+FloatArray = npt.NDArray[np.float64]
+HANDOVER_STANDOFF = 2.5  # metres short of a detected target's position estimate
+
+
+def shortest_path(
+    graph: LocalGraph, source: int, target: int, *, through_parent: bool = False
+) -> tuple[list[int], float]:
+    """Dijkstra over a local graph's weighted and traversal edges (indices into ``graph.ids``).
+
+    The parent (index 0) may be the source or the target, but is not passed through unless
+    ``through_parent``. Raises :class:`NoRouteError` when no path exists.
+    """
+    if source == target:
+        return [source], 0.0
+    neighbours = graph.neighbours
+    dist = {source: 0.0}
+    prev: dict[int, int] = {}
+    heap = [(0.0, source)]
+    while heap:
+        d, u = heapq.heappop(heap)
+        if u == target:
+            break
+        if d > dist[u] or (u == 0 and not through_parent and u != source):
+            continue
+        for v, w in neighbours[u]:
+            nd = d + w
+            if nd < dist.get(v, math.inf):
+                dist[v] = nd
+                prev[v] = u
+                heapq.heappush(heap, (nd, v))
+    if target not in dist:
+        a, b = graph.ids[source], graph.ids[target]
+        raise NoRouteError(
+            f"no path from {a!r} to {b!r} in the {graph.layer.name.title()} graph of "
+            f"{graph.parent!r}", layer=graph.layer, source=a, target=b,
+        )
+    path = [target]
+    while path[-1] != source:
+        path.append(prev[path[-1]])
+    path.reverse()
+    return path, dist[target]
+
+
+@dataclass(frozen=True)
+class _PoseIndex:
+    tree: cKDTree
+    poses: tuple[str, ...]
+    levels: tuple[str, ...]
+    targets: tuple[str, ...]
+
+
+_INDEXES: dict[tuple[int, int, float | None], _PoseIndex] = {}
+
+
+def _pose_index(view: LSGView) -> _PoseIndex | None:
+    key = view.cache_key
+    index = _INDEXES.get(key)
+    if index is None:
+        poses: list[str] = []
+        levels: list[str] = []
+        targets: list[str] = []
+        points: list[FloatArray] = []
+        for target in view.targets(Status.INSPECTED):
+            for level in view.local_graph(Layer.LEVEL, target).children:
+                g = view.local_graph(Layer.POSE, level)
+                poses += g.children
+                levels += [level] * (g.order - 1)
+                targets += [target] * (g.order - 1)
+                points.append(g.positions[1:])
+        if not poses:
+            return None
+        index = _PoseIndex(cKDTree(np.concatenate(points)), tuple(poses), tuple(levels),
+                           tuple(targets))
+        if len(_INDEXES) > 8:
+            _INDEXES.clear()
+        _INDEXES[key] = index
+    return index
+
+
+def localise(view: LSGView, position: Sequence[float], *, snap_radius: float = 1.0) -> Place:
+    """Find the inspected target, level and view pose the robot stands at.
+
+    The robot is at the view pose nearest to ``position`` if it lies within ``snap_radius``
+    metres; otherwise it is at no pose and plans from the agent node.
+    """
+    p = np.asarray(position, dtype=np.float64)[:3]
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValidationError(f"robot position must be 3 finite numbers, got {position!r}")
+    xyz = (float(p[0]), float(p[1]), float(p[2]))
+    index = _pose_index(view)
+    if index is None:
+        return Place(xyz)
+    distance, i = index.tree.query(p)
+    if distance > snap_radius:
+        return Place(xyz, distance=float(distance))
+    return Place(xyz, target=index.targets[i], level=index.levels[i], pose=index.poses[i],
+                 distance=float(distance))
+
+
+class _Planner:
+    """One planning call: accumulates segments and waypoints."""
+
+    def __init__(self, view: LSGView) -> None:
+        self.view = view
+        self.segments: list[Segment] = []
+        self.waypoints: list[FloatArray] = []
+
+    # -------------------------------------------------------------- helpers
+    def level0(self, target: str) -> str:
+        levels = self.view.local_graph(Layer.LEVEL, target)
+        if levels.order < 2:
+            raise PlanningError(f"target {target!r} has no levels: it was not inspected")
+        for node, label in zip(levels.ids[1:], levels.labels[1:], strict=True):
+            if label == "Level-0":
+                return node
+        return levels.ids[1]
+
+    def nearest_pose(self, level: str, point: FloatArray) -> str:
+        g = self.view.local_graph(Layer.POSE, level)
+        if g.order < 2:
+            raise PlanningError(f"level {level!r} has no view poses")
+        d = np.einsum("ij,ij->i", g.positions[1:] - point, g.positions[1:] - point)
+        return g.ids[1 + int(np.argmin(d))]
+
+    def position(self, layer: Layer, parent: str, node: str) -> FloatArray:
+        return self.view.local_graph(layer, parent).position_of(node)
+
+    def walk(self, layer: Layer, parent: str, source: str, target: str) -> None:
+        start = time.perf_counter_ns()
+        graph = self.view.local_graph(layer, parent)
+        try:
+            i, j = graph.index[source], graph.index[target]
+        except KeyError as exc:
+            raise PlanningError(f"{exc.args[0]!r} is not in the {layer.name.title()} graph of "
+                                f"{parent!r}") from None
+        path, length = shortest_path(graph, i, j)
+        elapsed = (time.perf_counter_ns() - start) / 1e6
+        nodes = tuple(graph.ids[k] for k in path)
+        self.segments.append(Segment(layer, parent, nodes, float(length), elapsed, graph.size,
+                                     graph.order))
+        if layer is Layer.POSE:
+            for k in path:
+                if k != 0:
+                    self.add_waypoint(graph.pose_of(graph.ids[k]))
+
+    def add_waypoint(self, pose: FloatArray) -> None:
+        if self.waypoints and np.allclose(self.waypoints[-1], pose):
+            return
+        self.waypoints.append(np.asarray(pose, dtype=np.float64))
+
+    def current_position(self, fallback: FloatArray) -> FloatArray:
+        return self.waypoints[-1][:3] if self.waypoints else fallback
+
+    # -------------------------------------------------------------- moves
+    def leave(self, place: Place, toward: FloatArray) -> str:
+        """From the robot's pose to the Level-0 view pose of its target nearest ``toward``."""
+        assert place.target is not None and place.level is not None and place.pose is not None
+        level0 = self.level0(place.target)
+        start = place.pose
+        if place.level != level0:
+            self.walk(Layer.POSE, place.level, place.pose, place.level)
+            self.walk(Layer.LEVEL, place.target, place.level, level0)
+            start = level0
+        exit_pose = self.nearest_pose(level0, toward)
+        self.walk(Layer.POSE, level0, start, exit_pose)
+        return exit_pose
+
+    def within(self, target: str, entry: str, level: str | None, pose: str | None) -> None:
+        """From a Level-0 entry pose of ``target`` to its terminal level and pose."""
+        level0 = self.level0(target)
+        goal_level = level or (self.view.parent_of(pose) if pose else None)
+        if goal_level is None or goal_level == level0:
+            if pose is not None:
+                self.walk(Layer.POSE, level0, entry, pose)
+            return
+        self.walk(Layer.POSE, level0, entry, level0)
+        self.walk(Layer.LEVEL, target, level0, goal_level)
+        here = self.position(Layer.POSE, level0, entry)
+        self.walk(Layer.POSE, goal_level, goal_level,
+                  pose if pose is not None else self.nearest_pose(goal_level, here))
+
+    def landmarks(self, source: str, target: str) -> list[str]:
+        start = time.perf_counter_ns()
+        graph = self.view.local_graph(Layer.TARGET)
+        try:
+            path, length = shortest_path(graph, graph.index[source], graph.index[target])
+        except NoRouteError:
+            raise NoRouteError(
+                f"no route from {source!r} to {target!r} in the Target graph: no chain of "
+                f"traversal edges links them (a traversal edge appears when one inspected "
+                f"target is seen while exploring around the other)",
+                layer=Layer.TARGET, source=source, target=target,
+            ) from None
+        nodes = tuple(graph.ids[k] for k in path)
+        self.segments.append(Segment(Layer.TARGET, graph.parent, nodes, float(length),
+                                     (time.perf_counter_ns() - start) / 1e6, graph.size,
+                                     graph.order))
+        return list(nodes)
+
+    def through(self, place: Place, route: list[str]) -> str:
+        """Leave the current target and cross the intermediate landmarks; returns the entry
+        view pose of the route's last target."""
+        targets = self.view.local_graph(Layer.TARGET)
+        fallback = np.asarray(place.position)
+        self.leave(place, targets.position_of(route[1]))
+        for k in range(1, len(route) - 1):
+            level0 = self.level0(route[k])
+            entry = self.nearest_pose(level0, self.current_position(fallback))
+            exit_pose = self.nearest_pose(level0, targets.position_of(route[k + 1]))
+            self.walk(Layer.POSE, level0, entry, exit_pose)
+        return self.nearest_pose(self.level0(route[-1]), self.current_position(fallback))
+
+    def handover(self, point: FloatArray, orientation: FloatArray | None,
+                 fallback: FloatArray) -> float:
+        """A straight leg off the graph to ``point`` (the base, or short of a detected
+        target, facing it)."""
+        here = self.current_position(fallback)
+        if orientation is None:  # stop short of the target and face it
+            offset = point - here
+            distance = float(np.linalg.norm(offset[:2]))
+            yaw = math.atan2(offset[1], offset[0])
+            reach = max(0.0, distance - HANDOVER_STANDOFF)
+            stop = here + offset * (reach / distance if distance else 0.0)
+            pose = np.array([stop[0], stop[1], here[2], 0.0, 0.0, math.sin(yaw / 2),
+                             math.cos(yaw / 2)])
+        else:
+            pose = np.concatenate([point, orientation])
+        self.add_waypoint(pose)
+        return float(np.linalg.norm(pose[:3] - here))
+
+
+def plan_route(
+    view: LSGView,
+    start: Place | Sequence[float],
+    terminal: Terminal,
+    *,
+    snap_radius: float = 1.0,
+) -> Route:
+    """Plan a hierarchical route from the robot to a terminal.
+
+    Parameters
+    ----------
+    view
+        The LSG to plan over (a store, or ``store.at(t)``).
+    start
+        The robot's :class:`Place`, or its position / 7-D pose (then :func:`localise` runs).
+    terminal
+        Target (or the base), optionally level and pose.
+
+    Raises
+    ------
+    NoRouteError
+        Two targets on the way are not linked in the Target graph (or a local graph is cut).
+    UnknownNodeError, ValidationError
+        The terminal names nodes the mission does not hold, or that do not nest in each other.
+    """
+    place = start if isinstance(start, Place) else localise(view, start, snap_radius=snap_radius)
+    _check_terminal(view, terminal)
+    p = _Planner(view)
+    here = np.asarray(place.position, dtype=np.float64)
+    handover: str | None = None
+    handover_length = 0.0
+    landmarks: list[str] = []
+    targets = view.local_graph(Layer.TARGET)
+    if terminal.is_base:
+        base = targets.pose_of(view.agent)
+        handover = view.agent
+        if place.target is not None:
+            via = _nearest_inspected(view, base[:3])
+            if via == place.target:
+                p.leave(place, base[:3])
+            else:
+                landmarks = p.landmarks(place.target, via)
+                entry = p.through(place, landmarks)
+                level0 = p.level0(via)
+                p.walk(Layer.POSE, level0, entry, p.nearest_pose(level0, base[:3]))
+        handover_length = p.handover(base[:3], base[3:], here)
+    else:
+        target = terminal.target
+        assert target is not None
+        status = view.status(target)
+        if status is Status.DETECTED:
+            handover = target
+            if place.target is not None:
+                p.leave(place, targets.position_of(target))
+            handover_length = p.handover(targets.position_of(target), None, here)
+        elif place.target is None:
+            entry = p.nearest_pose(p.level0(target), here)
+            p.add_waypoint(view.local_graph(Layer.POSE, p.level0(target)).pose_of(entry))
+            p.within(target, entry, terminal.level, terminal.pose)
+        elif place.target == target:
+            _local(p, place, terminal)
+        else:
+            landmarks = p.landmarks(place.target, target)
+            entry = p.through(place, landmarks)
+            p.within(target, entry, terminal.level, terminal.pose)
+    waypoints = np.array(p.waypoints) if p.waypoints else np.empty((0, 7))
+    return Route(place, terminal, tuple(p.segments), waypoints, handover, handover_length,
+                 tuple(landmarks))
+
+
+def _local(p: _Planner, place: Place, terminal: Terminal) -> None:
+    """Moves within the target the robot is already at."""
+    assert place.target is not None and place.level is not None and place.pose is not None
+    goal_level = terminal.level or (p.view.parent_of(terminal.pose) if terminal.pose else None)
+    if goal_level is None:
+        return  # already at the target
+    if goal_level == place.level:
+        if terminal.pose is not None:
+            p.walk(Layer.POSE, place.level, place.pose, terminal.pose)
+        return
+    here = np.asarray(place.position)
+    p.walk(Layer.POSE, place.level, place.pose, place.level)
+    p.walk(Layer.LEVEL, place.target, place.level, goal_level)
+    p.walk(Layer.POSE, goal_level, goal_level,
+           terminal.pose if terminal.pose is not None else p.nearest_pose(goal_level, here))
+
+
+def _nearest_inspected(view: LSGView, point: FloatArray) -> str:
+    targets = view.local_graph(Layer.TARGET)
+    inspected = [t for t in targets.children if view.status(t) is Status.INSPECTED]
+    if not inspected:
+        raise PlanningError("no inspected target to plan through")
+    d = [float(np.linalg.norm(targets.position_of(t) - point)) for t in inspected]
+    return inspected[int(np.argmin(d))]
+
+
+def _check_terminal(view: LSGView, terminal: Terminal) -> None:
+    if terminal.is_base:
+        if terminal.level or terminal.pose:
+            raise ValidationError("the base has no levels or poses")
+        return
+    assert terminal.target is not None
+    if view.table_of(terminal.target) != "Target" or not view.alive(terminal.target):
+        raise UnknownNodeError(f"{terminal.target!r} is not a live target of this mission")
+    if terminal.level is not None and view.parent_of(terminal.level) != terminal.target:
+        raise ValidationError(f"level {terminal.level!r} is not a level of {terminal.target!r}")
+    if terminal.pose is not None:
+        level = view.parent_of(terminal.pose)
+        if view.table_of(terminal.pose) != "Pose" or (
+            terminal.level is not None and level != terminal.level
+        ) or (level is not None and view.parent_of(level) != terminal.target):
+            raise ValidationError(
+                f"pose {terminal.pose!r} is not a view pose of "
+                f"{terminal.level or terminal.target!r}"
+            )
+    if view.status(terminal.target) is Status.DETECTED and (terminal.level or terminal.pose):
+        raise ValidationError(f"{terminal.target!r} is only detected: it has no levels yet")

@@ -1,0 +1,170 @@
+"""Routes: what the hierarchical planner returns, printable as the paper's Table I row."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from lsg_db import Layer, LSGError
+
+__all__ = ["NoRouteError", "Place", "PlanningError", "Route", "Segment", "Terminal"]
+
+
+class PlanningError(LSGError, RuntimeError):
+    """The planner could not produce a route."""
+
+
+class NoRouteError(PlanningError):
+    """No path joins two nodes of a local graph.
+
+    Attributes
+    ----------
+    layer
+        The layer whose graph has no path.
+    source, target
+        The two nodes that are not joined (for the Target layer: the targets lacking a
+        traversal link).
+    """
+
+    def __init__(self, message: str, *, layer: Layer, source: str, target: str) -> None:
+        super().__init__(message)
+        self.layer = layer
+        self.source = source
+        self.target = target
+
+
+@dataclass(frozen=True, slots=True)
+class Terminal:
+    """Where to go: a target, optionally one of its levels and one of that level's poses.
+
+    ``target=None`` means the base (the mission's start, the agent's pose). ``feature`` is kept
+    for reporting when the terminal came from a semantic query (its pose is the terminal pose).
+    """
+
+    target: str | None
+    level: str | None = None
+    pose: str | None = None
+    feature: str | None = None
+
+    @classmethod
+    def base(cls) -> Terminal:
+        return cls(None)
+
+    @property
+    def is_base(self) -> bool:
+        return self.target is None
+
+
+@dataclass(frozen=True, slots=True)
+class Place:
+    """Where the robot is in the LSG: the inspected target, level and view pose it stands at
+    (all None when it is not at any view pose: then it plans from the Target graph's agent)."""
+
+    position: tuple[float, float, float]
+    target: str | None = None
+    level: str | None = None
+    pose: str | None = None
+    distance: float | None = None  # from the robot to that pose, metres
+
+
+@dataclass(frozen=True, slots=True)
+class Segment:
+    """A route through one local graph.
+
+    Attributes
+    ----------
+    layer
+        Layer of the local graph.
+    parent
+        Its frontier (parent) node id.
+    nodes
+        The node ids walked, in order; consecutive segments meet at frontier nodes or at a
+        hand-over between two targets' view poses.
+    length
+        Metres along the graph's edges.
+    time_ms
+        Planning time of this segment (fetching the local graph and searching it).
+    edges, order
+        |E| and |N| of the local graph planned over.
+    """
+
+    layer: Layer
+    parent: str
+    nodes: tuple[str, ...]
+    length: float
+    time_ms: float
+    edges: int
+    order: int
+
+    def to_json(self) -> dict[str, Any]:
+        return {"layer": self.layer.value, "parent": self.parent, "nodes": list(self.nodes),
+                "length": self.length, "time_ms": self.time_ms, "edges": self.edges,
+                "order": self.order}
+
+
+@dataclass(frozen=True)
+class Route:
+    """A hierarchical route: per-layer segments and the waypoint poses to drive through.
+
+    ``handover`` names the node reached off the graph at the end (a detected target or the
+    base), with ``handover_length`` the straight distance to it from the last view pose.
+    """
+
+    start: Place
+    terminal: Terminal
+    segments: tuple[Segment, ...]
+    waypoints: npt.NDArray[np.float64]
+    handover: str | None = None
+    handover_length: float = 0.0
+    landmarks: tuple[str, ...] = field(default=())
+
+    @property
+    def length(self) -> float:
+        """Metres along graph edges (all segments; the Target layer's landmark route counts
+        its own traversal edges)."""
+        return float(sum(s.length for s in self.segments))
+
+    @property
+    def time_ms(self) -> float:
+        return float(sum(s.time_ms for s in self.segments))
+
+    def by_layer(self) -> dict[Layer, dict[str, float]]:
+        """Per layer: time (ms), length (m), |E| and |N| summed over the graphs planned over
+        (the paper's Table I; "Nil" layers are absent)."""
+        out: dict[Layer, dict[str, float]] = {}
+        for s in self.segments:
+            row = out.setdefault(s.layer, {"time_ms": 0.0, "length": 0.0, "edges": 0,
+                                           "order": 0, "graphs": 0})
+            row["time_ms"] += s.time_ms
+            row["length"] += s.length
+            row["edges"] += s.edges
+            row["order"] += s.order
+            row["graphs"] += 1
+        return out
+
+    def table_row(self, query: str = "") -> str:
+        """One row of Table I: time, length, |E|/|N| for the Target, Level and Pose layers
+        (``*`` marks values summed over several graphs)."""
+        cells = []
+        per = self.by_layer()
+        for layer in (Layer.TARGET, Layer.LEVEL, Layer.POSE):
+            row = per.get(layer)
+            if row is None:
+                cells.append(f"{'Nil':>8} {'Nil':>8} {'-':>7}")
+                continue
+            star = "*" if row["graphs"] > 1 else ""
+            cells.append(f"{row['time_ms']:8.4f} {row['length']:8.3f} "
+                         f"{int(row['edges']):>3}/{int(row['order'])}{star:<1}")
+        return f"{query:<48} " + " | ".join(cells)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "length": self.length,
+            "segments": [s.to_json() for s in self.segments],
+            "waypoints": self.waypoints.tolist(),
+            "handover": self.handover,
+            "handover_length": self.handover_length,
+        }

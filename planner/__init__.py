@@ -11,14 +11,31 @@ from __future__ import annotations
 
 from ._hierarchical import localise, plan_route, shortest_path
 from ._route import NoRouteError, Place, PlanningError, Route, Segment, Terminal
+from ._volumetric import (
+    FREE,
+    OCCUPIED,
+    UNKNOWN,
+    CostField,
+    OccupancyGrid,
+    VolumetricPath,
+    cost_field,
+    occupancy_from_octomap,
+    occupancy_from_scans,
+    plan_volumetric,
+)
 from .ports import Frame, Instance, Intrinsics, MoveResult, Robot, Segmenter, as_pose
 
 __all__ = [
+    "FREE",
+    "OCCUPIED",
+    "UNKNOWN",
+    "CostField",
     "Frame",
     "Instance",
     "Intrinsics",
     "MoveResult",
     "NoRouteError",
+    "OccupancyGrid",
     "Place",
     "PlanningError",
     "Robot",
@@ -26,8 +43,13 @@ __all__ = [
     "Segment",
     "Segmenter",
     "Terminal",
+    "VolumetricPath",
     "as_pose",
+    "cost_field",
     "localise",
+    "occupancy_from_octomap",
+    "occupancy_from_scans",
     "plan_route",
+    "plan_volumetric",
     "shortest_path",
 ]

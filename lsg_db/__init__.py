@@ -12,6 +12,20 @@ for planning, and answers questions about it at any mission time.
 
 from __future__ import annotations
 
+from ._constructor import (
+    Candidate,
+    ConstructionState,
+    Detection,
+    Inspection,
+    LSGConstructor,
+    PartObservation,
+    PruneDecision,
+    PruneRule,
+    Registration,
+    TraversalEdge,
+    UtilityWeights,
+    ViewPose,
+)
 from ._engine import ENGINES, EngineConfig, engine_name
 from ._errors import (
     CypherError,
@@ -60,8 +74,11 @@ from ._synthetic import synthetic_lsg
 __all__ = [
     "ENGINES",
     "Agent",
+    "Candidate",
+    "ConstructionState",
     "CypherError",
     "CypherSyntaxError",
+    "Detection",
     "DuplicateLabelError",
     "Edge",
     "EdgeKind",
@@ -70,6 +87,8 @@ __all__ = [
     "EngineMismatchError",
     "Feature",
     "FeatureEdge",
+    "Inspection",
+    "LSGConstructor",
     "LSGError",
     "LSGView",
     "Layer",
@@ -84,10 +103,14 @@ __all__ = [
     "MissionNotFoundError",
     "MissionStore",
     "Node",
+    "PartObservation",
     "Pose",
     "PoseEdge",
+    "PruneDecision",
+    "PruneRule",
     "QueryTimeoutError",
     "ReadOnlyError",
+    "Registration",
     "Schema",
     "SchemaVersionError",
     "Status",
@@ -96,8 +119,11 @@ __all__ = [
     "TargetEdge",
     "Transaction",
     "TransactionError",
+    "TraversalEdge",
     "UnknownNodeError",
+    "UtilityWeights",
     "ValidationError",
+    "ViewPose",
     "build_two_car_example",
     "default_schema",
     "engine_name",

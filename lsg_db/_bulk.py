@@ -25,7 +25,7 @@ _TYPES = {
     "INT64": pa.int64(),
     "DOUBLE[3]": pa.list_(pa.float64(), 3),
     "DOUBLE[7]": pa.list_(pa.float64(), 7),
-    "DOUBLE[][]": pa.list_(pa.list_(pa.float64())),
+    "DOUBLE[]": pa.list_(pa.float64()),
 }
 EDGE_COLUMNS = ("from", "to", "kind", "weight", "t_created")
 _PARENT_EDGE = {

@@ -136,6 +136,8 @@ class Engine:
     ) -> pa.Table:
         """Run a query and return its rows as an Arrow table."""
         result = self.execute(query, params, context=context)
+        if not result.get_column_names():  # a statement without RETURN: the engine's Arrow
+            return pa.table({})  # conversion divides by the column count
         try:
             table: pa.Table = result.get_as_arrow()
         except RuntimeError as exc:

@@ -180,6 +180,24 @@ class LocalGraph:
                 lists[j].append((i, w))
         return tuple(tuple(pairs) for pairs in lists)
 
+    @functools.cached_property
+    def poses(self) -> FloatArray:
+        """n×7 array of positions and orientations (NaN orientation where a node has none)."""
+        poses = np.concatenate([self.positions, self.orientations], axis=1)
+        poses.flags.writeable = False
+        return poses
+
+    @functools.cached_property
+    def is_metric(self) -> bool:
+        """Whether no weighted edge is shorter than the straight line between its ends, so the
+        Euclidean distance is an admissible A* heuristic on this graph."""
+        keep = np.array([k is not EdgeKind.SYMBOLIC for k in self.edge_kind], dtype=bool)
+        if not keep.any():
+            return True
+        ij = self.edge_index[keep]
+        straight = np.linalg.norm(self.positions[ij[:, 0]] - self.positions[ij[:, 1]], axis=1)
+        return bool(np.all(self.edge_weight[keep] >= straight - 1e-9))
+
     def pose_of(self, node_id: str) -> FloatArray:
         """7-D pose (x, y, z, qx, qy, qz, qw) of an Agent or Pose node of this graph."""
         i = self.index[node_id]
@@ -246,6 +264,16 @@ class Mirror:
         if not math.isnan(inspected) and inspected <= t:
             return Status.INSPECTED
         return Status.DETECTED if created <= t else None
+
+    def columns(self, table: str, t: float | None = None
+                ) -> tuple[list[str], list[str], list[str | None]]:
+        """Ids, labels and parents of a table's nodes alive at ``t`` (now if None)."""
+        cols = self.nodes[table]
+        keep = np.flatnonzero(_alive(cols.times.values, t)).tolist()
+        if len(keep) == len(cols):
+            return list(cols.ids), list(cols.labels), list(cols.parents)
+        return ([cols.ids[i] for i in keep], [cols.labels[i] for i in keep],
+                [cols.parents[i] for i in keep])
 
     def agent_id(self) -> str | None:
         agents = self.nodes[AGENT_TABLE].ids

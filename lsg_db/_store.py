@@ -100,6 +100,11 @@ class LSGView:
         """Equal for two views that show the same graph (same mission, version and time)."""
         return (id(self._mirror), self._mirror.version, self._t)
 
+    def nodes(self, layer: Layer) -> tuple[list[str], list[str], list[str | None]]:
+        """(ids, labels, parents) of every node of a layer's own table alive at this view's
+        time, in creation order: a bulk read for indexes over the whole mission."""
+        return self._mirror.columns(layer.table, self._t)
+
     def alive(self, node_id: str) -> bool:
         """Whether the node exists and is not pruned (at this view's time)."""
         try:
@@ -368,7 +373,8 @@ class MissionStore(LSGView):
         return timeline(self._mirror)
 
     def node(self, node_id: str) -> Node:
-        """A node with all its stored properties (read from the database)."""
+        """A node with all its stored properties (read from the database); a Target also gets
+        ``polygon``, its view-pose polygon as [x, y] vertices (or None)."""
         table, _ = self._mirror.locate(node_id)
         rows = self._engine.arrow(
             f"MATCH (n:{table} {{id: $id}}) RETURN n.*", {"id": node_id},
@@ -377,6 +383,9 @@ class MissionStore(LSGView):
         if not rows:
             raise UnknownNodeError(f"no node {node_id!r} in the database")
         props = {k.removeprefix("n."): v for k, v in rows[0].items()}
+        if table == "Target":  # the polygon as (x, y) vertices, derived from its two columns
+            xs, ys = props.get("polygon_x"), props.get("polygon_y")
+            props["polygon"] = [[x, y] for x, y in zip(xs, ys or (), strict=True)] if xs else None
         return Node(
             id=node_id,
             table=table,
@@ -814,9 +823,9 @@ class Transaction:
         self._replace(target_id, info, status=status)
         self._statements.append((
             "MATCH (n:Target {id: $id}) SET n.status = $status, n.t_inspected = $t, "
-            "n.polygon = $polygon",
+            "n.polygon_x = $xs, n.polygon_y = $ys",
             {"id": target_id, "status": status.value, "t": self.t,
-             "polygon": [list(p) for p in ring]},
+             "xs": [p[0] for p in ring], "ys": [p[1] for p in ring]},
             f"marking target {target_id!r} inspected",
         ))
         self._mirror_ops.append(("set_inspected", (target_id, self.t), {}))

@@ -79,7 +79,8 @@ def synthetic_lsg(
         schema = store.schema
         angles = 2 * math.pi * np.arange(poses) / poses
         ring = np.column_stack([np.cos(angles), np.sin(angles)]) * ring_radius
-        polygon = [[[float(cx + x), float(cy + y)] for x, y in ring] for cx, cy, _ in centre]
+        polygon_x = [[float(cx + x) for x in ring[:, 0]] for cx, _, _ in centre]
+        polygon_y = [[float(cy + y) for y in ring[:, 1]] for _, cy, _ in centre]
         targets = pa.table({
             "id": tids, "label": tids, "parent": ["agent"] * n_targets,
             "t_created": t_target, "t_removed": pa.nulls(n_targets, pa.float64()),
@@ -88,7 +89,7 @@ def synthetic_lsg(
             "confidence": rng.uniform(0.6, 0.99, n_targets),
             "mask_area": rng.integers(2000, 50000, n_targets),
             "image_width": np.full(n_targets, 640), "image_height": np.full(n_targets, 480),
-            "utility": rng.uniform(0, 1, n_targets), "polygon": polygon,
+            "utility": rng.uniform(0, 1, n_targets), "polygon_x": polygon_x, "polygon_y": polygon_y,
         })
         # levels
         ti = np.repeat(idx, levels)

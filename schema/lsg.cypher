@@ -7,6 +7,9 @@
 // Nothing is deleted: pruning sets `t_removed` (and `removed_reason`). An edge is alive from its
 // `t_created` while both its ends are alive.
 // Images are PNG files in the mission directory; `image` holds the path relative to it.
+// A target's view-pose polygon is two flat lists, `polygon_x` and `polygon_y` (vertex i is
+// (polygon_x[i], polygon_y[i])): both engines lose nested DOUBLE[][] values SET on a row that
+// was NULL there once the row has been checkpointed.
 // Statements are separated by ';'. Keep the version line above: lsg_db reads it.
 
 CREATE NODE TABLE LSGMeta(
@@ -41,7 +44,8 @@ CREATE NODE TABLE Target(
     image_width INT64,
     image_height INT64,
     utility DOUBLE,
-    polygon DOUBLE[][],
+    polygon_x DOUBLE[],
+    polygon_y DOUBLE[],
     image STRING
 );
 

@@ -161,6 +161,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("dir")
     p.set_defaults(func=_cmd_migrate)
 
+    from adapters._dsl_cli import register as register_dsl
+
+    register_dsl(sub)
     if importlib.util.find_spec("adapters._sim_cli") is not None:
         from adapters._sim_cli import register
 

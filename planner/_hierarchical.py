@@ -47,7 +47,9 @@ HANDOVER_STANDOFF = 2.5  # metres short of a detected target's position estimate
 def shortest_path(
     graph: LocalGraph, source: int, target: int, *, through_parent: bool = False
 ) -> tuple[list[int], float]:
-    """Dijkstra over a local graph's weighted and traversal edges (indices into ``graph.ids``).
+    """Shortest path over a local graph's weighted and traversal edges (indices into
+    ``graph.ids``): A* with the straight-line heuristic where the graph is metric (every edge at
+    least as long as the straight line between its ends), Dijkstra otherwise.
 
     The parent (index 0) may be the source or the target, but is not passed through unless
     ``through_parent``. Raises :class:`NoRouteError` when no path exists.
@@ -55,22 +57,34 @@ def shortest_path(
     if source == target:
         return [source], 0.0
     neighbours = graph.neighbours
-    dist = {source: 0.0}
-    prev: dict[int, int] = {}
-    heap = [(0.0, source)]
+    n = len(neighbours)
+    h: list[float] | None = None
+    if graph.is_metric and n > 64:  # on small graphs the heuristic costs more than it saves
+        goal = graph.positions[target]
+        h = np.sqrt(((graph.positions - goal) ** 2).sum(axis=1)).tolist()
+    inf = math.inf
+    dist = [inf] * n
+    prev = [-1] * n
+    done = [False] * n
+    dist[source] = 0.0
+    # ties go to the deeper node (-g), which keeps A* on grids from fanning out
+    heap: list[tuple[float, float, int]] = [(h[source] if h else 0.0, 0.0, source)]
+    blocked = -1 if through_parent else 0
     while heap:
-        d, u = heapq.heappop(heap)
+        _, _, u = heapq.heappop(heap)
         if u == target:
             break
-        if d > dist[u] or (u == 0 and not through_parent and u != source):
+        if done[u] or (u == blocked and u != source):
             continue
+        done[u] = True
+        d = dist[u]
         for v, w in neighbours[u]:
             nd = d + w
-            if nd < dist.get(v, math.inf):
+            if nd < dist[v]:
                 dist[v] = nd
                 prev[v] = u
-                heapq.heappush(heap, (nd, v))
-    if target not in dist:
+                heapq.heappush(heap, (nd + h[v] if h else nd, -nd, v))
+    if dist[target] == inf:
         a, b = graph.ids[source], graph.ids[target]
         raise NoRouteError(
             f"no path from {a!r} to {b!r} in the {graph.layer.name.title()} graph of "
@@ -142,10 +156,12 @@ def localise(view: LSGView, position: Sequence[float], *, snap_radius: float = 1
 class _Planner:
     """One planning call: accumulates segments and waypoints."""
 
-    def __init__(self, view: LSGView) -> None:
+    def __init__(self, view: LSGView, *, expand_landmarks: bool = True) -> None:
         self.view = view
+        self.expand_landmarks = expand_landmarks
         self.segments: list[Segment] = []
-        self.waypoints: list[FloatArray] = []
+        self.blocks: list[FloatArray] = []  # waypoint poses, one block per move
+        self.last_node: str | None = None
 
     # -------------------------------------------------------------- helpers
     def level0(self, target: str) -> str:
@@ -181,17 +197,21 @@ class _Planner:
         self.segments.append(Segment(layer, parent, nodes, float(length), elapsed, graph.size,
                                      graph.order))
         if layer is Layer.POSE:
-            for k in path:
-                if k != 0:
-                    self.add_waypoint(graph.pose_of(graph.ids[k]))
+            rows = [k for k in path if k != 0]
+            if rows and graph.ids[rows[0]] == self.last_node:
+                rows = rows[1:]  # the previous move ended there
+            if rows:
+                self.blocks.append(graph.poses[rows])
+                self.last_node = graph.ids[rows[-1]]
 
-    def add_waypoint(self, pose: FloatArray) -> None:
-        if self.waypoints and np.allclose(self.waypoints[-1], pose):
+    def add_waypoint(self, pose: FloatArray, node: str | None = None) -> None:
+        if node is not None and node == self.last_node:
             return
-        self.waypoints.append(np.asarray(pose, dtype=np.float64))
+        self.blocks.append(np.asarray(pose, dtype=np.float64).reshape(1, 7))
+        self.last_node = node
 
     def current_position(self, fallback: FloatArray) -> FloatArray:
-        return self.waypoints[-1][:3] if self.waypoints else fallback
+        return self.blocks[-1][-1, :3] if self.blocks else fallback
 
     # -------------------------------------------------------------- moves
     def leave(self, place: Place, toward: FloatArray) -> str:
@@ -221,7 +241,7 @@ class _Planner:
         self.walk(Layer.POSE, goal_level, goal_level,
                   pose if pose is not None else self.nearest_pose(goal_level, here))
 
-    def landmarks(self, source: str, target: str) -> list[str]:
+    def landmarks(self, source: str, target: str) -> tuple[list[str], Segment]:
         start = time.perf_counter_ns()
         graph = self.view.local_graph(Layer.TARGET)
         try:
@@ -234,17 +254,21 @@ class _Planner:
                 layer=Layer.TARGET, source=source, target=target,
             ) from None
         nodes = tuple(graph.ids[k] for k in path)
-        self.segments.append(Segment(Layer.TARGET, graph.parent, nodes, float(length),
-                                     (time.perf_counter_ns() - start) / 1e6, graph.size,
-                                     graph.order))
-        return list(nodes)
+        return list(nodes), Segment(Layer.TARGET, graph.parent, nodes, float(length),
+                                    (time.perf_counter_ns() - start) / 1e6, graph.size,
+                                    graph.order)
 
-    def through(self, place: Place, route: list[str]) -> str:
-        """Leave the current target and cross the intermediate landmarks; returns the entry
-        view pose of the route's last target."""
+    def through(self, place: Place, route: list[str], segment: Segment) -> str:
+        """Leave the current target, follow the landmark route (its Target-layer ``segment``)
+        and cross the intermediate landmarks; returns the entry view pose of the last one."""
         targets = self.view.local_graph(Layer.TARGET)
         fallback = np.asarray(place.position)
         self.leave(place, targets.position_of(route[1]))
+        self.segments.append(segment)
+        if not self.expand_landmarks:  # planned on arrival at each landmark, as the paper does
+            came_from = targets.position_of(route[-2]) if len(route) > 2 else \
+                self.current_position(fallback)
+            return self.nearest_pose(self.level0(route[-1]), came_from)
         for k in range(1, len(route) - 1):
             level0 = self.level0(route[k])
             entry = self.nearest_pose(level0, self.current_position(fallback))
@@ -277,6 +301,7 @@ def plan_route(
     terminal: Terminal,
     *,
     snap_radius: float = 1.0,
+    expand_landmarks: bool = True,
 ) -> Route:
     """Plan a hierarchical route from the robot to a terminal.
 
@@ -288,6 +313,11 @@ def plan_route(
         The robot's :class:`Place`, or its position / 7-D pose (then :func:`localise` runs).
     terminal
         Target (or the base), optionally level and pose.
+    expand_landmarks
+        Plan the way across every intermediate landmark now (default). ``False`` plans as the
+        paper's robot does: the landmark route, the way out of the current target and into the
+        terminal one; each intermediate landmark's local route is planned on arrival
+        (``Route.landmarks`` lists them).
 
     Raises
     ------
@@ -298,7 +328,7 @@ def plan_route(
     """
     place = start if isinstance(start, Place) else localise(view, start, snap_radius=snap_radius)
     _check_terminal(view, terminal)
-    p = _Planner(view)
+    p = _Planner(view, expand_landmarks=expand_landmarks)
     here = np.asarray(place.position, dtype=np.float64)
     handover: str | None = None
     handover_length = 0.0
@@ -312,8 +342,8 @@ def plan_route(
             if via == place.target:
                 p.leave(place, base[:3])
             else:
-                landmarks = p.landmarks(place.target, via)
-                entry = p.through(place, landmarks)
+                landmarks, segment = p.landmarks(place.target, via)
+                entry = p.through(place, landmarks, segment)
                 level0 = p.level0(via)
                 p.walk(Layer.POSE, level0, entry, p.nearest_pose(level0, base[:3]))
         handover_length = p.handover(base[:3], base[3:], here)
@@ -328,15 +358,15 @@ def plan_route(
             handover_length = p.handover(targets.position_of(target), None, here)
         elif place.target is None:
             entry = p.nearest_pose(p.level0(target), here)
-            p.add_waypoint(view.local_graph(Layer.POSE, p.level0(target)).pose_of(entry))
+            p.add_waypoint(view.local_graph(Layer.POSE, p.level0(target)).pose_of(entry), entry)
             p.within(target, entry, terminal.level, terminal.pose)
         elif place.target == target:
             _local(p, place, terminal)
         else:
-            landmarks = p.landmarks(place.target, target)
-            entry = p.through(place, landmarks)
+            landmarks, segment = p.landmarks(place.target, target)
+            entry = p.through(place, landmarks, segment)
             p.within(target, entry, terminal.level, terminal.pose)
-    waypoints = np.array(p.waypoints) if p.waypoints else np.empty((0, 7))
+    waypoints = np.concatenate(p.blocks) if p.blocks else np.empty((0, 7))
     return Route(place, terminal, tuple(p.segments), waypoints, handover, handover_length,
                  tuple(landmarks))
 

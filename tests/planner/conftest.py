@@ -116,7 +116,11 @@ def assert_feasible(view: LSGView, route: Route) -> None:
         assert seg.parent not in seg.nodes[1:-1], "a parent is not a shortcut"
     landmarks = route.landmarks
     for a, b in zip(route.segments, route.segments[1:], strict=False):
-        if a.layer is Layer.TARGET or b.layer is Layer.TARGET:
+        if b.layer is Layer.TARGET:  # leaving the first landmark's Level-0 pose graph
+            assert view.parent_of(a.parent) == b.nodes[0]
+            continue
+        if a.layer is Layer.TARGET:  # entering the next landmark's Level-0 pose graph
+            assert view.parent_of(b.parent) == a.nodes[1]
             continue
         if a.layer is Layer.POSE and b.layer is Layer.LEVEL:
             assert a.nodes[-1] == a.parent == b.nodes[0]

@@ -216,3 +216,18 @@ def test_place_can_be_given_directly(two_car: MissionStore) -> None:
     place = Place(tuple(g.positions[3]), "car-1", "car-1/Level-0", g.ids[3])  # type: ignore[arg-type]
     route = plan_route(two_car, place, Terminal("car-1", pose=g.ids[6]))
     assert route.segments[0].nodes == tuple(g.ids[3:7])
+
+
+@pytest.mark.parametrize("random_lsg", [1, 2], indirect=True)
+def test_lazy_landmarks_plan_only_the_ends(random_lsg: MissionStore) -> None:
+    store = random_lsg
+    names = list(store.local_graph(Layer.TARGET).children)
+    for source, goal in itertools.permutations(names, 2):
+        start = store.local_graph(Layer.POSE, f"{source}/Level-0").poses[1]
+        full = plan_route(store, start, Terminal(goal))
+        lazy = plan_route(store, start, Terminal(goal), expand_landmarks=False)
+        assert lazy.landmarks == full.landmarks
+        crossed = {store.parent_of(s.parent) for s in lazy.segments if s.layer is Layer.POSE}
+        assert crossed <= {source, goal}
+        if len(full.landmarks) > 2:
+            assert len(lazy.segments) < len(full.segments)

@@ -1,0 +1,322 @@
+"""The DSL console (``lsg console MISSION``) and the output of ``lsg query``.
+
+The console is a prompt_toolkit prompt with a history file (``$LSG_HISTORY``, default
+``~/.local/state/lsg/history``), completion of keywords (the LALR parser's accepted tokens at the
+cursor) and of the mission's labels, syntax highlighting that marks where a statement stops
+parsing, and results as rich tables. Dot-commands: ``.help``, ``.schema``, ``.cypher
+<question>``, ``.refresh``, ``.quit``.
+
+A mission that another process is still writing is opened read-only and reopened whenever its
+database files change (and on ``.refresh``): ladybug lets readers open a mission while a writer
+holds it; kuzu locks the file against every other process, so with kuzu the console can only
+open a mission nobody is writing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from collections.abc import Iterable, Iterator, Sequence
+from pathlib import Path
+from typing import IO, Any
+
+import dsl
+from lsg_db import LSGError, MissionLockedError, MissionStore
+
+from ._planning import HierarchicalPathPlanner
+
+__all__ = ["MissionHandle", "history_path", "print_error", "print_result", "run_console"]
+
+HELP = """\
+Statements (keywords in any case; labels as the mission spells them):
+  visit front-bumper-1 in Level-0 of car-1     terminal nodes for the planner
+  visit Target-D-car-0 | visit car-1/Level-0/front-bumper-1 | go to car-1
+  inspect car-0 | return to base
+  list targets [where class = car and confidence > 0.8] [limit N]
+  list levels|poses|features of <ref> [where …]     count … (same forms)
+  show <ref> | nearest <class> [to <ref>|to robot] [where …]
+  path to <ref>                                plan without moving
+  … as of <t>                                  any statement, at mission time t
+  cypher <text>                                read-only Cypher pass-through
+Filters: class, status, confidence, area, label, utility (=, !=, <, <=, >, >=, in (…)),
+  distance [to <ref>|to robot] < metres; combine with and, or, not, ( ).
+  'robot' is the base unless the console was given --robot X,Y,Z.
+Console: .help  .schema  .cypher <question>  .refresh  .quit (or Ctrl-D)"""
+
+
+def history_path() -> Path:
+    """Where the console keeps its history: ``$LSG_HISTORY`` or ``~/.local/state/lsg/history``."""
+    env = os.environ.get("LSG_HISTORY")
+    if env:
+        return Path(env).expanduser()
+    state = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(state) / "lsg" / "history"
+
+
+# ----------------------------------------------------------------------------- the mission
+class MissionHandle:
+    """A mission opened for the console: reopened when its files change or on request.
+
+    Read-only by default; ``writable`` opens it read-write (taking the writer lock) and lets
+    ``cypher`` statements write.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, engine: str | None = None,
+                 writable: bool = False, robot: Sequence[float] | None = None) -> None:
+        self.path = Path(path)
+        self.engine = engine
+        self.writable = writable
+        self.robot = robot
+        self._store: MissionStore | None = None
+        self._session: dsl.Session | None = None
+        self._signature: tuple[tuple[str, int, int], ...] = ()
+
+    def _files_signature(self) -> tuple[tuple[str, int, int], ...]:
+        out = []
+        try:
+            entries = sorted(os.scandir(self.path), key=lambda e: e.name)
+        except OSError:
+            return ()
+        for entry in entries:
+            if entry.name.startswith("lsg.db") or entry.name == "mission.json":
+                try:
+                    st = entry.stat()
+                except OSError:
+                    continue
+                out.append((entry.name, st.st_mtime_ns, st.st_size))
+        return tuple(out)
+
+    def _open(self) -> MissionStore:
+        signature = self._files_signature()
+        try:
+            store = MissionStore.open(self.path, read_only=not self.writable, engine=self.engine)
+        except MissionLockedError as exc:
+            if not self.writable and (self.engine or os.environ.get("LSG_ENGINE", "")).lower() \
+                    == "kuzu":
+                raise MissionLockedError(
+                    f"{exc} — kuzu locks a mission against every other process while it is "
+                    "being written; to read a mission that is still being written use the "
+                    "ladybug engine (the default)") from None
+            raise
+        self._signature = signature
+        return store
+
+    def session(self) -> dsl.Session:
+        """The session on the mission as it is now (reopened if its files changed)."""
+        if self._store is not None and not self.writable and \
+                self._files_signature() != self._signature:
+            self.refresh()
+        if self._store is None:
+            self._store = self._open()
+            self._session = dsl.Session(self._store, writable=self.writable, robot=self.robot,
+                                        planner=HierarchicalPathPlanner())
+        assert self._session is not None
+        return self._session
+
+    def refresh(self) -> None:
+        """Close the mission; the next statement reopens it."""
+        if self._store is not None:
+            self._store.close()
+        self._store = None
+        self._session = None
+
+    def close(self) -> None:
+        self.refresh()
+
+
+# ----------------------------------------------------------------------------- output
+def _fmt(value: Any) -> str:
+    if value is None:
+        return "–"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, (list, tuple)):
+        return "(" + ", ".join(_fmt(v) for v in value) + ")"
+    return str(value)
+
+
+def print_result(result: dsl.Result, out: IO[str] | None = None, *, as_json: bool = False,
+                 color: bool | None = None) -> None:
+    """Print a result: a rich table (or the ``--json`` object)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    out = out or sys.stdout
+    if as_json:
+        out.write(json.dumps(result.to_json()) + "\n")
+        return
+    console = Console(file=out, highlight=False, soft_wrap=False,
+                      force_terminal=color, no_color=color is False,
+                      width=None if out.isatty() else 160)
+    if isinstance(result, dsl.TerminalResult):
+        table = Table(title="terminal nodes", show_header=True, title_justify="left")
+        table.add_column("layer")
+        table.add_column("node")
+        for layer, node in result.terminal.to_json().items():
+            table.add_row(layer, node or "–")
+        console.print(table)
+        return
+    table = Table(show_header=True, caption=f"{len(result.rows)} row"
+                  f"{'' if len(result.rows) == 1 else 's'}", caption_justify="left")
+    for column in result.columns:
+        table.add_column(column, overflow="fold")
+    for row in result.rows:
+        table.add_row(*(_fmt(row.get(c)) for c in result.columns))
+    console.print(table)
+
+
+def print_error(exc: LSGError, out: IO[str] | None = None, *, as_json: bool = False) -> None:
+    """One clear line (or, for a statement's error, the line and a caret under it)."""
+    out = out or sys.stderr
+    if as_json:
+        out.write(json.dumps(dsl.error_to_json(exc)) + "\n")
+        return
+    if isinstance(exc, dsl.QueryError):
+        out.write(f"error: {exc.render()}\n")
+    else:
+        out.write(f"error: {exc}\n")
+
+
+def print_schema(store: MissionStore, out: IO[str] | None = None) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(file=out or sys.stdout, highlight=False)
+    schema = store.schema
+    table = Table(title=f"schema v{schema.version} ({store.engine})", title_justify="left")
+    table.add_column("table")
+    table.add_column("kind")
+    table.add_column("properties", overflow="fold")
+    for name, cols in schema.node_tables().items():
+        if name == "LSGMeta":
+            continue
+        table.add_row(name, "node", ", ".join(f"{c} {t}" for c, t in cols))
+    for name, cols in schema.rel_tables().items():
+        table.add_row(name, "rel", ", ".join(f"{c} {t}" for c, t in cols))
+    console.print(table)
+
+
+# ----------------------------------------------------------------------------- statements
+def run_statement(handle: MissionHandle, text: str, *, out: IO[str], err: IO[str],
+                  as_json: bool = False) -> bool:
+    """Run one statement or console command; True when it succeeded."""
+    line = text.strip()
+    if not line:
+        return True
+    try:
+        if line.startswith("."):
+            return _dot(handle, line, out=out, err=err)
+        session = handle.session()
+        result = session.run(line)
+        if isinstance(result.statement, dsl.Cypher) and dsl.is_write(result.statement.text):
+            handle.refresh()  # the in-memory graph no longer matches the database
+        print_result(result, out, as_json=as_json)
+        return True
+    except LSGError as exc:
+        print_error(exc, err if not as_json else out, as_json=as_json)
+        return False
+
+
+def _dot(handle: MissionHandle, line: str, *, out: IO[str], err: IO[str]) -> bool:
+    command, _, rest = line.partition(" ")
+    if command == ".help":
+        out.write(HELP + "\n")
+    elif command == ".schema":
+        print_schema(handle.session().store, out)
+    elif command == ".refresh":
+        handle.refresh()
+        store = handle.session().store
+        out.write(f"reopened {store.path} (t_last = {store.t_last:g})\n")
+    elif command == ".cypher":
+        if not rest.strip():
+            err.write("error: .cypher needs a question, e.g. .cypher list targets\n")
+            return False
+        out.write(handle.session().explain(rest.strip()).render() + "\n")
+    elif command in (".quit", ".exit"):
+        raise EOFError
+    else:
+        err.write(f"error: unknown console command {command!r}; try .help\n")
+        return False
+    return True
+
+
+def iter_statements(stream: Iterable[str]) -> Iterator[str]:
+    """Statements from a script: one a line; blank lines and ``#`` comments are skipped."""
+    for raw in stream:
+        line = raw.strip()
+        if line and not line.startswith("#"):
+            yield line
+
+
+# ----------------------------------------------------------------------------- the console
+def run_console(handle: MissionHandle) -> int:
+    """The interactive console; returns when the user quits (Ctrl-D, ``.quit``)."""
+    from prompt_toolkit import PromptSession
+    from prompt_toolkit.completion import CompleteEvent, Completer, Completion
+    from prompt_toolkit.document import Document
+    from prompt_toolkit.formatted_text import StyleAndTextTuples
+    from prompt_toolkit.history import FileHistory, History, InMemoryHistory
+    from prompt_toolkit.lexers import Lexer
+    from prompt_toolkit.styles import Style
+
+    class DSLCompleter(Completer):
+        def get_completions(self, document: Document,
+                            complete_event: CompleteEvent) -> Iterator[Completion]:
+            text = document.text_before_cursor
+            if text.lstrip().startswith("."):
+                return
+            try:
+                session = handle.session()
+                found = dsl.complete(text, session.labels, session.classes)
+            except LSGError:
+                return
+            for c in found:
+                yield Completion(c.text, start_position=c.start, display_meta=c.kind)
+
+    class DSLLexer(Lexer):
+        def lex_document(self, document: Document) -> Any:
+            lines = document.lines
+
+            def get_line(i: int) -> StyleAndTextTuples:
+                text = lines[i] if i < len(lines) else ""
+                if text.lstrip().startswith("."):
+                    return [("class:command", text)]
+                return [(f"class:{kind}", piece) for kind, piece in dsl.highlight(text)]
+
+            return get_line
+
+    style = Style.from_dict({
+        "keyword": "bold ansiblue", "name": "ansigreen", "string": "ansigreen",
+        "number": "ansimagenta", "operator": "", "cypher": "ansicyan", "space": "",
+        "error": "bg:ansired ansiwhite", "command": "ansiyellow",
+    })
+    history: History
+    path = history_path()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.touch(exist_ok=True)
+        history = FileHistory(str(path))
+    except OSError:
+        history = InMemoryHistory()
+    prompt: PromptSession[str] = PromptSession(
+        history=history, completer=DSLCompleter(), lexer=DSLLexer(), style=style,
+        complete_while_typing=False)
+    store = handle.session().store
+    sys.stdout.write(f"lsg console — mission {store.mission_id} ({store.engine}, "
+                     f"{'read-write' if handle.writable else 'read-only'}); .help for help, "
+                     "Ctrl-D to quit\n")
+    sys.stdout.flush()
+    while True:
+        try:
+            text = prompt.prompt("lsg> ")
+        except KeyboardInterrupt:
+            continue
+        except EOFError:
+            break
+        try:
+            run_statement(handle, text, out=sys.stdout, err=sys.stdout)
+        except EOFError:
+            break
+        sys.stdout.flush()
+    return 0

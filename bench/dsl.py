@@ -1,0 +1,175 @@
+"""Query-language latency: parse and resolve p50/p99 on the two-car mission and on the synthetic
+1,000-target LSG.
+
+Run ``python bench/dsl.py [--n N] [--targets 1000] [--cache DIR]``; prints JSON, then a table.
+The synthetic mission takes ~30 s to build; it is cached in ``DIR`` (default: a folder under
+the system's temp directory) and reused while it has the right size.
+
+Resolve times are warm (the view's label indexes built); the one-time cost of building them is
+reported separately: the scoped lookup of the paper's query form, and the mission-wide index an
+unscoped name (``visit front-bumper-1``) needs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):  # run as a script: make the repository importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import lark
+
+import dsl
+from lsg_db import LSGError, MissionStore, build_two_car_example, synthetic_lsg
+
+PARSE = {
+    "paper query": "Visit front-bumper-1 in Level-0 of car-1",
+    "display label": "visit Target-D-car-0",
+    "return to base": "return to base",
+    "path form": "visit car-1/Level-0/front-bumper-1",
+    "filter": "list targets where class = car and confidence > 0.8",
+}
+
+
+def _percentiles(work: Callable[[], Any], n: int) -> dict[str, float]:
+    for _ in range(min(50, n)):
+        work()
+    times = []
+    clock = time.perf_counter_ns
+    for _ in range(n):
+        t = clock()
+        work()
+        times.append(clock() - t)
+    times.sort()
+    return {"p50_us": times[len(times) // 2] / 1e3,
+            "p99_us": times[min(len(times) - 1, int(len(times) * 0.99))] / 1e3,
+            "mean_us": statistics.fmean(times) / 1e3}
+
+
+def _resolve_work(resolver: dsl.Resolver, text: str) -> Callable[[], Any]:
+    statement = dsl.parse(text)
+    assert isinstance(statement, (dsl.Visit, dsl.GoTo, dsl.Inspect, dsl.ReturnToBase))
+    resolver.resolve(statement)  # must resolve (raises otherwise)
+    return lambda: resolver.resolve(statement)
+
+
+def _once(work: Callable[[], Any]) -> float:
+    t = time.perf_counter()
+    with contextlib.suppress(LSGError):  # an ambiguity is the answer for an unscoped name
+        work()
+    return (time.perf_counter() - t) * 1e3
+
+
+def _synthetic(cache: Path, n_targets: int) -> tuple[Path, float | None]:
+    path = cache / f"synthetic-{n_targets}"
+    marker = path / "bench-complete"
+    if marker.exists():
+        return path, None
+    if path.exists():
+        import shutil
+
+        shutil.rmtree(path)
+    cache.mkdir(parents=True, exist_ok=True)
+    t = time.perf_counter()
+    synthetic_lsg(path, n_targets).close()
+    marker.write_text("ok")
+    return path, time.perf_counter() - t
+
+
+def run(n: int = 2000, n_targets: int = 1000, cache: Path | None = None) -> dict[str, Any]:
+    cache = cache or Path(tempfile.gettempdir()) / "lsg-bench-dsl"
+    results: dict[str, Any] = {
+        "python": platform.python_version(), "machine": platform.machine(),
+        "lark": lark.__version__, "parser": "lalr, contextual lexer, inline transformer",
+        "n": n, "parse": {}, "resolve": {},
+    }
+    for name, text in PARSE.items():
+        results["parse"][name] = {"statement": text, **_percentiles(lambda t=text: dsl.parse(t), n)}
+
+    with tempfile.TemporaryDirectory() as tmp:
+        store = build_two_car_example(Path(tmp) / "two-car", images=False)
+        try:
+            r = dsl.Resolver(store)
+            two = {
+                "paper query": "Visit front-bumper-1 in Level-0 of car-1",
+                "display label (as of 100)": "visit Target-D-car-0 as of 100",
+                "path form": "visit car-1/Level-0/front-bumper-1",
+                "return to base": "return to base",
+            }
+            results["resolve"]["two-car"] = {
+                name: {"statement": text, **_percentiles(_resolve_work(r, text), n)}
+                for name, text in two.items()}
+        finally:
+            store.close()
+
+    path, built = _synthetic(cache, n_targets)
+    results["synthetic"] = {"targets": n_targets, "path": str(path), "build_s": built}
+    t = time.perf_counter()
+    store = MissionStore.open(path, read_only=True)
+    results["synthetic"]["open_s"] = time.perf_counter() - t
+    try:
+        k = n_targets // 2
+        cold = dsl.Resolver(store)
+        scoped = dsl.parse(f"Visit front-bumper-1 in Level-0 of car-{k}")
+        assert isinstance(scoped, dsl.Visit)
+        results["synthetic"]["first_scoped_resolve_ms"] = _once(lambda: cold.resolve(scoped))
+        unscoped = dsl.parse("visit front-bumper-1")
+        assert isinstance(unscoped, dsl.Visit)
+        results["synthetic"]["first_unscoped_resolve_ms"] = _once(
+            lambda: cold.resolve(unscoped))
+        r = dsl.Resolver(store)
+        big = {
+            "paper query": f"Visit front-bumper-1 in Level-0 of car-{k}",
+            "display label": f"visit Target-I-car-{k}",
+            "path form": f"visit car-{k}/Level-1/hood-3",
+            "return to base": "return to base",
+        }
+        results["resolve"][f"synthetic-{n_targets}"] = {
+            name: {"statement": text, **_percentiles(_resolve_work(r, text), n)}
+            for name, text in big.items()}
+    finally:
+        store.close()
+    return results
+
+
+def table(results: dict[str, Any]) -> str:
+    lines = [f"{'what':<44} {'p50 µs':>9} {'p99 µs':>9}"]
+    for name, row in results["parse"].items():
+        lines.append(f"{'parse  ' + name:<44} {row['p50_us']:>9.1f} {row['p99_us']:>9.1f}")
+    for mission, rows in results["resolve"].items():
+        for name, row in rows.items():
+            label = f"resolve {mission}: {name}"
+            lines.append(f"{label:<44} {row['p50_us']:>9.1f} {row['p99_us']:>9.1f}")
+    syn = results["synthetic"]
+    lines.append(f"synthetic-{syn['targets']}: open {syn['open_s']:.2f} s"
+                 + (f", built in {syn['build_s']:.1f} s" if syn["build_s"] else " (cached)")
+                 + f"; first scoped resolve {syn['first_scoped_resolve_ms']:.1f} ms, first "
+                   f"unscoped (mission-wide index) {syn['first_unscoped_resolve_ms']:.0f} ms")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=2000, help="timed calls per figure")
+    parser.add_argument("--targets", type=int, default=1000, help="synthetic LSG size")
+    parser.add_argument("--cache", type=Path, default=None, help="where to keep the synthetic")
+    args = parser.parse_args(argv)
+    results = run(args.n, args.targets, args.cache)
+    print(json.dumps(results, indent=2))
+    print()
+    print(table(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,138 @@
+"""The operator query language of lsg-db: grammar, parser, AST, resolver and Cypher translation.
+
+Operators talk to the robot and to a finished mission in statements such as the paper's
+``Visit front-bumper-1 in Level-0 of car-1``. A statement parses (:func:`parse`, LALR(1),
+grammar file ``grammars/lsg.lark``) into a typed AST; navigation statements resolve
+(:class:`Resolver`) to the :class:`Terminal` nodes the hierarchical planner is given; questions
+translate to parameterised Cypher (:func:`to_cypher`) and run through the store. A
+:class:`Session` does all of it for one mission.
+
+>>> from lsg_db import MissionStore                                   # doctest: +SKIP
+>>> from dsl import Session                                           # doctest: +SKIP
+>>> s = Session(MissionStore.open("missions/two-car", read_only=True))  # doctest: +SKIP
+>>> s.run("visit front-bumper-1 in Level-0 of car-1").terminal        # doctest: +SKIP
+Terminal(target='car-1', level='car-1/Level-0', pose='car-1/Level-0/pose-10',
+         feature='car-1/Level-0/pose-10/front-bumper-1')
+>>> s.run("list targets where confidence > 0.8").rows                 # doctest: +SKIP
+({'id': 'car-1', 'label': 'car-1', 'class': 'car', 'status': 'inspected', ...},)
+
+Every error is an :class:`lsg_db.LSGError`: :class:`QuerySyntaxError` (line, column, caret,
+expected tokens), :class:`UnknownNameError` (did-you-mean), :class:`AmbiguousReferenceError`
+(candidates), :class:`StatusMismatchError`, :class:`InvalidQueryError`,
+:class:`WriteRefusedError` and :class:`PlanningUnavailableError`.
+"""
+
+from __future__ import annotations
+
+from ._ast import (
+    And,
+    Base,
+    Comparator,
+    Comparison,
+    Condition,
+    CountNodes,
+    Cypher,
+    Distance,
+    Field,
+    GoTo,
+    Inspect,
+    ListNodes,
+    Membership,
+    Name,
+    Navigation,
+    Nearest,
+    Not,
+    Or,
+    Path,
+    PathTo,
+    Question,
+    Ref,
+    ReturnToBase,
+    Robot,
+    Show,
+    Span,
+    Statement,
+    Visit,
+)
+from ._complete import Completion, complete, highlight
+from ._cypher import CypherQuery, to_cypher
+from ._errors import (
+    AmbiguousReferenceError,
+    InvalidQueryError,
+    PlanningUnavailableError,
+    QueryError,
+    QuerySyntaxError,
+    StatusMismatchError,
+    UnknownNameError,
+    WriteRefusedError,
+)
+from ._parser import expected_at, grammar_text, keywords, parse
+from ._resolver import Resolver, Terminal
+from ._session import (
+    PathPlanner,
+    Result,
+    RouteResult,
+    RowsResult,
+    Session,
+    TerminalResult,
+    error_to_json,
+    is_write,
+)
+
+__all__ = [
+    "AmbiguousReferenceError",
+    "And",
+    "Base",
+    "Comparator",
+    "Comparison",
+    "Completion",
+    "Condition",
+    "CountNodes",
+    "Cypher",
+    "CypherQuery",
+    "Distance",
+    "Field",
+    "GoTo",
+    "Inspect",
+    "InvalidQueryError",
+    "ListNodes",
+    "Membership",
+    "Name",
+    "Navigation",
+    "Nearest",
+    "Not",
+    "Or",
+    "Path",
+    "PathPlanner",
+    "PathTo",
+    "PlanningUnavailableError",
+    "QueryError",
+    "QuerySyntaxError",
+    "Question",
+    "Ref",
+    "Resolver",
+    "Result",
+    "ReturnToBase",
+    "Robot",
+    "RouteResult",
+    "RowsResult",
+    "Session",
+    "Show",
+    "Span",
+    "Statement",
+    "StatusMismatchError",
+    "Terminal",
+    "TerminalResult",
+    "UnknownNameError",
+    "Visit",
+    "WriteRefusedError",
+    "complete",
+    "error_to_json",
+    "expected_at",
+    "grammar_text",
+    "highlight",
+    "is_write",
+    "keywords",
+    "parse",
+    "to_cypher",
+]

@@ -1,0 +1,353 @@
+"""Translating questions of the query language into Cypher.
+
+Every question (``list``, ``count``, ``show``, ``nearest``) is a parameterised Cypher query over
+the schema's public names (``schema/lsg.cypher``, DESIGN.md §10): user input only ever travels
+as parameters, never inside the text. References in a question are resolved first (against the
+in-memory graph, :class:`~dsl.Resolver`) to node ids and positions, which the query takes as
+parameters too. The console's ``.cypher`` shows the result; ``store.query(q.text, q.params)``
+runs it.
+
+Time travel (``as of t``) is ``t_created <= $t AND (t_removed IS NULL OR t_removed > $t)``; a
+target's status as of ``t`` is computed from its ``t_inspected`` and ``t_removed``. Pruned
+targets are left out unless the filter asks about ``status``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from lsg_db import Layer, LSGView
+
+from ._ast import (
+    And,
+    Comparator,
+    Comparison,
+    Condition,
+    CountNodes,
+    Distance,
+    Field,
+    ListNodes,
+    Membership,
+    Name,
+    Nearest,
+    Not,
+    Or,
+    Origin,
+    Question,
+    Ref,
+    Robot,
+    Show,
+    Span,
+)
+from ._errors import AmbiguousReferenceError, InvalidQueryError, UnknownNameError
+from ._resolver import Resolver, _suggest
+
+__all__ = ["ClassCatalog", "CypherQuery", "to_cypher"]
+
+#: Classes present in the mission per layer (Target, Feature), for checking ``class = …``
+#: and for choosing the layer of ``nearest <class>``.
+ClassCatalog = Callable[[Layer], frozenset[str]]
+
+_TABLE = {Layer.TARGET: "Target", Layer.LEVEL: "Level", Layer.POSE: "Pose",
+          Layer.FEATURE: "Feature"}
+_STATUSES = ("detected", "inspected", "pruned")
+_COLUMNS: dict[Layer, tuple[tuple[str, str], ...]] = {
+    Layer.TARGET: (("id", "n.id"), ("label", "n.label"), ("class", "n.class"),
+                   ("status", "{status}"), ("confidence", "n.confidence"),
+                   ("area", "n.mask_area"), ("utility", "n.utility")),
+    Layer.LEVEL: (("id", "n.id"), ("label", "n.label"), ("index", "n.level_index"),
+                  ("target", "n.parent")),
+    Layer.POSE: (("id", "n.id"), ("label", "n.label"), ("index", "n.pose_index"),
+                 ("level", "n.parent")),
+    Layer.FEATURE: (("id", "n.id"), ("label", "n.label"), ("class", "n.class"),
+                    ("confidence", "n.confidence"), ("area", "n.mask_area"),
+                    ("pose", "n.parent")),
+}
+_SHOW: dict[str, tuple[tuple[str, str], ...]] = {
+    "Agent": (("id", "n.id"), ("label", "n.label"), ("position", "n.position"),
+              ("pose", "n.pose"), ("t_created", "n.t_created")),
+    "Target": (("id", "n.id"), ("label", "n.label"), ("class", "n.class"),
+               ("status", "{status}"), ("confidence", "n.confidence"),
+               ("area", "n.mask_area"), ("image_width", "n.image_width"),
+               ("image_height", "n.image_height"), ("utility", "n.utility"),
+               ("position", "n.position"), ("t_created", "n.t_created"),
+               ("t_inspected", "n.t_inspected"), ("t_removed", "n.t_removed"),
+               ("image", "n.image")),
+    "Level": (("id", "n.id"), ("label", "n.label"), ("target", "n.parent"),
+              ("index", "n.level_index"), ("position", "n.position"),
+              ("t_created", "n.t_created")),
+    "Pose": (("id", "n.id"), ("label", "n.label"), ("level", "n.parent"),
+             ("index", "n.pose_index"), ("pose", "n.pose"), ("t_created", "n.t_created"),
+             ("image", "n.image")),
+    "Feature": (("id", "n.id"), ("label", "n.label"), ("pose", "n.parent"),
+                ("class", "n.class"), ("confidence", "n.confidence"),
+                ("area", "n.mask_area"), ("position", "n.position"),
+                ("t_created", "n.t_created")),
+}
+_FIELD_LAYERS: dict[Field, tuple[Layer, ...]] = {
+    Field.CLASS: (Layer.TARGET, Layer.FEATURE),
+    Field.STATUS: (Layer.TARGET,),
+    Field.CONFIDENCE: (Layer.TARGET, Layer.FEATURE),
+    Field.AREA: (Layer.TARGET, Layer.FEATURE),
+    Field.LABEL: (Layer.TARGET, Layer.LEVEL, Layer.POSE, Layer.FEATURE),
+    Field.UTILITY: (Layer.TARGET,),
+}
+_PROPERTY = {Field.CLASS: "n.class", Field.STATUS: "{status}", Field.CONFIDENCE: "n.confidence",
+             Field.AREA: "n.mask_area", Field.LABEL: "n.label", Field.UTILITY: "n.utility"}
+_NUMERIC = {Field.CONFIDENCE, Field.AREA, Field.UTILITY}
+_OP = {Comparator.EQ: "=", Comparator.NE: "<>", Comparator.LT: "<", Comparator.LE: "<=",
+       Comparator.GT: ">", Comparator.GE: ">="}
+
+
+@dataclass(frozen=True, slots=True)
+class CypherQuery:
+    """A Cypher statement and its parameters; ``columns`` names what it returns."""
+
+    text: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+    columns: tuple[str, ...] = ()
+
+    def render(self) -> str:
+        """The statement, then its parameters (as the console's ``.cypher`` shows them)."""
+        if not self.params:
+            return self.text
+        params = "\n".join(f"  ${k} = {json.dumps(v)}" for k, v in self.params.items())
+        return f"{self.text}\n-- parameters:\n{params}"
+
+
+class _Builder:
+    """Collects the parameters of one query."""
+
+    def __init__(self, resolver: Resolver, view: LSGView, classes: ClassCatalog | None) -> None:
+        self.resolver = resolver
+        self.view = view
+        self.classes = classes
+        self.params: dict[str, Any] = {}
+        self._n = 0
+
+    def param(self, value: Any, stem: str = "v") -> str:
+        name = f"{stem}{self._n}"
+        self._n += 1
+        self.params[name] = value
+        return f"${name}"
+
+    # --- time
+    def status_expr(self) -> str:
+        if self.view.t is None:
+            return "n.status"
+        return ("CASE WHEN n.t_removed IS NOT NULL AND n.t_removed <= $t THEN 'pruned' "
+                "WHEN n.t_inspected IS NOT NULL AND n.t_inspected <= $t THEN 'inspected' "
+                "ELSE 'detected' END")
+
+    def exists(self, layer: Layer, var: str = "n", *, keep_pruned: bool = False) -> list[str]:
+        """Conditions that node ``var`` of ``layer`` exists at the view's time."""
+        t = self.view.t
+        if t is not None:
+            self.params["t"] = float(t)
+        if layer is Layer.TARGET and keep_pruned:
+            return [] if t is None else [f"{var}.t_created <= $t"]
+        if t is None:
+            return [f"{var}.t_removed IS NULL"]
+        return [f"{var}.t_created <= $t", f"({var}.t_removed IS NULL OR {var}.t_removed > $t)"]
+
+    # --- origins and distances
+    def origin(self, origin: Origin | None) -> str:
+        if origin is None or isinstance(origin, Robot):
+            position = self.resolver.robot_position(self.view)
+        else:
+            position = self.resolver.position(self.resolver.ref(origin, self.view), self.view)
+        return self.param([float(x) for x in position], "origin")
+
+    # --- filters
+    def condition(self, cond: Condition, layer: Layer) -> str:
+        if isinstance(cond, And):
+            return " AND ".join(f"({self.condition(c, layer)})" for c in cond.terms)
+        if isinstance(cond, Or):
+            return " OR ".join(f"({self.condition(c, layer)})" for c in cond.terms)
+        if isinstance(cond, Not):
+            return f"NOT ({self.condition(cond.term, layer)})"
+        if isinstance(cond, Distance):
+            origin = self.origin(cond.origin)
+            return (f"array_distance(n.position, {origin}) {_OP[cond.op]} "
+                    f"{self.param(float(cond.value))}")
+        if isinstance(cond, Comparison):
+            prop = self.prop(cond.field, layer, cond.span)
+            value = self.value(cond.field, cond.value, layer, cond.span,
+                               ordered=cond.op not in (Comparator.EQ, Comparator.NE))
+            return f"{prop} {_OP[cond.op]} {self.param(value)}"
+        assert isinstance(cond, Membership)
+        prop = self.prop(cond.field, layer, cond.span)
+        values = [self.value(cond.field, v, layer, cond.span) for v in cond.values]
+        return f"{prop} IN {self.param(values)}"
+
+    def prop(self, f: Field, layer: Layer, span: Span) -> str:
+        if layer not in _FIELD_LAYERS[f]:
+            have = [g.value for g, layers in _FIELD_LAYERS.items() if layer in layers]
+            raise InvalidQueryError(
+                f"{layer.name.lower()}s have no {f.value}; filter them on "
+                f"{', '.join(have)} or distance", span=span)
+        return _PROPERTY[f].format(status=self.status_expr())
+
+    def value(self, f: Field, value: float | Name, layer: Layer, span: Span, *,
+              ordered: bool = False) -> Any:
+        if f in _NUMERIC:
+            if not isinstance(value, float):
+                raise InvalidQueryError(f"{f.value} is a number, not {value.text!r}",
+                                        span=value.span)
+            return int(value) if f is Field.AREA and value == int(value) else value
+        if isinstance(value, float):
+            raise InvalidQueryError(f"{f.value} is a name, not the number {value:g}", span=span)
+        if ordered:
+            raise InvalidQueryError(f"{f.value} is compared with = or != (or 'in'), not "
+                                    "ordered", span=span)
+        text = value.text
+        if f is Field.STATUS:
+            folded = text.casefold()
+            if folded not in _STATUSES:
+                raise UnknownNameError(f"no status {text!r} (a target is detected, inspected "
+                                       f"or pruned)", span=value.span,
+                                       suggestions=_suggest(folded, _STATUSES))
+            return folded
+        if f is Field.CLASS and self.classes is not None:
+            known = self.classes(layer)
+            if text not in known:
+                folded_map = {k.casefold(): k for k in known}
+                if text.casefold() in folded_map:
+                    return folded_map[text.casefold()]
+                raise UnknownNameError(
+                    f"no {layer.name.lower()} of class {text!r} in this mission",
+                    span=value.span, suggestions=_suggest(text, sorted(known)))
+        return text
+
+    def scope(self, layer: Layer, ref: Ref) -> list[str]:
+        """Conditions that node ``n`` of ``layer`` lies in the node ``ref`` names."""
+        terminal = self.resolver.ref(ref, self.view)
+        scope_layer = terminal.layer
+        agent = terminal.level is None and terminal.target == self.resolver.index(
+            self.view).agent
+        if agent and layer is not Layer.TARGET:
+            raise InvalidQueryError(
+                f"{layer.name.lower()}s belong to targets; 'base' has none", span=ref.span)
+        if scope_layer.depth >= layer.depth:
+            raise InvalidQueryError(
+                f"{layer.name.lower()}s are listed of a node above them; "
+                f"{terminal.node!r} is a {scope_layer.name.lower()}", span=ref.span)
+        node = terminal.node
+        if scope_layer.depth == layer.depth - 1:
+            return [f"n.parent = {self.param(node, 'scope')}"]
+        return [f"starts_with(n.id, {self.param(node + '/', 'scope')})"]
+
+
+def _where(conds: list[str]) -> str:
+    return f" WHERE {' AND '.join(conds)}" if conds else ""
+
+
+def _mentions_status(cond: Condition | None) -> bool:
+    if cond is None:
+        return False
+    if isinstance(cond, (And, Or)):
+        return any(_mentions_status(c) for c in cond.terms)
+    if isinstance(cond, Not):
+        return _mentions_status(cond.term)
+    if isinstance(cond, (Comparison, Membership)):
+        return cond.field is Field.STATUS
+    return False
+
+
+def _returns(columns: tuple[tuple[str, str], ...], status: str) -> tuple[str, tuple[str, ...]]:
+    parts = [f"{expr.format(status=status)} AS `{name}`" for name, expr in columns]
+    return ", ".join(parts), tuple(name for name, _ in columns)
+
+
+def _nodes(b: _Builder, layer: Layer, scope: Ref | None, where: Condition | None) -> list[str]:
+    # a pruned target is one removed: left out by `exists` unless the filter asks for status
+    conds = b.exists(layer, keep_pruned=_mentions_status(where))
+    if scope is not None:
+        conds += b.scope(layer, scope)
+    if where is not None:
+        conds.append(f"({b.condition(where, layer)})")
+    return conds
+
+
+def to_cypher(
+    question: Question,
+    resolver: Resolver,
+    *,
+    view: LSGView | None = None,
+    classes: ClassCatalog | None = None,
+) -> CypherQuery:
+    """The Cypher query that answers ``question``.
+
+    Parameters
+    ----------
+    question
+        A ``list``, ``count``, ``show`` or ``nearest`` statement (``path to`` is planned over
+        the in-memory graph, not in Cypher).
+    resolver
+        Resolves the question's references (scope, origins) to node ids and positions.
+    view
+        The view the question reads; default: the one its ``as of`` names.
+    classes
+        The classes present in the mission per layer; with it, ``class = …`` values are
+        checked (did-you-mean) and ``nearest <class>`` finds its layer. ``nearest`` needs it.
+    """
+    view = view or resolver.view_at(question.as_of, question.span)
+    b = _Builder(resolver, view, classes)
+    if isinstance(question, (ListNodes, CountNodes)):
+        layer = question.layer
+        conds = _nodes(b, layer, question.scope, question.where)
+        match = f"MATCH (n:{_TABLE[layer]}){_where(conds)}"
+        if isinstance(question, CountNodes):
+            return CypherQuery(f"{match} RETURN count(*) AS `count`", b.params, ("count",))
+        ret, cols = _returns(_COLUMNS[layer], b.status_expr())
+        text = f"{match} RETURN {ret} ORDER BY `id`"
+        if question.limit is not None:
+            text += f" LIMIT {b.param(question.limit, 'limit')}"
+        return CypherQuery(text, b.params, cols)
+    if isinstance(question, Show):
+        terminal = resolver.ref(question.ref, view)
+        table = view.table_of(terminal.node)
+        ret, cols = _returns(_SHOW[table], b.status_expr())
+        if view.t is not None:
+            b.params["t"] = float(view.t)
+        return CypherQuery(
+            f"MATCH (n:{table}) WHERE n.id = {b.param(terminal.node, 'id')} RETURN {ret}",
+            b.params, cols)
+    if isinstance(question, Nearest):
+        layer = _class_layer(question.cls, classes)
+        conds = _nodes(b, layer, None, question.where)
+        conds.append(f"n.class = {b.param(_class_name(question.cls, layer, classes), 'class')}")
+        origin = b.origin(question.origin)
+        ret, cols = _returns(_COLUMNS[layer], b.status_expr())
+        text = (f"MATCH (n:{_TABLE[layer]}){_where(conds)} RETURN {ret}, "
+                f"array_distance(n.position, {origin}) AS `distance` "
+                f"ORDER BY `distance`, `id` LIMIT 1")
+        return CypherQuery(text, b.params, (*cols, "distance"))
+    raise InvalidQueryError(
+        f"{type(question).__name__} has no Cypher form: 'path to' is planned over the "
+        "in-memory graph", span=question.span)
+
+
+def _class_layer(name: Name, classes: ClassCatalog | None) -> Layer:
+    if classes is None:
+        raise InvalidQueryError("'nearest' needs the mission's classes", span=name.span)
+    fits = [layer for layer in (Layer.TARGET, Layer.FEATURE)
+            if name.text.casefold() in {c.casefold() for c in classes(layer)}]
+    if not fits:
+        known = sorted(classes(Layer.TARGET) | classes(Layer.FEATURE))
+        raise UnknownNameError(f"no target or feature of class {name.text!r} in this mission",
+                               span=name.span, suggestions=_suggest(name.text, known))
+    if len(fits) > 1:
+        raise AmbiguousReferenceError(
+            f"class {name.text!r} is both a target class and a feature class",
+            candidates=[f.name.lower() for f in fits], span=name.span)
+    return fits[0]
+
+
+def _class_name(name: Name, layer: Layer, classes: ClassCatalog | None) -> str:
+    assert classes is not None
+    exact = {c.casefold(): c for c in classes(layer)}
+    return exact.get(name.text.casefold(), name.text)

@@ -1,0 +1,289 @@
+"""Running statements against a mission: parse, resolve, translate, execute.
+
+:class:`Session` is what the console, ``lsg query`` and Python users run statements through.
+Navigation statements resolve to :class:`~dsl.Terminal` nodes; questions run as Cypher
+(:func:`~dsl.to_cypher`) through ``store.query``; ``path to`` goes to the attached planner;
+``cypher`` passes Cypher through (read-only unless the session is writable).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from lsg_db import Layer, LSGError, LSGView, MissionStore
+
+from ._ast import (
+    CountNodes,
+    Cypher,
+    GoTo,
+    Inspect,
+    ListNodes,
+    Nearest,
+    PathTo,
+    ReturnToBase,
+    Show,
+    Statement,
+    Visit,
+)
+from ._cypher import CypherQuery, to_cypher
+from ._errors import (
+    InvalidQueryError,
+    PlanningUnavailableError,
+    QueryError,
+    WriteRefusedError,
+)
+from ._parser import parse
+from ._resolver import Resolver, Terminal
+
+__all__ = [
+    "PathPlanner",
+    "Result",
+    "RowsResult",
+    "Session",
+    "TerminalResult",
+    "error_to_json",
+    "is_write",
+]
+
+
+class PathPlanner(Protocol):
+    """What answers ``path to``: plans from the robot (at ``robot``, x y z) to the terminal
+    nodes over ``view`` without moving, and returns the route as JSON: ``{"length": metres,
+    "segments": [{"layer", "parent", "nodes", "length", "time_ms", "edges", "order"}, ...],
+    "waypoints": [[x, y, z, qx, qy, qz, qw], ...]}``."""
+
+    def __call__(
+        self, view: LSGView, terminal: Terminal, robot: Sequence[float]
+    ) -> Mapping[str, Any]: ...
+
+
+@dataclass(frozen=True, slots=True)
+class TerminalResult:
+    """The answer to a navigation statement: the terminal nodes to drive to."""
+
+    statement: Statement
+    terminal: Terminal
+
+    def to_json(self) -> dict[str, Any]:
+        return {"terminal": self.terminal.to_json()}
+
+
+@dataclass(frozen=True, slots=True)
+class RowsResult:
+    """The answer to a question: rows (dicts keyed by ``columns``) and the Cypher that ran."""
+
+    statement: Statement
+    columns: tuple[str, ...]
+    rows: tuple[dict[str, Any], ...]
+    cypher: CypherQuery | None = field(default=None, compare=False)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"rows": [{k: _jsonable(v) for k, v in row.items()} for row in self.rows]}
+
+
+@dataclass(frozen=True, slots=True)
+class RouteResult:
+    """The answer to ``path to``: the planned route (not driven), one row per segment."""
+
+    statement: Statement
+    terminal: Terminal
+    route: Mapping[str, Any]
+    columns: tuple[str, ...] = ("layer", "parent", "nodes", "length", "time_ms", "edges",
+                                "order")
+
+    @property
+    def rows(self) -> tuple[dict[str, Any], ...]:
+        return tuple({**seg, "nodes": " > ".join(seg["nodes"])}
+                     for seg in self.route.get("segments", ()))
+
+    def to_json(self) -> dict[str, Any]:
+        return {"route": dict(self.route)}
+
+
+Result = TerminalResult | RowsResult | RouteResult
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if value is None or isinstance(value, (str, int, float, bool)):
+        return value
+    return str(value)
+
+
+# ----------------------------------------------------------------------------- cypher writes
+_STRIP = re.compile(
+    r"'(?:[^'\\]|\\.)*'|\"(?:[^\"\\]|\\.)*\"|`[^`]*`|//[^\n]*|/\*[\s\S]*?\*/", re.DOTALL)
+_WRITES = re.compile(
+    r"\b(CREATE|MERGE|SET|DELETE|DETACH|REMOVE|DROP|ALTER|COPY|INSTALL|UNINSTALL|ATTACH|"
+    r"IMPORT|EXPORT|CHECKPOINT|BEGIN|COMMIT|ROLLBACK|USE)\b", re.IGNORECASE)
+
+
+def is_write(cypher: str) -> str | None:
+    """The first clause of ``cypher`` that writes (or changes the session), or None.
+
+    String literals, quoted names and comments are skipped, so ``RETURN 'CREATE'`` reads.
+    """
+    m = _WRITES.search(_STRIP.sub(" ", cypher))
+    return m.group(1).upper() if m else None
+
+
+# ----------------------------------------------------------------------------- errors as JSON
+def error_to_json(exc: LSGError) -> dict[str, Any]:
+    """``{"error": {"kind", "message", "line", "column", ...}}`` for ``--json`` output."""
+    body: dict[str, Any] = {
+        "kind": type(exc).__name__,
+        "message": LSGError.__str__(exc),
+        "line": getattr(exc, "line", None),
+        "column": getattr(exc, "column", None),
+    }
+    if exc.suggestions:
+        body["suggestions"] = list(exc.suggestions)
+    for name in ("expected", "candidates"):
+        value = getattr(exc, name, None)
+        if value:
+            body[name] = list(value)
+    return {"error": body}
+
+
+# ----------------------------------------------------------------------------- the session
+class Session:
+    """Statements against one mission store.
+
+    Parameters
+    ----------
+    store
+        The mission (usually opened read-only).
+    writable
+        Let ``cypher`` statements write (the store must be open read-write, too).
+    robot
+        The robot's position (x, y, z) for ``to robot`` and distances; default the base.
+    planner
+        Answers ``path to``; without one ``path to`` resolves its terminal nodes and then
+        raises :class:`~dsl.PlanningUnavailableError`.
+
+    Examples
+    --------
+    >>> session = Session(MissionStore.open("missions/two-car", read_only=True))  # doctest: +SKIP
+    >>> session.run("visit front-bumper-1 in Level-0 of car-1").terminal.pose       # doctest: +SKIP
+    'car-1/Level-0/pose-10'
+    """
+
+    def __init__(
+        self,
+        store: MissionStore,
+        *,
+        writable: bool = False,
+        robot: Sequence[float] | None = None,
+        planner: PathPlanner | None = None,
+    ) -> None:
+        self.store = store
+        self.writable = writable
+        self.planner = planner
+        self.resolver = Resolver(store, robot=robot)
+        self._classes: dict[tuple[float, Layer], frozenset[str]] = {}
+
+    # --- entry points
+    def run(self, text: str) -> Result:
+        """Parse and execute one statement. Only :class:`lsg_db.LSGError` is raised."""
+        statement = parse(text)
+        try:
+            return self.execute(statement)
+        except QueryError as exc:
+            if not exc.text:
+                exc.text = text
+            raise
+
+    def explain(self, text: str) -> CypherQuery:
+        """The Cypher a question runs (the console's ``.cypher``)."""
+        statement = parse(text)
+        try:
+            if isinstance(statement, Cypher):
+                return CypherQuery(statement.text)
+            if isinstance(statement, (ListNodes, CountNodes, Show, Nearest)):
+                return to_cypher(statement, self.resolver, classes=self.classes)
+            raise InvalidQueryError(
+                f"{_kind(statement)} runs no Cypher: navigation and 'path to' are resolved "
+                "and planned over the in-memory graph", span=statement.span)
+        except QueryError as exc:
+            if not exc.text:
+                exc.text = text
+            raise
+
+    def execute(self, statement: Statement) -> Result:
+        """Execute a parsed statement."""
+        if isinstance(statement, (Visit, GoTo, Inspect, ReturnToBase)):
+            return TerminalResult(statement, self.resolver.resolve(statement))
+        if isinstance(statement, PathTo):
+            view = self.resolver.view_at(statement.as_of, statement.span)
+            terminal = self.resolver.ref(statement.ref, view)
+            return self._plan(statement, view, terminal)
+        if isinstance(statement, Cypher):
+            return self._cypher(statement)
+        query = to_cypher(statement, self.resolver, classes=self.classes)
+        return self._rows(statement, query)
+
+    # --- for completion
+    def classes(self, layer: Layer) -> frozenset[str]:
+        """The classes of ``layer``'s nodes (Target, Feature) in the mission."""
+        if layer not in (Layer.TARGET, Layer.FEATURE):
+            return frozenset()
+        key = (self.store.t_last, layer)
+        found = self._classes.get(key)
+        if found is None:
+            rows = self.store.query(
+                f"MATCH (n:{layer.table}) WHERE n.class IS NOT NULL RETURN DISTINCT n.class AS c")
+            found = frozenset(r["c"] for r in rows.to_pylist())
+            self._classes[key] = found
+        return found
+
+    def labels(self, kind: str, scope: str | None = None) -> list[str]:
+        """Labels for completion: ``kind`` ``target``, ``level``, ``node``, or ``child`` with
+        ``scope`` a path of labels (``car-1/Level-0``) whose children are wanted."""
+        if kind == "child":
+            if not scope:
+                return []
+            node = self.resolver.resolve_scope_path(scope.split("/"))
+            return [] if node is None else self.resolver.labels("child", scope=node)
+        return self.resolver.labels(kind)
+
+    # --- the one place that plans
+    def _plan(self, statement: PathTo, view: LSGView, terminal: Terminal) -> RouteResult:
+        if self.planner is None:
+            raise PlanningUnavailableError(
+                f"planning is not available yet: 'path to' resolved to {terminal.node!r} "
+                f"({', '.join(f'{k} {v}' for k, v in terminal.to_json().items() if v)}), but "
+                "no planner is attached to this session")
+        route = self.planner(view, terminal, self.resolver.robot_position(view))
+        return RouteResult(statement, terminal, route)
+
+    # --- questions
+    def _rows(self, statement: Statement, query: CypherQuery) -> RowsResult:
+        table = self.store.query(query.text, dict(query.params))
+        rows = tuple(table.to_pylist())
+        columns = tuple(table.column_names) or query.columns
+        return RowsResult(statement, columns, rows, query)
+
+    def _cypher(self, statement: Cypher) -> RowsResult:
+        clause = is_write(statement.text)
+        if clause is not None and not self.writable:
+            raise WriteRefusedError(
+                f"cypher: {clause} writes; this console is read-only (start it with "
+                "--writable to write)", span=statement.span)
+        if clause is not None and self.store.read_only:
+            raise WriteRefusedError(
+                f"cypher: {clause} writes, but the mission is open read-only", span=statement.span)
+        return self._rows(statement, CypherQuery(statement.text))
+
+
+def _kind(statement: Statement) -> str:
+    return {Visit: "visit", GoTo: "go to", Inspect: "inspect", ReturnToBase: "return to base",
+            PathTo: "path to"}.get(type(statement), type(statement).__name__)

@@ -133,6 +133,21 @@ def _pose_index(view: LSGView) -> _PoseIndex | None:
     return index
 
 
+_MEMOS: dict[tuple[int, int, float | None], dict[tuple[str, ...], str]] = {}
+
+
+def _memo(view: LSGView) -> dict[tuple[str, ...], str]:
+    """Answers that depend only on the graph (a target's Level-0, hand-over poses), kept
+    while the view shows the same graph."""
+    key = view.cache_key
+    memo = _MEMOS.get(key)
+    if memo is None:
+        if len(_MEMOS) > 8:
+            _MEMOS.clear()
+        memo = _MEMOS[key] = {}
+    return memo
+
+
 def localise(view: LSGView, position: Sequence[float], *, snap_radius: float = 1.0) -> Place:
     """Find the inspected target, level and view pose the robot stands at.
 
@@ -159,12 +174,19 @@ class _Planner:
     def __init__(self, view: LSGView, *, expand_landmarks: bool = True) -> None:
         self.view = view
         self.expand_landmarks = expand_landmarks
+        self.memo = _memo(view)
         self.segments: list[Segment] = []
         self.blocks: list[FloatArray] = []  # waypoint poses, one block per move
         self.last_node: str | None = None
 
     # -------------------------------------------------------------- helpers
     def level0(self, target: str) -> str:
+        found = self.memo.get(("level0", target))
+        if found is None:
+            found = self.memo[("level0", target)] = self._level0(target)
+        return found
+
+    def _level0(self, target: str) -> str:
         levels = self.view.local_graph(Layer.LEVEL, target)
         if levels.order < 2:
             raise PlanningError(f"target {target!r} has no levels: it was not inspected")
@@ -269,10 +291,19 @@ class _Planner:
             came_from = targets.position_of(route[-2]) if len(route) > 2 else \
                 self.current_position(fallback)
             return self.nearest_pose(self.level0(route[-1]), came_from)
+        memo = self.memo
         for k in range(1, len(route) - 1):
             level0 = self.level0(route[k])
-            entry = self.nearest_pose(level0, self.current_position(fallback))
-            exit_pose = self.nearest_pose(level0, targets.position_of(route[k + 1]))
+            # hand-over poses depend only on the graph: remember them for later routes
+            key = ("entry", level0, self.last_node or "")
+            entry = memo.get(key)
+            if entry is None:
+                entry = memo[key] = self.nearest_pose(level0, self.current_position(fallback))
+            key = ("exit", level0, route[k + 1])
+            exit_pose = memo.get(key)
+            if exit_pose is None:
+                exit_pose = memo[key] = self.nearest_pose(
+                    level0, targets.position_of(route[k + 1]))
             self.walk(Layer.POSE, level0, entry, exit_pose)
         return self.nearest_pose(self.level0(route[-1]), self.current_position(fallback))
 

@@ -1,6 +1,7 @@
 # Two commands do everything on a fresh Debian machine:
 #   make mission   set up, then run the main job (writes missions/two-car and prints its LSG)
-#   make test      set up, then run lint, type checks and the tests (ladybug, then kuzu for the store)
+#   make test      set up, then lint, type checks and the tests (ladybug; store, DSL and
+#                  planner tests again on kuzu)
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -28,7 +29,7 @@ typecheck: setup
 
 pytest: setup
 	$(BIN)/pytest
-	LSG_ENGINE=kuzu $(BIN)/pytest tests/lsg_db -m "not ladybug_only"
+	LSG_ENGINE=kuzu $(BIN)/pytest tests/lsg_db tests/dsl tests/planner -m "not ladybug_only"
 
 test: lint typecheck pytest
 

@@ -5,7 +5,8 @@ baseline (VP), all in one run.
    the paper measured 0.049–0.059 ms on the Target layer, 0.12–0.20 ms on Pose graphs of 24–47
    nodes, on a Jetson Orin).
 2. Synthetic LSGs of 10, 100 and 1,000 targets (3 levels × 40 poses × 6 features each): HP
-   end-to-end on random queries (a view pose of one target to a view pose of another) against
+   end-to-end (parse + resolve the operator statement ``visit <feature> in Level-1 of car-B``,
+   then plan from a view pose of car-A) on random queries, against
    flat Dijkstra over the whole union graph in scipy and networkx and the engine's own
    ``WSHORTEST`` Cypher, on the same queries.
 3. HP against VP on an occupancy map of the same scene (car-sized boxes at the targets, LiDAR-like
@@ -28,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+import dsl
 from lsg_db import Layer, MissionStore, build_two_car_example, synthetic_lsg
 from planner import (
     Terminal,
@@ -221,6 +223,7 @@ def synthetic(root: Path, n: int, n_queries: int, slow_queries: int, engine: str
     try:
         rng = random.Random(seed)
         queries = []
+        texts: list[str] = []  # the same goals as operator statements, for end-to-end times
         for _ in range(n_queries):
             a, b = rng.sample(range(n), 2) if n > 1 else (0, 0)
             start_id = f"car-{a}/Level-2/pose-{rng.randrange(40)}"
@@ -228,15 +231,27 @@ def synthetic(root: Path, n: int, n_queries: int, slow_queries: int, engine: str
             goal_level = f"car-{b}/Level-1"
             terminal = Terminal(f"car-{b}", goal_level, f"{goal_level}/pose-{rng.randrange(40)}")
             queries.append((start, terminal, start_id))
+            feature = store.local_graph(Layer.FEATURE, terminal.pose).labels[1]
+            texts.append(f"visit {feature} in Level-1 of car-{b}")
         localise(store, queries[0][0])  # builds the pose index once (reported apart)
         warm = [plan_route(store, s, t) for s, t, _ in queries]  # first touches build graphs
-        hp_ms, hp_lazy_ms, segments, per_segment = [], [], [], []
-        for (start, terminal, _), route in zip(queries, warm, strict=True):
+        resolver = dsl.Resolver(store)
+        for text, (_, terminal, _) in zip(texts, queries, strict=True):  # warm, and check
+            assert resolver.resolve(dsl.parse(text)).pose == terminal.pose  # type: ignore[arg-type]
+        hp_ms, hp_plan_ms, hp_lazy_ms, segments, per_segment = [], [], [], [], []
+        for text, (start, _, _), route in zip(texts, queries, warm, strict=True):
             t0 = time.perf_counter_ns()
-            route = plan_route(store, start, terminal)
+            found = resolver.resolve(dsl.parse(text))  # type: ignore[arg-type]
+            goal = Terminal(found.target, found.level, found.pose, found.feature)
+            route = plan_route(store, start, goal)
             hp_ms.append((time.perf_counter_ns() - t0) / 1e6)
             t0 = time.perf_counter_ns()
-            plan_route(store, start, terminal, expand_landmarks=False)
+            plan_route(store, start, goal)
+            hp_plan_ms.append((time.perf_counter_ns() - t0) / 1e6)
+            t0 = time.perf_counter_ns()
+            found = resolver.resolve(dsl.parse(text))  # type: ignore[arg-type]
+            plan_route(store, start, Terminal(found.target, found.level, found.pose),
+                       expand_landmarks=False)
             hp_lazy_ms.append((time.perf_counter_ns() - t0) / 1e6)
             segments.append(len(route.segments))
             per_segment += [s.time_ms * 1e3 for s in route.segments]
@@ -246,7 +261,8 @@ def synthetic(root: Path, n: int, n_queries: int, slow_queries: int, engine: str
                         flat["wshortest_ms"]["p50"])
         return {
             "targets": n, "nodes": flat["union_nodes"], "build_s": build_s,
-            "hp_ms": pct(hp_ms), "hp_lazy_ms": pct(hp_lazy_ms),
+            "hp_ms": pct(hp_ms), "hp_plan_only_ms": pct(hp_plan_ms),
+            "hp_lazy_ms": pct(hp_lazy_ms),
             "hp_segment_us": pct(per_segment), "segments_per_route": statistics.mean(segments),
             **{k: v for k, v in flat.items() if k != "flat_lengths"},
             "hp_over_flat_length": statistics.median(
@@ -382,15 +398,18 @@ def print_tables(result: dict[str, Any]) -> None:
               + (f"{p['time_ms']:8.4f} {p['length']:7.3f} {p['edges_nodes']:>7}" if p
                  else f"{'Nil':>8} {'Nil':>7} {'-':>7}")
               + f" | {pt[0] if pt else 'Nil':>15} {pp[0] if pp else 'Nil':>13}")
-    print("\nSynthetic LSGs: HP end-to-end vs flat planners over the union graph (ms, p50 / p99)")
-    print(f"{'targets':>7} {'nodes':>9} | {'HP':>15} {'HP lazy':>15} {'HP/segment µs':>13} | "
+    print("\nSynthetic LSGs: HP end-to-end (parse + resolve + plan) vs flat planners over the "
+          "union graph (ms, p50 / p99)")
+    print(f"{'targets':>7} {'nodes':>9} | {'HP':>15} {'HP plan only':>15} {'HP lazy':>15} "
+          f"{'HP/segment µs':>13} | "
           f"{'scipy':>15} {'networkx':>15} {'WSHORTEST':>17} | {'x best flat':>11} "
           f"{'x lazy':>8}")
     def pp(r: dict[str, Any], k: str) -> str:
         return f"{r[k]['p50']:7.3f}/{r[k]['p99']:7.3f}"
 
     for r in result["synthetic"]:
-        print(f"{r['targets']:>7} {r['nodes']:>9} | {pp(r, 'hp_ms')} {pp(r, 'hp_lazy_ms')} "
+        print(f"{r['targets']:>7} {r['nodes']:>9} | {pp(r, 'hp_ms')} {pp(r, 'hp_plan_only_ms')} "
+              f"{pp(r, 'hp_lazy_ms')} "
               f"{r['hp_segment_us']['p50']:13.1f} | {pp(r, 'scipy_ms')} {pp(r, 'networkx_ms')} "
               f"{r['wshortest_ms']['p50']:8.1f}/{r['wshortest_ms']['p99']:8.1f} | "
               f"{r['speedup_vs_best_flat']:11.0f} {r['speedup_lazy_vs_best_flat']:8.0f}")

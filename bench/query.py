@@ -1,7 +1,7 @@
 """Query-language latency: parse and resolve p50/p99 on the two-car mission and on the synthetic
 1,000-target LSG.
 
-Run ``python bench/dsl.py [--n N] [--targets 1000] [--cache DIR]``; prints JSON, then a table.
+Run ``python bench/query.py [--n N] [--targets 1000] [--cache DIR]``; prints JSON, then a table.
 The synthetic mission takes ~30 s to build; it is cached in ``DIR`` (default: a folder under
 the system's temp directory) and reused while it has the right size.
 

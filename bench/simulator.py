@@ -1,6 +1,6 @@
 """Simulator throughput on ``small-city``: camera frames, LiDAR rays, collision checks.
 
-Run ``python bench/sim.py [--repeats N]``; prints JSON, then a table. Each figure is the
+Run ``python bench/simulator.py [--repeats N]``; prints JSON, then a table. Each figure is the
 median over the repeats.
 """
 

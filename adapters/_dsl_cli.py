@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import os
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -102,25 +101,10 @@ def cmd_console(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m adapters._dsl_cli console|query …`` (the same commands as ``lsg``)."""
-    parser = argparse.ArgumentParser(prog="lsg", description="lsg-db query language")
-    parser.add_argument("--engine", choices=("ladybug", "kuzu"), default=None,
-                        help="storage engine (default: $LSG_ENGINE or ladybug)")
-    register(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
-    args = parser.parse_args(argv)
-    try:
-        code: int = args.func(args)
-    except LSGError as exc:
-        if os.environ.get("LSG_DEBUG"):
-            raise
-        print(f"lsg: error: {exc}", file=sys.stderr)
-        return 1
-    except OSError as exc:
-        if os.environ.get("LSG_DEBUG"):
-            raise
-        print(f"lsg: error: {exc}", file=sys.stderr)
-        return 1
-    return code
+    """``python -m adapters._dsl_cli console|query …``: the ``lsg`` command line itself."""
+    from ._cli import main as lsg_main
+
+    return lsg_main(argv)
 
 
 if __name__ == "__main__":

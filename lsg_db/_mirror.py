@@ -33,6 +33,7 @@ NODE_TABLES = (AGENT_TABLE, "Target", "Level", "Pose", "Feature")
 _KIND_CODES = {EdgeKind.SYMBOLIC: 0, EdgeKind.WEIGHTED: 1, EdgeKind.TRAVERSAL: 2}
 _KINDS = tuple(_KIND_CODES)
 _NO_ORIENTATION = (math.nan, math.nan, math.nan, math.nan)
+_PAST_GRAPHS = 4096  # local graphs as of past times kept for repeated time-travel reads
 
 
 class _Floats:
@@ -232,6 +233,8 @@ class Mirror:
         self.edges = {layer: _EdgeCols() for layer in Layer}
         self.graph_edges: dict[Layer, _Groups] = {layer: _Groups() for layer in Layer}
         self._cache: dict[tuple[Layer, str], LocalGraph] = {}
+        self._past: dict[tuple[Layer, str, float], LocalGraph] = {}  # as of a time, bounded
+        self._past_version = -1
         self.t_last = 0.0
         self.version = 0  # grows with every change: a key for caches derived from the mirror
 
@@ -364,6 +367,13 @@ class Mirror:
             cached = self._cache.get((layer, parent))
             if cached is not None:
                 return cached
+        else:  # past graphs change only when the mission does: keep recent ones
+            if self._past_version != self.version:
+                self._past.clear()
+                self._past_version = self.version
+            cached = self._past.get((layer, parent, t))
+            if cached is not None:
+                return cached
         ptable, prow = self.locate(parent)
         if ptable != layer.parent_table:
             raise ValidationError(
@@ -423,6 +433,10 @@ class Mirror:
         )
         if t is None:
             self._cache[(layer, parent)] = graph
+        else:
+            if len(self._past) >= _PAST_GRAPHS:
+                self._past.pop(next(iter(self._past)))
+            self._past[(layer, parent, t)] = graph
         return graph
 
     # ----------------------------------------------------------------- bulk

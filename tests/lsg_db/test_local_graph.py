@@ -69,3 +69,17 @@ def test_commit_invalidates_only_the_changed_graph(store: MissionStore) -> None:
     assert updated is not poses and updated.order == 3 and updated.size == 1
     assert poses.order == 2  # a graph handed out earlier does not change under its holder
     assert store.at(1.5).local_graph(Layer.POSE, "car-0/Level-0").order == 2
+
+
+def test_past_graphs_are_reused_until_the_mission_changes(store: MissionStore) -> None:
+    from lsg_db import Target
+
+    with store.transaction(t=1) as tx:
+        tx.add(Target("car-0", "car", (5, 0, 0.7), 0.9, 10, (64, 48)))
+    past = store.at(1.0).local_graph(Layer.TARGET)
+    assert store.at(1.0).local_graph(Layer.TARGET) is past
+    with store.transaction(t=2) as tx:
+        tx.add(Target("car-1", "car", (9, 0, 0.7), 0.9, 10, (64, 48)))
+    again = store.at(1.0).local_graph(Layer.TARGET)
+    assert again is not past and again.ids == past.ids == ("agent", "car-0")
+    assert store.at(2.0).local_graph(Layer.TARGET).ids == ("agent", "car-0", "car-1")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import difflib
 import functools
+import itertools
 import math
 import re
 from collections.abc import Iterator, Sequence
@@ -430,6 +431,125 @@ def _lark_reference() -> Lark:
                 maybe_placeholders=False, transformer=_Build())
 
 
+# ----------------------------------------------------------------------------- the LALR loop
+class _Tables(NamedTuple):
+    """lark's LALR tables for :func:`_lark`, flattened for :func:`_drive`: per state, token
+    type -> (shift?, next state or rule number); per rule, (size, lhs name, callback)."""
+
+    actions: dict[int, dict[str, tuple[bool, int]]]
+    rules: list[tuple[int, str, Any]]
+    start: int
+    end: int
+    lark_states: Any
+
+
+@functools.cache
+def _tables() -> _Tables:
+    from lark.parsers.lalr_analysis import Shift
+
+    parser = _lark().parser.parser.parser
+    table = parser.parse_table
+    rule_number: dict[Any, int] = {}
+    rules: list[tuple[int, str, Any]] = []
+    actions: dict[int, dict[str, tuple[bool, int]]] = {}
+    for state, row in table.states.items():
+        flat: dict[str, tuple[bool, int]] = {}
+        for symbol, (action, arg) in row.items():
+            if action is Shift:
+                flat[symbol] = (True, arg)
+            else:
+                if arg not in rule_number:
+                    rule_number[arg] = len(rules)
+                    rules.append((len(arg.expansion), arg.origin.name, parser.callbacks[arg]))
+                flat[symbol] = (False, rule_number[arg])
+        actions[state] = flat
+    return _Tables(actions, rules, table.start_states["start"], table.end_states["start"],
+                   table.states)
+
+
+class _LexState:
+    """What :class:`_Lexer` reads of a parser state: the table and the current state."""
+
+    __slots__ = ("parse_conf", "stack")
+
+    def __init__(self, lark_states: Any, stack: list[int]) -> None:
+        self.parse_conf = _LexConf(lark_states)
+        self.stack = stack
+
+    @property
+    def position(self) -> int:
+        return self.stack[-1]
+
+
+class _LexConf:
+    __slots__ = ("parse_table",)
+
+    def __init__(self, states: Any) -> None:
+        self.parse_table = _LexTable(states)
+
+
+class _LexTable:
+    __slots__ = ("states",)
+
+    def __init__(self, states: Any) -> None:
+        self.states = states
+
+
+class _Unexpected(Exception):
+    """The fast loop met a token the table has no action for: lark reports it."""
+
+
+def _drive(text: str) -> Any:
+    """lark's LALR loop over the same tables and callbacks, without its per-token overhead
+    (Rule and Token comparisons in dictionary lookups). On a syntax error it raises
+    :class:`_Unexpected`, and :func:`parse` lets lark parse the text again to describe it."""
+    tables = _tables()
+    actions, rules, end = tables.actions, tables.rules, tables.end
+    stack = [tables.start]
+    values: list[Any] = []
+    lex_state = _LexState(tables.lark_states, stack)
+    lexer = _lark().parser.lexer
+    for token in itertools.chain(lexer.lex(_TextState(text), lex_state), (None,)):
+        kind = "$END" if token is None else token.type
+        while True:
+            action = actions[stack[-1]].get(kind)
+            if action is None:
+                raise _Unexpected
+            shift, arg = action
+            if shift:
+                stack.append(arg)
+                values.append(token)
+                break
+            size, origin, callback = rules[arg]
+            if size:
+                children = values[-size:]
+                del stack[-size:]
+                del values[-size:]
+            else:
+                children = []
+            values.append(callback(children))
+            stack.append(actions[stack[-1]][origin][1])
+            if token is None and stack[-1] == end:
+                return values[-1]
+    raise _Unexpected
+
+
+class _TextState:
+    """What :class:`_Lexer` reads of lark's lexer state: the text."""
+
+    __slots__ = ("text",)
+
+    def __init__(self, text: str) -> None:
+        self.text = _Text(text)
+
+
+class _Text:
+    __slots__ = ("text",)
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+
 # ----------------------------------------------------------------------------- errors
 def terminal_description(name: str) -> str:
     """A terminal's human name: ``'visit'``, ``'<='``, ``a label``, ``end of input``."""
@@ -559,7 +679,10 @@ def parse(text: str) -> Statement:
         raise InvalidQueryError(f"the statement is {len(text)} characters long; the most is "
                                 f"{MAX_LENGTH}")
     try:
-        statement = cast(Statement, _lark().parse(text))
+        try:
+            statement = cast(Statement, _drive(text))
+        except _Unexpected:
+            statement = cast(Statement, _lark().parse(text))  # raises lark's own description
     except UnexpectedInput as exc:
         raise _syntax_error(text, exc) from None
     except QueryError as exc:

@@ -108,19 +108,44 @@ class _Labels:
         self.by_label.setdefault(label, []).append(value)
 
     def get(self, label: str) -> list[Any]:
-        found = self.by_label.get(label)
-        if found is not None:
-            return found
+        key = self.key(label)
+        return self.by_label[key] if key is not None else []
+
+    def key(self, label: str) -> str | None:
+        """The label as indexed: itself, or the one label equal to it ignoring case."""
+        if label in self.by_label:
+            return label
         if self._folded is None:
             folded: dict[str, list[str]] = {}
             for key in self.by_label:
                 folded.setdefault(key.casefold(), []).append(key)
             self._folded = folded
         keys = self._folded.get(label.casefold(), [])
-        return self.by_label[keys[0]] if len(keys) == 1 else []
+        return keys[0] if len(keys) == 1 else None
 
     def labels(self) -> list[str]:
         return list(self.by_label)
+
+
+class _RowLabels(_Labels):
+    """label -> row numbers, turned into values (Terminals) only for the labels looked up: the
+    mission-wide feature index would otherwise build one Terminal per feature up front."""
+
+    __slots__ = ("_made", "_make")
+
+    def __init__(self, make: Any) -> None:
+        super().__init__()
+        self._make = make
+        self._made: dict[str, list[Any]] = {}
+
+    def get(self, label: str) -> list[Any]:
+        key = self.key(label)
+        if key is None:
+            return []
+        made = self._made.get(key)
+        if made is None:
+            made = self._made[key] = [self._make(i) for i in self.by_label[key]]
+        return made
 
 
 @dataclass(slots=True)
@@ -210,10 +235,18 @@ class _Index:
                 if target is not None and parent is not None:
                     pose_level[pose] = parent
                     merged.poses.add(label, Terminal(target, parent, pose))
-            for feature, label, parent in zip(*self.view.nodes(Layer.FEATURE), strict=True):
-                level = pose_level.get(parent)
-                if level is not None and parent is not None:
-                    merged.features.add(label, Terminal(levels[level], level, parent, feature))
+            ids, labels, parents = self.view.nodes(Layer.FEATURE)
+
+            def make(i: int) -> Terminal:
+                level = pose_level[parents[i]]
+                return Terminal(levels[level], level, parents[i], ids[i])
+
+            features = _RowLabels(make)
+            by_label = features.by_label
+            for i, (label, parent) in enumerate(zip(labels, parents, strict=True)):
+                if parent in pose_level:
+                    by_label.setdefault(label, []).append(i)
+            merged.features = features
             self._all_contents = merged
         return self._all_contents
 

@@ -127,7 +127,17 @@ def _span(item: Any) -> Span:
 
 
 def _cover(children: Sequence[Any]) -> Span:
-    return _span(children[0]).to(_span(children[-1]))
+    """The span from the first child to the last (``_span(first).to(_span(last))``, built
+    without the two intermediate spans: this runs once per reduction)."""
+    first, last = children[0], children[-1]
+    if isinstance(first, Token):
+        start, line, column = first.start_pos or 0, first.line or 1, first.column or 1
+        first_end = first.end_pos or 0
+    else:
+        span = first.span
+        start, line, column, first_end = span.start, span.line, span.column, span.end
+    last_end = (last.end_pos or 0) if isinstance(last, Token) else last.span.end
+    return Span(start, max(first_end, last_end), line, column)
 
 
 @dataclass(frozen=True, slots=True)
@@ -437,7 +447,7 @@ class _Tables(NamedTuple):
     type -> (shift?, next state or rule number); per rule, (size, lhs name, callback)."""
 
     actions: dict[int, dict[str, tuple[bool, int]]]
-    rules: list[tuple[int, str, Any]]
+    rules: list[tuple[int, str, Any, Any]]
     start: int
     end: int
     lark_states: Any
@@ -445,22 +455,28 @@ class _Tables(NamedTuple):
 
 @functools.cache
 def _tables() -> _Tables:
+    from lark.parse_tree_builder import ExpandSingleChild
     from lark.parsers.lalr_analysis import Shift
 
     parser = _lark().parser.parser.parser
     table = parser.parse_table
     rule_number: dict[Any, int] = {}
-    rules: list[tuple[int, str, Any]] = []
+    rules: list[tuple[int, str, Any, Any]] = []
     actions: dict[int, dict[str, tuple[bool, int]]] = {}
     for state, row in table.states.items():
         flat: dict[str, tuple[bool, int]] = {}
-        for symbol, (action, arg) in row.items():
+        for key, (action, arg) in row.items():
+            symbol = str(key)  # lark's rule names are Tokens: slow to hash and compare
             if action is Shift:
                 flat[symbol] = (True, arg)
             else:
                 if arg not in rule_number:
                     rule_number[arg] = len(rules)
-                    rules.append((len(arg.expansion), arg.origin.name, parser.callbacks[arg]))
+                    callback = parser.callbacks[arg]
+                    # a '?rule' with one child reduces to that child: no call needed
+                    inline = isinstance(callback, ExpandSingleChild)
+                    rules.append((len(arg.expansion), str(arg.origin.name),
+                                  None if inline else callback, callback))
                 flat[symbol] = (False, rule_number[arg])
         actions[state] = flat
     return _Tables(actions, rules, table.start_states["start"], table.end_states["start"],
@@ -520,14 +536,17 @@ def _drive(text: str) -> Any:
                 stack.append(arg)
                 values.append(token)
                 break
-            size, origin, callback = rules[arg]
-            if size:
-                children = values[-size:]
-                del stack[-size:]
-                del values[-size:]
+            size, origin, callback, general = rules[arg]
+            if callback is None and size == 1:  # an inlined '?rule' of one child
+                del stack[-1]
             else:
-                children = []
-            values.append(callback(children))
+                if size:
+                    children = values[-size:]
+                    del stack[-size:]
+                    del values[-size:]
+                else:
+                    children = []
+                values.append((callback or general)(children))
             stack.append(actions[stack[-1]][origin][1])
             if token is None and stack[-1] == end:
                 return values[-1]

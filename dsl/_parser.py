@@ -346,6 +346,25 @@ _MASTER = re.compile(
     r"|(?P<OP><=|>=|!=|<>|==|[=<>(),/])")
 
 
+class _Token(Token):
+    """lark's Token, built without lark's generic constructor (a third of the lexer's time)."""
+
+    __slots__ = ()
+
+    def __new__(cls, type: str, value: str, start_pos: int, line: int, column: int,
+                end_line: int, end_column: int, end_pos: int) -> _Token:
+        self = str.__new__(cls, value)
+        self.type = type
+        self.value = value
+        self.start_pos = start_pos
+        self.line = line
+        self.column = column
+        self.end_line = end_line
+        self.end_column = end_column
+        self.end_pos = end_pos
+        return self
+
+
 class _Lexer(Lexer):
     """lark's contextual lexer, specialised to this grammar: one master regex, and a word is
     a keyword exactly where the parser's current state accepts that keyword (else a label).
@@ -388,12 +407,12 @@ class _Lexer(Lexer):
             if m is None or "CYPHER_TEXT" in accepts:
                 value = text[pos:]
                 if value[0].isspace():  # whitespace the grammar does not ignore (\v, ...)
-                    yield Token("UNEXPECTED", value[0], pos, line, column, line, column + 1,
+                    yield _Token("UNEXPECTED", value[0], pos, line, column, line, column + 1,
                                 pos + 1)
                     return
                 nl = value.count("\n")
                 last = value.rfind("\n")
-                yield Token("CYPHER_TEXT", value, pos, line, column, line + nl,
+                yield _Token("CYPHER_TEXT", value, pos, line, column, line + nl,
                             (len(value) - last) if nl else column + len(value), end)
                 return
             value = m.group()
@@ -404,12 +423,12 @@ class _Lexer(Lexer):
             elif kind == "OP":
                 kind = _PUNCT_TYPES[value]
                 if kind not in accepts:  # lark's root-lexer fallback: the rest, verbatim
-                    yield Token("CYPHER_TEXT", text[pos:], pos, line, column, line,
+                    yield _Token("CYPHER_TEXT", text[pos:], pos, line, column, line,
                                 column + end - pos, end)
                     return
             assert kind is not None
             stop = m.end()
-            yield Token(kind, value, pos, line, column, line, column + len(value), stop)
+            yield _Token(kind, value, pos, line, column, line, column + len(value), stop)
             pos = stop
 
 
@@ -484,17 +503,14 @@ def _tables() -> _Tables:
 
 
 class _LexState:
-    """What :class:`_Lexer` reads of a parser state: the table and the current state."""
+    """What :class:`_Lexer` reads of a parser state: the table and the current state (set by
+    :func:`_drive` at every shift, the only moment the lexer looks)."""
 
-    __slots__ = ("parse_conf", "stack")
+    __slots__ = ("parse_conf", "position")
 
-    def __init__(self, lark_states: Any, stack: list[int]) -> None:
+    def __init__(self, lark_states: Any, position: int) -> None:
         self.parse_conf = _LexConf(lark_states)
-        self.stack = stack
-
-    @property
-    def position(self) -> int:
-        return self.stack[-1]
+        self.position = position
 
 
 class _LexConf:
@@ -523,7 +539,7 @@ def _drive(text: str) -> Any:
     actions, rules, end = tables.actions, tables.rules, tables.end
     stack = [tables.start]
     values: list[Any] = []
-    lex_state = _LexState(tables.lark_states, stack)
+    lex_state = _LexState(tables.lark_states, tables.start)
     lexer = _lark().parser.lexer
     for token in itertools.chain(lexer.lex(_TextState(text), lex_state), (None,)):
         kind = "$END" if token is None else token.type
@@ -535,6 +551,7 @@ def _drive(text: str) -> Any:
             if shift:
                 stack.append(arg)
                 values.append(token)
+                lex_state.position = arg
                 break
             size, origin, callback, general = rules[arg]
             if callback is None and size == 1:  # an inlined '?rule' of one child

@@ -1,0 +1,86 @@
+"""The label sets a perception model predicts: target classes and part classes.
+
+Labels are small integers: 0 is background in both maps, then the simulator's classes in
+their declared order. Flipping an image left-right maps a part to its mirror part
+(:data:`MIRROR_PARTS`), which training uses as an augmentation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sim import PartClass, TargetClass
+
+__all__ = ["MIRROR_PARTS", "SIM_CLASSES", "UNIQUE_PART_CLASSES", "ClassSet"]
+
+BACKGROUND = "background"
+
+MIRROR_PARTS: dict[str, str] = {
+    "front-left-door": "front-right-door",
+    "front-right-door": "front-left-door",
+    "rear-left-door": "rear-right-door",
+    "rear-right-door": "rear-left-door",
+}
+"""Part classes that swap under a left-right mirror image."""
+
+UNIQUE_PART_CLASSES: frozenset[str] = frozenset({
+    "body", "hood", "front-bumper", "rear-bumper", "trunk", "tailgate", "bed",
+    "front-left-door", "front-right-door", "rear-left-door", "rear-right-door",
+    "windshield", "rear-window", "foundation",
+})
+"""Part classes that name exactly one part of a car or truck, so the class is the part name.
+
+``roof`` is left out (a house has two roof parts); a learned segmenter reports
+:attr:`planner.ports.Instance.part` only for these.
+"""
+
+
+@dataclass(frozen=True)
+class ClassSet:
+    """The two label sets of a model.
+
+    Attributes
+    ----------
+    targets
+        Target classes, label ``i + 1`` each (0: background).
+    parts
+        Part classes, label ``i + 1`` each (0: background).
+    """
+
+    targets: tuple[str, ...]
+    parts: tuple[str, ...]
+
+    @property
+    def n_target_labels(self) -> int:
+        """Target labels including background."""
+        return len(self.targets) + 1
+
+    @property
+    def n_part_labels(self) -> int:
+        """Part labels including background."""
+        return len(self.parts) + 1
+
+    @property
+    def all_classes(self) -> tuple[str, ...]:
+        """Target classes then part classes (the classes mIoU is taken over)."""
+        return self.targets + self.parts
+
+    def target_label(self, cls: str) -> int:
+        """Label of a target class."""
+        return self.targets.index(cls) + 1
+
+    def part_label(self, cls: str) -> int:
+        """Label of a part class."""
+        return self.parts.index(cls) + 1
+
+    def mirror_lut(self) -> list[int]:
+        """Part label -> label of its mirror image (itself for symmetric parts)."""
+        lut = list(range(self.n_part_labels))
+        for a, b in MIRROR_PARTS.items():
+            if a in self.parts and b in self.parts:
+                lut[self.part_label(a)] = self.part_label(b)
+        return lut
+
+
+SIM_CLASSES = ClassSet(tuple(c.value for c in TargetClass), tuple(c.value for c in PartClass))
+"""The simulator's classes: what a model trained here predicts."""

@@ -44,7 +44,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     require_vision("torch", "cv2")
     res = train_dataset(Path(args.data), Path(args.out), epochs=args.epochs, batch=args.batch,
                         lr=args.lr, seed=args.seed, max_steps=args.max_steps,
-                        threads=args.threads, progress=_progress(args))
+                        threads=args.threads,
+                        init=Path(args.init) if args.init else None, progress=_progress(args))
     ep = sorted(res.epoch_seconds)[len(res.epoch_seconds) // 2]
     print(f"{args.out}: {res.params} parameters, {len(res.losses)} steps, final loss "
           f"{res.meta['final_loss']:.3f}, {ep:.0f} s an epoch, sha256 {res.sha256}")
@@ -66,6 +67,17 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     seg = LearnedSegmenter(args.model, threads=args.threads)
     ev = evaluate(seg, args.scenario, args.seed, frames=args.frames, width=width,
                   height=height, progress=_progress(args))
+    if args.record:
+        from adapters.vision._model_file import file_sha256
+
+        record = {"model": seg.model.path.name, "sha256": file_sha256(seg.model.path),
+                  "evaluation": ev.as_json(), "training": seg.model.meta,
+                  "command": "lsg perception eval " + " ".join(
+                      f"--{k} {v}" for k, v in (("scenario", args.scenario),
+                                                ("seed", args.seed), ("frames", args.frames),
+                                                ("resolution", args.resolution))
+                      if v is not None)}
+        Path(args.record).write_text(json.dumps(record, indent=1) + "\n")
     if args.json:
         print(json.dumps(ev.as_json()))
         return 0
@@ -101,6 +113,8 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
     p.add_argument("--seed", type=int, default=0, help="seed of weights and batches (default 0)")
     p.add_argument("--max-steps", type=int, default=None, help="stop after this many steps")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.add_argument("--init", default=None,
+                   help="continue from this checkpoint's weights (same classes and size)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_train)
 
@@ -116,6 +130,9 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object {miou, per_class, frames, ms_per_frame}")
+    p.add_argument("--record", default=None,
+                   help="also write the evaluation and the model's training record as JSON "
+                        "(the model card's data, e.g. models/segnet-sim-v1.json)")
     p.set_defaults(handler=_cmd_eval)
 
 

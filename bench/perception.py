@@ -90,14 +90,17 @@ def bench_geometry() -> dict[str, Any]:
             img = cam.render(world, pose)
             views.append((np.asarray(img.object_ids == body), _frame(img, intr)))
     loc = []
+    steps: dict[str, float] = {}
     for m, f in views:
         t0 = time.perf_counter()
-        localise_target([(m, f)], cls="car")
+        localise_target([(m, f)], cls="car", timings=steps)
         loc.append((time.perf_counter() - t0) * 1000.0)
     t0 = time.perf_counter()
     mesh = integrate_tsdf(views)
     tsdf_ms = (time.perf_counter() - t0) * 1000.0 / len(views)
-    return {"localise_ms_per_view": statistics.median(loc), "tsdf_ms_per_frame": tsdf_ms,
+    return {"localise_ms_per_view": statistics.median(loc),
+            **{f"localise_{k}_ms": 1000.0 * v / len(views) for k, v in steps.items()},
+            "tsdf_ms_per_frame": tsdf_ms,
             "mesh_vertices": len(mesh.vertices), "frames": len(views)}
 
 
@@ -193,7 +196,7 @@ def main() -> None:
                 return "-" if x is None else f"{x:.2f}"
             print(f"  {r['scenario']:<16} {r['target']:<8} {r['views']:>5} "
                   f"{f(r['centroid']):>9} {f(r['box']):>7} {f(r['box+footprint']):>7} "
-                  f"{f(r['ring_box']):>7}")
+                  f"{'-' if r['ring_box'] is None else format(r['ring_box'], '.3f'):>7}")
         for k in ("centroid", "box", "box+footprint", "ring_box"):
             vals = [r[k] for r in res[key] if r[k] is not None]
             print(f"  mean {k:<14} {np.mean(vals):.2f} m over {len(vals)} targets")

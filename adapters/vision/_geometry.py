@@ -11,6 +11,7 @@ target's depth.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -105,6 +106,17 @@ def _complete(centre: NDArray[np.float64], axes: NDArray[np.float64], ext: NDArr
     return centre + shift, new_ext, bool(grow.max() > 1e-6)
 
 
+class _Clock:
+    def __init__(self, out: dict[str, float] | None) -> None:
+        self.out, self.t = out, time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        if self.out is not None:
+            now = time.perf_counter()
+            self.out[name] = self.out.get(name, 0.0) + now - self.t
+            self.t = now
+
+
 def localise_target(
     views: Sequence[tuple[NDArray[np.bool_], Frame]],
     *,
@@ -117,6 +129,7 @@ def localise_target(
     ground_z: float | None = 0.0,
     ground_margin: float = 0.08,
     complete: bool = True,
+    timings: dict[str, float] | None = None,
 ) -> TargetBox | None:
     """Centre and extent of a target from its masks in one or more frames.
 
@@ -137,6 +150,9 @@ def localise_target(
     ground_z, ground_margin
         Points below ``ground_z + ground_margin`` are ground returns (a mask bleeding onto
         the road) and are dropped; ``None`` keeps them.
+    timings
+        If given, receives the seconds of each step (``backproject``, ``downsample``,
+        ``outliers``, ``dbscan``, ``box``).
 
     Returns
     -------
@@ -151,20 +167,25 @@ def localise_target(
     """
     if not views:
         raise FrameError("localise_target needs at least one (mask, frame) view", field="views")
+    clock = _Clock(timings)
     pts, eye = _cloud(views)
     n_all = len(pts)
     if ground_z is not None:
         pts = pts[pts[:, 2] > ground_z + ground_margin]
+    clock.lap("backproject")
     if len(pts) < min_points:
         return None
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
     if voxel > 0:
         pcd = pcd.voxel_down_sample(voxel)
+    clock.lap("downsample")
     if len(pcd.points) > nb_neighbors:
         pcd, _ = pcd.remove_statistical_outlier(nb_neighbors=nb_neighbors, std_ratio=std_ratio)
+    clock.lap("outliers")
     if len(pcd.points) < min_points:
         return None
     labels = np.asarray(pcd.cluster_dbscan(eps=eps, min_points=min_points))
+    clock.lap("dbscan")
     if labels.size == 0 or labels.max() < 0:
         return None
     keep = labels == np.bincount(labels[labels >= 0]).argmax()
@@ -180,6 +201,7 @@ def localise_target(
     zlo, zhi = float(p[:, 2].min()), float(p[:, 2].max())
     centre = np.array([centre2[0], centre2[1], (zlo + zhi) / 2.0])
     extent = np.array([ext2[0], ext2[1], zhi - zlo])
+    clock.lap("box")
     return TargetBox(centre, extent, yaw, n_all, int(keep.sum()), done)
 
 

@@ -19,7 +19,7 @@ from lsg_db import ValidationError
 
 from ._classes import SIM_CLASSES, ClassSet
 from ._data import load_dataset
-from ._model_file import save_model
+from ._model_file import file_sha256, load_model, save_model
 from ._net import SegNet, to_input
 
 __all__ = ["ProgressBar", "TrainResult", "class_weights", "train", "train_dataset"]
@@ -114,12 +114,14 @@ def train(
     max_steps: int | None = None,
     threads: int | None = None,
     classes: ClassSet = SIM_CLASSES,
+    init: SegNet | None = None,
     progress: Callable[[int, int, str], None] | None = None,
 ) -> tuple[SegNet, TrainResult]:
     """Train a network on arrays ``rgb, depth, target, part`` (as :func:`load_dataset` gives).
 
     Cross-entropy on both heads, class-balanced; AdamW with a one-cycle schedule; mirror and
     colour augmentation. The same data, seed and thread count give the same weights.
+    ``init`` continues from a network's weights (its widths win over ``widths``).
     """
     n = len(data["rgb"])
     if n == 0 or epochs < 1 or batch < 1:
@@ -129,7 +131,10 @@ def train(
         torch.set_num_threads(threads)
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
-    net = SegNet(classes.n_target_labels, classes.n_part_labels, widths)
+    net = SegNet(classes.n_target_labels, classes.n_part_labels,
+                 init.widths if init is not None else widths)
+    if init is not None:
+        net.load_state_dict(init.state_dict())
     wt = torch.from_numpy(class_weights(data["target"], classes.n_target_labels))
     wp = torch.from_numpy(class_weights(data["part"], classes.n_part_labels))
     mirror = torch.tensor(classes.mirror_lut(), dtype=torch.long)
@@ -177,13 +182,23 @@ def train(
 
 def train_dataset(root: Path, out: Path, *, epochs: int = 10, batch: int = 8, lr: float = 3e-3,
                   seed: int = 0, max_steps: int | None = None, threads: int | None = None,
+                  init: Path | None = None,
                   progress: Callable[[int, int, str], None] | None = None) -> TrainResult:
-    """Train on a dataset folder and write the checkpoint to ``out`` (plus ``.sha256``)."""
+    """Train on a dataset folder and write the checkpoint to ``out`` (plus ``.sha256``).
+
+    ``init`` continues from a checkpoint (checked like any load); its training record is kept
+    in the new one's ``meta["init"]``.
+    """
     manifest, data = load_dataset(root)
     size = (int(manifest["size"][0]), int(manifest["size"][1]))
+    start = load_model(init) if init is not None else None
+    if start is not None and start.input_size != size:
+        raise ValidationError(f"{init} runs at {start.input_size}, the dataset is {size}",
+                              field="init")
     t0 = time.perf_counter()
     net, res = train(data, epochs=epochs, batch=batch, lr=lr, seed=seed, max_steps=max_steps,
-                     threads=threads, progress=progress)
+                     threads=threads, init=start.net if start is not None else None,
+                     progress=progress)
     meta = {
         "data": [{"scenario": s["scenario"], "seed": s["seed"], "frames": s["frames"]}
                  for s in manifest["shards"]],
@@ -192,5 +207,8 @@ def train_dataset(root: Path, out: Path, *, epochs: int = 10, batch: int = 8, lr
         "final_loss": float(np.mean(res.losses[-50:])), "train_seconds":
         time.perf_counter() - t0, "torch": str(torch.__version__),
     }
+    if start is not None:
+        meta["init"] = {"path": str(init), "sha256": file_sha256(start.path),
+                        "meta": start.meta}
     digest = save_model(out, net, SIM_CLASSES, size, meta)
     return TrainResult(res.losses, res.epoch_seconds, res.params, digest, meta)

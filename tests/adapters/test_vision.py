@@ -145,18 +145,12 @@ def test_missing_model_file(tmp_path: Path) -> None:
 
 
 # ----------------------------------------------------------------------------- segmenter
-needs_model = pytest.mark.skipif(not SHIPPED_MODEL.is_file(),
-                                 reason=f"shipped checkpoint {SHIPPED_MODEL} is absent")
-
-
-@needs_model
 def test_shipped_model_loads_with_its_hash() -> None:
     m = load_model()
     assert m.classes == SIM_CLASSES
     assert SHIPPED_MODEL.stat().st_size < 5_000_000
 
 
-@needs_model
 def test_segment_gives_instances_the_port_expects(
         car_frame: tuple[Frame, np.ndarray, np.ndarray]) -> None:
     frame, truth_t, _ = car_frame
@@ -178,7 +172,6 @@ def test_segment_gives_instances_the_port_expects(
     assert seg.segment(frame, []) == []
 
 
-@needs_model
 def test_segment_rejects_bad_frames(car_frame: tuple[Frame, np.ndarray, np.ndarray]) -> None:
     frame, _, _ = car_frame
     seg = LearnedSegmenter()

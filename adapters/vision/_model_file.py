@@ -29,9 +29,10 @@ SHIPPED_MODEL = Path(__file__).resolve().parents[2] / "models" / "segnet-sim-v1.
 """The checkpoint shipped in the repository (see ``models/README.md``)."""
 
 REBUILD_HINT = (
-    "rebuild it with `lsg perception dataset --scenario random --seeds 1-24 --out DATA && "
-    "lsg perception dataset --scenario small-city --seeds 1-6 --out DATA && "
-    "lsg perception train DATA --out models/segnet-sim-v1.pt` (see models/README.md)"
+    "rebuild it with `lsg perception dataset --scenario random --seeds 1-20 --out DATA`, "
+    "`lsg perception dataset --scenario small-city --seeds 1-6 --out DATA`, then "
+    "`lsg perception train DATA --out models/segnet-sim-v1.pt` (exact steps in "
+    "models/README.md)"
 )
 
 

@@ -46,6 +46,7 @@ from ._errors import (
     UnknownNodeError,
     ValidationError,
 )
+from ._events import MissionEvent, Phase
 from ._example import build_two_car_example
 from ._mirror import LocalGraph
 from ._mission import Manifest
@@ -98,12 +99,14 @@ __all__ = [
     "LocalGraph",
     "Manifest",
     "MissingExtraError",
+    "MissionEvent",
     "MissionExistsError",
     "MissionLockedError",
     "MissionNotFoundError",
     "MissionStore",
     "Node",
     "PartObservation",
+    "Phase",
     "Pose",
     "PoseEdge",
     "PruneDecision",

@@ -24,6 +24,7 @@ from scipy import sparse
 
 from ._engine import Engine
 from ._errors import UnknownNodeError, ValidationError
+from ._events import EVENT_TABLE, EventLog, MissionEvent
 from ._model import AGENT_TABLE, EdgeKind, Layer, Status
 
 __all__ = ["AGENT_TABLE", "LocalGraph", "Mirror"]
@@ -235,6 +236,7 @@ class Mirror:
         self._cache: dict[tuple[Layer, str], LocalGraph] = {}
         self._past: dict[tuple[Layer, str, float], LocalGraph] = {}  # as of a time, bounded
         self._past_version = -1
+        self.events = EventLog()
         self.t_last = 0.0
         self.version = 0  # grows with every change: a key for caches derived from the mirror
 
@@ -311,6 +313,17 @@ class Mirror:
         cols.position.append(position)
         cols.orientation.append(orientation if orientation is not None else _NO_ORIENTATION)
         cols.times.append((t, math.nan, math.nan))
+
+    def add_event(self, node_id: str, t: float, event: MissionEvent) -> None:
+        self.events.append(node_id, t, event)
+        self.version += 1
+
+    def load_events(self, data: pa.Table) -> None:
+        """Append mission events given as Arrow columns (id, t, phase, kind, target, detail)."""
+        if data.num_rows:
+            self.events.load(data)
+            self.t_last = max(self.t_last, float(pc.max(data.column("t")).as_py()))
+            self.version += 1
 
     def add_edge(
         self, layer: Layer, u: str, v: str, *, kind: EdgeKind, weight: float | None, t: float,
@@ -441,13 +454,20 @@ class Mirror:
 
     # ----------------------------------------------------------------- bulk
     @classmethod
-    def from_engine(cls, engine: Engine) -> Mirror:
-        """Rebuild the mirror from the database in bulk (one Arrow scan per table)."""
+    def from_engine(cls, engine: Engine, *, events: bool = True) -> Mirror:
+        """Rebuild the mirror from the database in bulk (one Arrow scan per table); ``events``:
+        whether the schema has the mission event table."""
         mirror = cls()
         for table in NODE_TABLES:
             mirror._load_nodes(table, engine)
         for layer in Layer:
             mirror._load_edges(layer, engine)
+        if events:
+            mirror.load_events(engine.arrow(
+                f"MATCH (e:{EVENT_TABLE}) RETURN e.id AS id, e.t AS t, e.phase AS phase, "
+                f"e.kind AS kind, e.target AS target, e.detail AS detail",
+                context="loading mission events",
+            ))
         return mirror
 
     def _load_nodes(self, table: str, engine: Engine) -> None:

@@ -8,6 +8,7 @@ A dataset holds one folder per table, Hive-partitioned by mission id::
         target/ level/ pose/ feature/
         target_edge/mission_id=<id>/part-0.parquet     edges: from, from_table, to, to_table,
         level_edge/ pose_edge/ feature_edge/           kind, weight, t_created
+        missionevent/mission_id=<id>/part-0.parquet    mission events, ordered by (t, id)
         images/mission_id=<id>/...                     image files (unless embedded)
 
 Each file's Arrow metadata carries ``lsg_db.schema_version`` and ``lsg_db.engine``. Image paths
@@ -30,6 +31,7 @@ import pyarrow.parquet as pq
 
 from ._bulk import EDGE_COLUMNS, conform_edges, conform_nodes
 from ._errors import MissionExistsError, MissionNotFoundError, ValidationError
+from ._events import EVENT_TABLE
 from ._model import AGENT_TABLE, Agent, Layer
 from ._store import MissionStore
 
@@ -52,6 +54,12 @@ def read_mission_tables(store: MissionStore) -> tuple[dict[str, pa.Table], dict[
             + " ORDER BY n.id"
         )
         nodes[table] = data
+    if EVENT_TABLE in store.schema.node_tables():
+        cols = [c for c, _ in store.schema.node_tables()[EVENT_TABLE]]
+        nodes[EVENT_TABLE] = store.query(
+            f"MATCH (n:{EVENT_TABLE}) RETURN " + ", ".join(f"n.{c} AS {c}" for c in cols)
+            + " ORDER BY n.t, n.id"
+        )
     edges = {}
     for layer in Layer:
         edges[layer] = store.query(
@@ -77,7 +85,7 @@ def export_parquet(
     nodes, edges = read_mission_tables(store)
     partition = f"mission_id={mission}"
     edge_folders = [layer.edge_table.lower() for layer in Layer]
-    for folder in ["missions", *map(_folder, NODE_TABLES), *edge_folders]:
+    for folder in ["missions", *map(_folder, nodes), *edge_folders]:
         target = out / folder / partition
         if target.exists():
             raise MissionExistsError(f"{target} exists: mission {mission} is already exported")
@@ -177,7 +185,10 @@ def import_parquet(
                     record=layer.edge_table,
                 )
             edges[layer] = groups
-        store._bulk_load(nodes, edges)
+        events = None
+        if (dataset / _folder(EVENT_TABLE) / partition).is_dir():
+            events = conform_nodes(schema, EVENT_TABLE, read(_folder(EVENT_TABLE)))
+        store._bulk_load(nodes, edges, events=events)
         images = dataset / "images" / partition
         if images.is_dir():
             shutil.copytree(images, store.path / "images", dirs_exist_ok=True)

@@ -30,6 +30,7 @@ from ._errors import (
     UnknownNodeError,
     ValidationError,
 )
+from ._events import EVENT_TABLE, MissionEvent, Phase, event_id, validate_events
 from ._mirror import LocalGraph, Mirror
 from ._mission import Manifest, MissionPaths, WriterLock
 from ._model import (
@@ -140,6 +141,11 @@ class LSGView:
     def stats(self) -> dict[Layer, LayerStats]:
         """Order (cumulative and union) and size of each layer at this view's time."""
         return layer_stats(self._mirror, self._t)
+
+    def events(self, *, phase: Phase | None = None, kind: str | None = None) -> pa.Table:
+        """The mission's events up to this view's time (of one ``phase`` and/or ``kind``), as
+        an Arrow table ordered by (t, id): columns id, t, phase, kind, target, detail (JSON)."""
+        return self._mirror.events.table(t=self._t, phase=phase, kind=kind)
 
 
 class MissionStore(LSGView):
@@ -294,7 +300,7 @@ class MissionStore(LSGView):
                         f"{stored[0][0] if stored else 'none'}, its manifest "
                         f"{manifest.schema_version}: the mission is inconsistent"
                     )
-                mirror = Mirror.from_engine(eng)
+                mirror = Mirror.from_engine(eng, events=EVENT_TABLE in schema.node_tables())
             except BaseException:
                 eng.close()
                 raise
@@ -435,16 +441,28 @@ class MissionStore(LSGView):
         self,
         nodes: Mapping[str, pa.Table],
         edges: Mapping[Layer, Mapping[tuple[str, str], pa.Table]],
+        *,
+        events: pa.Table | None = None,
     ) -> None:
         """Load Arrow tables with COPY inside one transaction, then update the mirror.
 
         ``nodes`` maps a node table to rows with every column of the schema; ``edges`` maps a
         layer to {(from table, to table): rows with from, to, kind, weight, t_created}.
-        Everything is checked first (:func:`validate_bulk`); a bad table writes nothing.
+        ``events`` holds mission events (id, t, phase, kind, target, detail) for a mission that
+        has none yet. Everything is checked first (:func:`validate_bulk`); a bad table writes
+        nothing.
         """
         if self.read_only:
             raise ReadOnlyError(f"mission {self.path} is open read-only")
         mirror = self._mirror
+        if events is not None and events.num_rows:
+            if EVENT_TABLE not in self._schema.node_tables():
+                raise SchemaVersionError(
+                    f"schema version {self._schema.version} has no {EVENT_TABLE} table")
+            if len(mirror.events):
+                raise ValidationError("events can only be bulk-loaded into a mission without "
+                                      "events", record=EVENT_TABLE)
+            validate_events(events)
         validate_bulk(
             nodes, edges, existing=mirror.where,
             existing_parent={
@@ -466,6 +484,9 @@ class MissionStore(LSGView):
                                 f"COPY {layer.edge_table} FROM $data (from='{src}', to='{dst}')",
                                 {"data": data}, context=f"bulk loading {layer.edge_table}",
                             )
+                if events is not None and events.num_rows:
+                    eng.execute(f"COPY {EVENT_TABLE} FROM $data", {"data": events},
+                                context=f"bulk loading {EVENT_TABLE}")
             except LSGError:
                 eng.rollback_quietly()
                 raise
@@ -477,6 +498,8 @@ class MissionStore(LSGView):
                     self._mirror.load_edge_columns(
                         layer, data.rename_columns(["u", "v", *data.column_names[2:]])
                     )
+            if events is not None:
+                self._mirror.load_events(events)
 
 
 def _check_engine(paths: MissionPaths, manifest: Manifest, name: str) -> None:
@@ -539,6 +562,12 @@ def _unwind_create(table: str) -> str:
         for c in _COLUMNS[table]
     )
     return f"UNWIND $rows AS r CREATE (:{table} {{{props}}})"
+
+
+_CREATE_EVENTS = (
+    f"UNWIND $rows AS r CREATE (:{EVENT_TABLE} {{id: r.id, t: CAST(r.t AS DOUBLE), "
+    f"phase: r.phase, kind: r.kind, target: r.target, detail: r.detail}})"
+)
 
 
 @functools.cache
@@ -634,6 +663,7 @@ class Transaction:
         self._statements: list[tuple[str, dict[str, Any], str]] = []
         self._images: list[tuple[Path, Any]] = []
         self._mirror_ops: list[tuple[str, tuple[Any, ...], dict[str, Any]]] = []
+        self._event_rows: list[dict[str, Any]] = []
         self._done = False
 
     # ------------------------------------------------------------- lookups
@@ -659,8 +689,9 @@ class Transaction:
             raise TransactionError("this transaction has already been committed")
 
     # ------------------------------------------------------------- nodes
-    def add(self, record: NodeRecord | Edge) -> str:
-        """Add a node or an edge; returns the node's id (or the edge's ``u``).
+    def add(self, record: NodeRecord | Edge | MissionEvent) -> str:
+        """Add a node, an edge or a mission event; returns the node's id (the edge's ``u``,
+        the event's id). An event gets this transaction's ``t``.
 
         Raises
         ------
@@ -672,6 +703,8 @@ class Transaction:
         self._check_open()
         if isinstance(record, Edge):
             return self._add_edge(record)
+        if isinstance(record, MissionEvent):
+            return self._add_event(record)
         if isinstance(record, Agent):
             raise ValidationError("the mission's agent is created with the mission",
                                   record="Agent")
@@ -729,6 +762,24 @@ class Transaction:
             "label": label, "parent": parent, "position": position, "t": self.t,
             "cls": cls, "status": status.value if status else None,
             "orientation": orientation}))
+        return node_id
+
+    def _add_event(self, event: MissionEvent) -> str:
+        if EVENT_TABLE not in self._store.schema.node_tables():
+            raise SchemaVersionError(
+                f"schema version {self._store.schema.version} has no {EVENT_TABLE} table: "
+                f"migrate the mission (lsg migrate {self._store.path})"
+            )
+        if event.target is not None and not self._exists(event.target):
+            raise ValidationError(
+                f"target {event.target!r} is not a node of this mission", record=EVENT_TABLE,
+                field="target", suggestions=_similar(event.target, self._mirror.where),
+            )
+        node_id = event_id(self._mirror.events.next_number + len(self._event_rows))
+        self._event_rows.append({"id": node_id, "t": self.t, "phase": event.phase.value,
+                                 "kind": event.kind, "target": event.target,
+                                 "detail": event.detail_json})
+        self._mirror_ops.append(("add_event", (node_id, self.t, event), {}))
         return node_id
 
     # ------------------------------------------------------------- edges
@@ -920,6 +971,9 @@ class Transaction:
             for key, rows in self._edge_rows.items()
         ]
         statements += self._statements
+        if self._event_rows:
+            statements.append((_CREATE_EVENTS, {"rows": self._event_rows},
+                               f"adding {len(self._event_rows)} mission event(s)"))
         if not statements:
             return
         store = self._store

@@ -1,5 +1,5 @@
-// lsg-db schema, version 1.
-// The Layered Semantic Graph as a property graph (DESIGN.md §2, §10).
+// lsg-db schema, version 2.
+// The Layered Semantic Graph as a property graph (see docs/architecture.md).
 // Layers: Target > Level > Pose > Feature. Each local graph of a lower layer is nested in one node
 // of the layer above (its `parent`, the layer frontier node). Edges are intra-layer: an edge joins
 // two nodes of one local graph, or a local graph's parent with one of its children.
@@ -10,6 +10,9 @@
 // A target's view-pose polygon is two flat lists, `polygon_x` and `polygon_y` (vertex i is
 // (polygon_x[i], polygon_y[i])): both engines lose nested DOUBLE[][] values SET on a row that
 // was NULL there once the row has been checkpointed.
+// MissionEvent (since version 2) is the mission loop's log: one row per phase change,
+// registration, prune decision, level completion, planning call or operator query, written in
+// the transaction of the graph change it explains; `detail` is a JSON object as text.
 // Statements are separated by ';'. Keep the version line above: lsg_db reads it.
 
 CREATE NODE TABLE LSGMeta(
@@ -84,6 +87,15 @@ CREATE NODE TABLE Feature(
     position DOUBLE[3],
     confidence DOUBLE,
     mask_area INT64
+);
+
+CREATE NODE TABLE MissionEvent(
+    id STRING PRIMARY KEY,
+    t DOUBLE,
+    phase STRING,
+    kind STRING,
+    target STRING,
+    detail STRING
 );
 
 CREATE REL TABLE TARGET_EDGE(

@@ -52,7 +52,7 @@ def test_metadata_and_partitioning(two_car: MissionStore, tmp_path: Path) -> Non
     files = list((tmp_path / "ds" / "target").glob("mission_id=*/*.parquet"))
     assert len(files) == 1 and files[0].parent.name == f"mission_id={two_car.mission_id}"
     meta = pq.read_schema(files[0]).metadata
-    assert meta[b"lsg_db.schema_version"] == b"1"
+    assert meta[b"lsg_db.schema_version"] == str(two_car.schema.version).encode()
     with pytest.raises(MissionExistsError, match="already exported"):
         export_parquet(two_car, tmp_path / "ds")
 

@@ -14,7 +14,7 @@ from lsg_db._schema import SCHEMA_DIR
 
 def test_schema_file_declares_the_public_names() -> None:
     schema = default_schema()
-    assert schema.version == 1
+    assert schema.version == 2
     nodes, rels = schema.node_tables(), schema.rel_tables()
     assert {"Agent", "Target", "Level", "Pose", "Feature"} <= nodes.keys()
     assert set(rels) == {"TARGET_EDGE", "LEVEL_EDGE", "POSE_EDGE", "FEATURE_EDGE"}
@@ -28,42 +28,42 @@ def test_schema_file_declares_the_public_names() -> None:
         assert [c for c, _ in cols] == ["kind", "weight", "t_created"]
 
 
-def v2_schema(tmp_path: Path) -> Schema:
+def v3_schema(tmp_path: Path) -> Schema:
     """A next schema version: Target gains an ``occluded`` flag."""
-    d = tmp_path / "schema-v2"
+    d = tmp_path / "schema-v3"
     shutil.copytree(SCHEMA_DIR, d)
     text = (d / "lsg.cypher").read_text()
-    text = text.replace("schema, version 1.", "schema, version 2.")
+    text = text.replace("schema, version 2.", "schema, version 3.")
     text = text.replace("    image STRING\n);\n\nCREATE NODE TABLE Level",
                         "    image STRING,\n    occluded BOOLEAN\n);\n\nCREATE NODE TABLE Level")
     (d / "lsg.cypher").write_text(text)
-    (d / "migrations" / "v1_to_v2.cypher").write_text(
+    (d / "migrations" / "v2_to_v3.cypher").write_text(
         "// add the occlusion flag\nALTER TABLE Target ADD occluded BOOLEAN DEFAULT false;\n")
     return Schema.load(d)
 
 
-def test_migration_from_v1_to_v2(two_car_path: Path, tmp_path: Path) -> None:
+def test_migration_from_v2_to_v3(two_car_path: Path, tmp_path: Path) -> None:
     shutil.copytree(two_car_path, tmp_path / "m")
-    v2 = v2_schema(tmp_path)
-    assert v2.version == 2 and "occluded" in dict(v2.node_tables()["Target"])
+    v3 = v3_schema(tmp_path)
+    assert v3.version == 3 and "occluded" in dict(v3.node_tables()["Target"])
     with pytest.raises(SchemaVersionError, match="lsg migrate"):
-        MissionStore.open(tmp_path / "m", schema=v2)
-    assert migrate_mission(tmp_path / "m", schema=v2) == 1
-    assert json.loads((tmp_path / "m" / "mission.json").read_text())["schema_version"] == 2
-    with MissionStore.open(tmp_path / "m", schema=v2, read_only=True) as store:
+        MissionStore.open(tmp_path / "m", schema=v3)
+    assert migrate_mission(tmp_path / "m", schema=v3) == 1
+    assert json.loads((tmp_path / "m" / "mission.json").read_text())["schema_version"] == 3
+    with MissionStore.open(tmp_path / "m", schema=v3, read_only=True) as store:
         rows = store.query("MATCH (t:Target) RETURN t.id, t.occluded ORDER BY t.id").to_pylist()
         assert [r["t.occluded"] for r in rows] == [False, False, False]
-    assert migrate_mission(tmp_path / "m", schema=v2) == 0
+    assert migrate_mission(tmp_path / "m", schema=v3) == 0
     with pytest.raises(SchemaVersionError, match="upgrade lsg-db"):
-        MissionStore.open(tmp_path / "m")  # this lsg-db only knows version 1
+        MissionStore.open(tmp_path / "m")  # this lsg-db only knows version 2
 
 
 def test_missing_migration_step(two_car_path: Path, tmp_path: Path) -> None:
     shutil.copytree(two_car_path, tmp_path / "m")
-    v2 = v2_schema(tmp_path)
-    (v2.directory / "migrations" / "v1_to_v2.cypher").unlink()
-    with pytest.raises(SchemaVersionError, match="no migration from schema version 1 to 2"):
-        migrate_mission(tmp_path / "m", schema=Schema(v2.directory, v2.version, v2.statements))
+    v3 = v3_schema(tmp_path)
+    (v3.directory / "migrations" / "v2_to_v3.cypher").unlink()
+    with pytest.raises(SchemaVersionError, match="no migration from schema version 2 to 3"):
+        migrate_mission(tmp_path / "m", schema=Schema(v3.directory, v3.version, v3.statements))
 
 
 def test_badly_named_migration_is_rejected(tmp_path: Path) -> None:

@@ -12,6 +12,18 @@ for planning, and answers questions about it at any mission time.
 
 from __future__ import annotations
 
+from ._catalogue import (
+    CORE_COLUMNS,
+    EDGE_KINDS,
+    Catalogue,
+    Column,
+    EdgeRule,
+    EdgeShape,
+    NodeTable,
+    RelTable,
+    catalogue_of,
+    default_catalogue,
+)
 from ._constructor import (
     Candidate,
     ConstructionState,
@@ -73,9 +85,13 @@ from ._store import LSGView, MissionStore, Transaction, migrate_mission
 from ._synthetic import synthetic_lsg
 
 __all__ = [
+    "CORE_COLUMNS",
+    "EDGE_KINDS",
     "ENGINES",
     "Agent",
     "Candidate",
+    "Catalogue",
+    "Column",
     "ConstructionState",
     "CypherError",
     "CypherSyntaxError",
@@ -83,6 +99,8 @@ __all__ = [
     "DuplicateLabelError",
     "Edge",
     "EdgeKind",
+    "EdgeRule",
+    "EdgeShape",
     "EngineConfig",
     "EngineError",
     "EngineMismatchError",
@@ -105,6 +123,7 @@ __all__ = [
     "MissionNotFoundError",
     "MissionStore",
     "Node",
+    "NodeTable",
     "PartObservation",
     "Phase",
     "Pose",
@@ -114,6 +133,7 @@ __all__ = [
     "QueryTimeoutError",
     "ReadOnlyError",
     "Registration",
+    "RelTable",
     "Schema",
     "SchemaVersionError",
     "Status",
@@ -128,6 +148,8 @@ __all__ = [
     "ValidationError",
     "ViewPose",
     "build_two_car_example",
+    "catalogue_of",
+    "default_catalogue",
     "default_schema",
     "engine_name",
     "export_parquet",

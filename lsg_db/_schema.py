@@ -10,8 +10,12 @@ import functools
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ._errors import SchemaVersionError
+
+if TYPE_CHECKING:
+    from ._catalogue import Catalogue
 
 __all__ = ["SCHEMA_DIR", "Schema", "default_schema", "split_statements"]
 
@@ -48,29 +52,22 @@ class Schema:
     def load(cls, directory: Path) -> Schema:
         return _load(Path(directory).resolve())
 
+    @property
+    def catalogue(self) -> Catalogue:
+        """The typed description of this schema's tables (see :class:`lsg_db.Catalogue`)."""
+        from ._catalogue import catalogue_of
+
+        return catalogue_of(self)
+
     def node_tables(self) -> dict[str, list[tuple[str, str]]]:
-        """Node table name -> [(column, type)] as the DDL declares them."""
-        return {
-            name: cols for name, cols in self._tables().items() if not name.isupper()
-        }
+        """Node table name -> [(column, type)] as the DDL declares them (from the catalogue)."""
+        return {name: [(c.name, c.type) for c in t.columns]
+                for name, t in self.catalogue.node_tables.items()}
 
     def rel_tables(self) -> dict[str, list[tuple[str, str]]]:
-        """Relationship table name -> [(column, type)] (properties only)."""
-        return {name: cols for name, cols in self._tables().items() if name.isupper()}
-
-    def _tables(self) -> dict[str, list[tuple[str, str]]]:
-        out: dict[str, list[tuple[str, str]]] = {}
-        for statement in self.statements:
-            m = re.match(r"CREATE (?:NODE|REL) TABLE (\w+)\s*\((.*)\)\s*$", statement, re.S)
-            if not m:
-                continue
-            cols = []
-            for part in m.group(2).split(","):
-                words = part.split()
-                if len(words) >= 2 and words[0] != "FROM":
-                    cols.append((words[0], words[1]))
-            out[m.group(1)] = cols
-        return out
+        """Relationship table name -> [(column, type)] (properties only; from the catalogue)."""
+        return {name: [(c.name, c.type) for c in t.columns]
+                for name, t in self.catalogue.rel_tables.items()}
 
     def migration_steps(self, from_version: int) -> list[tuple[int, list[str]]]:
         """The statements that bring a ``from_version`` database to :attr:`version`, step by

@@ -17,6 +17,7 @@ import pyarrow as pa
 
 from . import _images
 from ._bulk import validate_bulk
+from ._catalogue import Catalogue
 from ._engine import Engine, EngineConfig, engine_name
 from ._errors import (
     DuplicateLabelError,
@@ -360,6 +361,11 @@ class MissionStore(LSGView):
     @property
     def schema(self) -> Schema:
         return self._schema
+
+    @property
+    def catalogue(self) -> Catalogue:
+        """The tables, columns and edge rules of this mission's schema."""
+        return self._schema.catalogue
 
     @property
     def t_last(self) -> float:

@@ -22,6 +22,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from scipy import sparse
 
+from ._derived import DerivedCache, new_token
 from ._engine import Engine
 from ._errors import UnknownNodeError, ValidationError
 from ._events import EVENT_TABLE, EventLog, MissionEvent
@@ -233,9 +234,9 @@ class Mirror:
         self.children: dict[Layer, _Groups] = {layer: _Groups() for layer in Layer}
         self.edges = {layer: _EdgeCols() for layer in Layer}
         self.graph_edges: dict[Layer, _Groups] = {layer: _Groups() for layer in Layer}
-        self._cache: dict[tuple[Layer, str], LocalGraph] = {}
-        self._past: dict[tuple[Layer, str, float], LocalGraph] = {}  # as of a time, bounded
-        self._past_version = -1
+        self._cache: dict[tuple[Layer, str], LocalGraph] = {}  # live graphs, per-graph dropped
+        self.token = new_token()  # never reused in this process: the mirror's cache identity
+        self.derived = DerivedCache(past_limit=_PAST_GRAPHS)  # incl. local graphs as of a time
         self.events = EventLog()
         self.t_last = 0.0
         self.version = 0  # grows with every change: a key for caches derived from the mirror
@@ -381,12 +382,13 @@ class Mirror:
             if cached is not None:
                 return cached
         else:  # past graphs change only when the mission does: keep recent ones
-            if self._past_version != self.version:
-                self._past.clear()
-                self._past_version = self.version
-            cached = self._past.get((layer, parent, t))
-            if cached is not None:
-                return cached
+            return self.derived.get(f"local_graph/{layer.value}/{parent}", self.version, t,
+                                    lambda: self._build_local_graph(layer, parent, t))
+        graph = self._build_local_graph(layer, parent, None)
+        self._cache[(layer, parent)] = graph
+        return graph
+
+    def _build_local_graph(self, layer: Layer, parent: str, t: float | None) -> LocalGraph:
         ptable, prow = self.locate(parent)
         if ptable != layer.parent_table:
             raise ValidationError(
@@ -444,12 +446,6 @@ class Mirror:
             t=t,
             index=index,
         )
-        if t is None:
-            self._cache[(layer, parent)] = graph
-        else:
-            if len(self._past) >= _PAST_GRAPHS:
-                self._past.pop(next(iter(self._past)))
-            self._past[(layer, parent, t)] = graph
         return graph
 
     # ----------------------------------------------------------------- bulk

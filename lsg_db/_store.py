@@ -6,11 +6,11 @@ import functools
 import math
 import os
 import threading
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import pyarrow as pa
@@ -57,6 +57,8 @@ __all__ = ["LSGView", "MissionStore", "Transaction", "migrate_mission"]
 
 _VERSION = "0.1.0"
 
+T = TypeVar("T")
+
 
 class LSGView:
     """Read access to a mission's graph, live or as of a mission time ``t``.
@@ -99,8 +101,29 @@ class LSGView:
 
     @property
     def cache_key(self) -> tuple[int, int, float | None]:
-        """Equal for two views that show the same graph (same mission, version and time)."""
-        return (id(self._mirror), self._mirror.version, self._t)
+        """(mirror token, version, t): equal only for views of one graph at one version and
+        time. The token is never reused in the process (unlike ``id()``), so a reopened or
+        another mission never shares a key with this one."""
+        return (self._mirror.token, self._mirror.version, self._t)
+
+    def derived(self, name: str, build: Callable[[LSGView], T]) -> T:
+        """A value derived from this view's graph, built once per (name, version, t).
+
+        ``build(view)`` runs on first use; later calls with the same ``name`` on a view of the
+        same graph version and time return the same object. The value is kept on the mission's
+        mirror: the first read after a commit drops every derived value, closing the store
+        drops them all, and values for past times are kept for a bounded number of
+        (name, t) pairs. Use one ``name`` per kind of value (``"planner/pose-index"``); the
+        value must depend only on the view's graph.
+
+        Examples
+        --------
+        >>> n = store.derived("example/targets", lambda view: len(view.targets()))  # doctest: +SKIP
+        """
+        if not isinstance(name, str) or not name:
+            raise ValidationError(f"a derived value needs a non-empty name, got {name!r}")
+        return self._mirror.derived.get(name, self._mirror.version, self._t,
+                                        lambda: build(self))
 
     def nodes(self, layer: Layer) -> tuple[list[str], list[str], list[str | None]]:
         """(ids, labels, parents) of every node of a layer's own table alive at this view's
@@ -316,6 +339,7 @@ class MissionStore(LSGView):
         if self._closed:
             return
         self._closed = True
+        self._mirror.derived.clear()
         try:
             self._engine.close()
         finally:

@@ -10,7 +10,8 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from ._cli import format_lsg, main
+from ._cli import main
+from ._cmd_info import format_lsg
 from .localise import Localisation, backproject, localise, localise_instance
 
 __all__ = [

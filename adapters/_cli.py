@@ -1,196 +1,210 @@
-"""The ``lsg`` command line.
+"""The ``lsg`` command line: one parser tree, one error policy.
 
-Every command prints one clear line and exits non-zero on a bad input or a failure; it never
-shows a traceback for an error it knows (``LSG_DEBUG=1`` shows them anyway).
+Each command lives in a module ``adapters/_cmd_<name>.py`` that defines
+``register(commands, groups)``: ``commands`` is the root's sub-parsers, ``groups["sim"]`` the
+sub-parsers of ``lsg sim``. Each parser it adds has ``help=`` text for itself and every argument
+and ``set_defaults(handler=fn)`` with ``fn(args) -> int`` (the exit code). :data:`COMMANDS` lists
+the modules; adding a command is adding its name there.
+
+Error policy (:func:`main`), see ``docs/architecture.md#command-line``:
+
+- a project error (any exception whose class is defined in ``lsg_db``, ``dsl``, ``planner``,
+  ``sim`` or ``adapters``, in practice :class:`lsg_db.LSGError` and ``sim.SimError``) or an
+  :class:`OSError` prints one line ``lsg: error: <message>`` on stderr, or, when the command's
+  ``--json`` is set, one object ``{"error": {"type": ..., "message": ...}}`` on stdout; exit 1;
+- a usage error (argparse) prints the usage and exits 2; so does a bare ``lsg`` or ``lsg sim``,
+  after printing its help on stderr (no command ran: a script must not take it for success);
+- Ctrl-C prints ``lsg: interrupted`` and exits 130; a closed stdout pipe exits 141 quietly;
+- anything else is a bug: ``lsg: internal error: …`` and exit 70 (``EX_SOFTWARE``);
+- ``LSG_DEBUG=1`` lets every exception through with its traceback.
+
+>>> main(["--version"])  # doctest: +ELLIPSIS
+lsg ...
+0
+>>> main(["info", str(tmp / "nowhere")])
+1
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import importlib
+import importlib.metadata
 import json
 import os
-import shutil
 import sys
-from collections.abc import Sequence
-from dataclasses import asdict
-from pathlib import Path
+import unicodedata
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from typing import Any
 
-__all__ = ["format_lsg", "main"]
+__all__ = ["COMMANDS", "ENGINES", "build_parser", "iter_parsers", "main"]
 
+#: The command modules, ``adapters/_cmd_<name>.py``, in the order their commands are listed.
+COMMANDS: tuple[str, ...] = (
+    "example",
+    "info",
+    "export",
+    "import",
+    "migrate",
+    "query",
+    "console",
+    "sim",
+)
 
-def format_lsg(store: object) -> str:
-    """A human summary of a mission's LSG: per-layer counts and the Target graph."""
-    import lsg_db
-    from lsg_db import Layer, Status
+#: The storage engines ``--engine`` accepts.
+ENGINES: tuple[str, ...] = ("ladybug", "kuzu")
 
-    assert isinstance(store, lsg_db.LSGView)
-    lines = []
-    if isinstance(store, lsg_db.MissionStore):
-        m = store.manifest
-        lines.append(
-            f"mission {m.mission_id}  engine {m.engine} {m.engine_version}  "
-            f"schema v{m.schema_version}"
-            f"  scenario {m.scenario or '-'}  created {m.created}"
-        )
-    lines.append(f"{'layer':<8} {'order':>7} {'union':>7} {'size':>7} {'graphs':>7}")
-    for layer, s in store.stats().items():
-        lines.append(
-            f"{layer.value:<8} {s.order:>7} {s.order_union:>7} {s.size:>7} {s.local_graphs:>7}"
-        )
-    target_graph = store.local_graph(Layer.TARGET)
-    lines.append(f"Target graph of {target_graph.parent}: {target_graph.order} nodes, "
-                 f"{target_graph.size} edges")
-    for target in target_graph.children:
-        status = store.status(target)
-        x, y, z = target_graph.position_of(target)
-        detail = ""
-        if status is Status.INSPECTED:
-            levels = store.local_graph(Layer.LEVEL, target)
-            poses = [store.local_graph(Layer.POSE, lv) for lv in levels.children]
-            n_poses = sum(g.order - 1 for g in poses)
-            n_features = sum(
-                store.local_graph(Layer.FEATURE, p).order - 1 for g in poses for p in g.children
-            )
-            detail = (f"  {len(levels.children)} level(s), {n_poses} poses, "
-                      f"{n_features} features")
-        lines.append(f"  Target-{status.letter}-{target:<12} at ({x:7.2f}, {y:7.2f}, {z:5.2f})"
-                     f"{detail}")
-    for u, v, kind, w in target_graph.edges():
-        if kind is not lsg_db.EdgeKind.SYMBOLIC:
-            lines.append(f"  {u} — {v}: {kind.value} edge, {w:.3f} m")
-    pruned = store.targets(Status.PRUNED)
-    if pruned:
-        lines.append(f"  pruned detections: {', '.join(pruned)}")
-    return "\n".join(lines)
+#: Parent commands whose sub-commands several modules add: name -> help text.
+_GROUPS: dict[str, str] = {
+    "sim": "pybullet simulator tools (needs the sim extra)",
+}
+
+_PROJECT_PACKAGES = frozenset({"lsg_db", "dsl", "planner", "sim", "adapters"})
+_EX_SOFTWARE = 70
+_ENGINE_HELP = "storage engine (default: $LSG_ENGINE or ladybug); also accepted before the command"
 
 
-# ----------------------------------------------------------------------------- commands
-def _cmd_example(args: argparse.Namespace) -> int:
-    from lsg_db import build_two_car_example
-
-    out = Path(args.dir)
-    if args.force and out.exists():
-        if not (out / "mission.json").is_file():
-            print(f"lsg: error: {out} exists and is not a mission; not removing it",
-                  file=sys.stderr)
-            return 1
-        shutil.rmtree(out)
-    with build_two_car_example(out, engine=args.engine, images=not args.no_images) as store:
-        print(format_lsg(store))
-        print(f"wrote {out}")
-    return 0
+def _version() -> str:
+    try:
+        return importlib.metadata.version("lsg-db")
+    except importlib.metadata.PackageNotFoundError:  # run from a source tree, not installed
+        return "unknown (not installed)"
 
 
-def _cmd_info(args: argparse.Namespace) -> int:
-    from lsg_db import MissionStore
+def _help_handler(parser: argparse.ArgumentParser) -> Callable[[argparse.Namespace], int]:
+    """The handler of a parser that only groups commands: its help on stderr, exit 2."""
 
-    with MissionStore.open(args.dir, read_only=True, engine=args.engine) as store:
-        if args.json:
-            print(json.dumps({
-                "manifest": asdict(store.manifest),
-                "layers": {layer.value: {"order": s.order, "order_union": s.order_union,
-                                         "size": s.size, "local_graphs": s.local_graphs}
-                           for layer, s in store.stats().items()},
-            }, indent=2))
-        else:
-            print(format_lsg(store))
-    return 0
+    def show_help(args: argparse.Namespace) -> int:
+        parser.print_help(sys.stderr)
+        return 2
+
+    return show_help
 
 
-def _cmd_export(args: argparse.Namespace) -> int:
-    from lsg_db import MissionStore, export_parquet
+class _Groups(Mapping[str, "argparse._SubParsersAction[argparse.ArgumentParser]"]):
+    """``groups`` of ``register``: a group's parser is made when a module first asks for it, so
+    it is listed where its first sub-command is and an empty group never shows."""
 
-    with MissionStore.open(args.dir, read_only=True, engine=args.engine) as store:
-        out = export_parquet(store, args.parquet, embed_images=args.embed_images)
-        print(f"exported mission {store.mission_id} to {out}")
-    return 0
+    def __init__(self, commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+        self._commands = commands
+        self._made: dict[str, argparse._SubParsersAction[argparse.ArgumentParser]] = {}
+
+    def __getitem__(self, name: str) -> argparse._SubParsersAction[argparse.ArgumentParser]:
+        if name not in self._made:
+            if name not in _GROUPS:
+                raise KeyError(f"no command group {name!r}; groups are {sorted(_GROUPS)}")
+            group = self._commands.add_parser(name, help=_GROUPS[name],
+                                              description=f"lsg {name}: {_GROUPS[name]}.")
+            group.set_defaults(handler=_help_handler(group))
+            self._made[name] = group.add_subparsers(
+                title="commands", dest=f"{name}_command", metavar="COMMAND")
+        return self._made[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(_GROUPS)
+
+    def __len__(self) -> int:
+        return len(_GROUPS)
 
 
-def _cmd_import(args: argparse.Namespace) -> int:
-    from lsg_db import import_parquet
-
-    with import_parquet(args.dataset, args.dir, mission_id=args.mission_id,
-                        engine=args.engine) as store:
-        print(f"imported {store.manifest.params.get('imported_from')} into {store.path} "
-              f"as mission {store.mission_id}")
-    return 0
-
-
-def _cmd_migrate(args: argparse.Namespace) -> int:
-    from lsg_db import migrate_mission
-
-    steps = migrate_mission(args.dir, engine=args.engine)
-    print(f"{args.dir}: {'up to date' if not steps else f'{steps} migration step(s) applied'}")
-    return 0
+def iter_parsers(parser: argparse.ArgumentParser, path: str = "lsg"
+                 ) -> Iterator[tuple[str, argparse.ArgumentParser]]:
+    """Every parser of the tree under ``parser``, with its command path (``"lsg sim snapshot"``)."""
+    yield path, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from iter_parsers(sub, f"{path} {name}")
 
 
-def _parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
+    """The whole ``lsg`` parser tree, with every module of :data:`COMMANDS` registered."""
     parser = argparse.ArgumentParser(
-        prog="lsg", description="Layered Semantic Graph missions: build, inspect, export.")
-    parser.add_argument("--engine", choices=("ladybug", "kuzu"), default=None,
-                        help="storage engine (default: $LSG_ENGINE or ladybug)")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    p = sub.add_parser("example", help="write an example mission")
-    p.add_argument("name", choices=("two-car",), help="which example")
-    p.add_argument("dir", help="mission directory to create")
-    p.add_argument("--force", action="store_true", help="replace an existing mission there")
-    p.add_argument("--no-images", action="store_true", help="skip the image files")
-    p.set_defaults(func=_cmd_example)
-
-    p = sub.add_parser("info", help="print a mission's manifest and per-layer counts")
-    p.add_argument("dir")
-    p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.set_defaults(func=_cmd_info)
-
-    p = sub.add_parser("export", help="export a mission to a Parquet dataset")
-    p.add_argument("dir")
-    p.add_argument("--parquet", required=True, metavar="OUT", help="dataset directory")
-    p.add_argument("--embed-images", action="store_true",
-                   help="put image bytes in the tables instead of copying the files")
-    p.set_defaults(func=_cmd_export)
-
-    p = sub.add_parser("import", help="create a mission from a Parquet dataset")
-    p.add_argument("dataset")
-    p.add_argument("dir", help="new mission directory")
-    p.add_argument("--mission-id", default=None, help="which mission of the dataset")
-    p.set_defaults(func=_cmd_import)
-
-    p = sub.add_parser("migrate", help="upgrade a mission to this lsg-db's schema version")
-    p.add_argument("dir")
-    p.set_defaults(func=_cmd_migrate)
-
-    from adapters._dsl_cli import register as register_dsl
-
-    register_dsl(sub)
-    if importlib.util.find_spec("adapters._sim_cli") is not None:
-        from adapters._sim_cli import register
-
-        register(sub)
+        prog="lsg",
+        description="Layered Semantic Graph missions: build, inspect, query, export.",
+        epilog="Run 'lsg COMMAND --help' for a command's options. LSG_DEBUG=1 shows tracebacks.")
+    parser.add_argument("--version", action="version", version=f"lsg {_version()}",
+                        help="print the version of lsg-db and exit")
+    parser.add_argument("--engine", choices=ENGINES, default=None, help=_ENGINE_HELP)
+    parser.set_defaults(handler=_help_handler(parser))
+    commands = parser.add_subparsers(title="commands", dest="command", metavar="COMMAND")
+    groups = _Groups(commands)
+    for name in COMMANDS:
+        module = importlib.import_module(f"adapters._cmd_{name}")
+        module.register(commands, groups)
+    for _, sub in iter_parsers(parser):
+        is_leaf = not any(isinstance(a, argparse._SubParsersAction) for a in sub._actions)
+        if sub is not parser and is_leaf and "--engine" not in sub._option_string_actions:
+            # SUPPRESS: an --engine before the command is kept unless one after overrides it
+            sub.add_argument("--engine", choices=ENGINES, default=argparse.SUPPRESS,
+                             help=_ENGINE_HELP.replace("before", "before or after"))
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``lsg``; returns the exit code."""
-    parser = _parser()
-    args = parser.parse_args(argv)
-    from lsg_db import LSGError
+# ----------------------------------------------------------------------------- errors
+def _is_project_error(exc: BaseException) -> bool:
+    return any(cls.__module__.split(".")[0] in _PROJECT_PACKAGES for cls in type(exc).__mro__)
 
+
+def _one_line(text: str) -> str:
+    """The message on one line, control characters escaped (a label may hold anything)."""
+    text = " | ".join(part.strip() for part in text.strip().splitlines() if part.strip())
+    return "".join(c if unicodedata.category(c) != "Cc" else f"\\x{ord(c):02x}" for c in text)
+
+
+def _message(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and not _is_project_error(exc) and exc.strerror:
+        where = " -> ".join(str(f) for f in (exc.filename, exc.filename2) if f is not None)
+        return f"{exc.strerror}: {where}" if where else exc.strerror
+    return str(exc) or type(exc).__name__
+
+
+def _report(exc: BaseException, args: argparse.Namespace | None, *, internal: bool) -> None:
+    message = _one_line(_message(exc))
+    if args is not None and getattr(args, "json", False) is True:
+        print(json.dumps({"error": {"type": type(exc).__name__, "message": message}}),
+              flush=True)
+        return
+    if internal:
+        print(f"lsg: internal error: {type(exc).__name__}: {message} (a bug; rerun with "
+              "LSG_DEBUG=1 for the traceback and report it)", file=sys.stderr)
+    else:
+        print(f"lsg: error: {message}", file=sys.stderr)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``lsg``; returns the exit code (see the module's error policy).
+
+    Parameters
+    ----------
+    argv
+        The arguments after the program name; default ``sys.argv[1:]``.
+    """
+    debug = bool(os.environ.get("LSG_DEBUG"))
+    args: argparse.Namespace | None = None
     try:
-        code: int = args.func(args)
-    except LSGError as exc:
-        if os.environ.get("LSG_DEBUG"):
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as exc:  # --help, --version (0) and usage errors (2)
+            return exc.code if isinstance(exc.code, int) else 0 if exc.code is None else 2
+        handler: Callable[[argparse.Namespace], Any] = args.handler
+        return int(handler(args))
+    except KeyboardInterrupt:
+        if debug:
             raise
-        print(f"lsg: error: {exc}", file=sys.stderr)
-        return 1
-    except OSError as exc:
-        if os.environ.get("LSG_DEBUG"):
+        print("\nlsg: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # the reader went away (`lsg query … | head`): nothing more can be said on stdout
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141
+    except Exception as exc:
+        if debug:
             raise
-        print(f"lsg: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "),
-              file=sys.stderr)
-        return 1
-    return code
+        known = _is_project_error(exc) or isinstance(exc, OSError)
+        _report(exc, args, internal=not known)
+        return 1 if known else _EX_SOFTWARE
 
 
 if __name__ == "__main__":

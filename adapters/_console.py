@@ -19,14 +19,26 @@ import os
 import sys
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import dsl
 from lsg_db import LSGError, MissionLockedError, MissionStore
 
 from ._planning import HierarchicalPathPlanner
 
-__all__ = ["MissionHandle", "history_path", "print_error", "print_result", "run_console"]
+if TYPE_CHECKING:
+    import argparse
+
+__all__ = [
+    "MissionHandle",
+    "history_path",
+    "iter_statements",
+    "open_handle",
+    "print_error",
+    "print_result",
+    "run_console",
+    "run_statement",
+]
 
 HELP = """\
 Statements (keywords in any case; labels as the mission spells them):
@@ -125,6 +137,15 @@ class MissionHandle:
         self.refresh()
 
 
+def open_handle(args: argparse.Namespace) -> MissionHandle:
+    """The mission that ``lsg console``'s or ``lsg query``'s arguments name, opened: an error
+    opening it raises here, before any statement runs."""
+    handle = MissionHandle(args.mission, engine=getattr(args, "engine", None),
+                           writable=args.writable, robot=args.robot)
+    handle.session()
+    return handle
+
+
 # ----------------------------------------------------------------------------- output
 def _fmt(value: Any) -> str:
     if value is None:
@@ -166,16 +187,27 @@ def print_result(result: dsl.Result, out: IO[str] | None = None, *, as_json: boo
     console.print(table)
 
 
-def print_error(exc: LSGError, out: IO[str] | None = None, *, as_json: bool = False) -> None:
-    """One clear line (or, for a statement's error, the line and a caret under it)."""
+def print_error(exc: LSGError, out: IO[str] | None = None, *, as_json: bool = False,
+                prefix: str = "error: ") -> None:
+    """One clear line (or, for a statement's error, the line and a caret under it).
+
+    With ``as_json`` one object ``{"error": {"type", "message", "kind", "line", "column",
+    ...}}``: the ``type`` and ``message`` of every ``lsg`` error, the statement's position.
+
+    >>> print_error(dsl.QueryError("no target 'car-7'"), sys.stdout, as_json=True)
+    {"error": {"type": "QueryError", "kind": "QueryError", "message": "no target 'car-7'", \
+"line": null, "column": null}}
+    """
     out = out or sys.stderr
     if as_json:
-        out.write(json.dumps(dsl.error_to_json(exc)) + "\n")
+        body = dsl.error_to_json(exc)
+        body["error"] = {"type": type(exc).__name__, **body["error"]}
+        out.write(json.dumps(body) + "\n")
         return
     if isinstance(exc, dsl.QueryError):
-        out.write(f"error: {exc.render()}\n")
+        out.write(f"{prefix}{exc.render()}\n")
     else:
-        out.write(f"error: {exc}\n")
+        out.write(f"{prefix}{exc}\n")
 
 
 def print_schema(store: MissionStore, out: IO[str] | None = None) -> None:
@@ -199,8 +231,23 @@ def print_schema(store: MissionStore, out: IO[str] | None = None) -> None:
 
 # ----------------------------------------------------------------------------- statements
 def run_statement(handle: MissionHandle, text: str, *, out: IO[str], err: IO[str],
-                  as_json: bool = False) -> bool:
-    """Run one statement or console command; True when it succeeded."""
+                  as_json: bool = False, prefix: str = "error: ") -> bool:
+    """Run one statement or console command; True when it succeeded.
+
+    A statement's error is printed (to ``err``, or as JSON to ``out``; ``prefix`` starts the
+    line) and gives False; the next statement runs as if nothing happened.
+
+    >>> handle = MissionHandle(store.path)
+    >>> run_statement(handle, "count poses of car-1", out=sys.stdout, err=sys.stdout,
+    ...               as_json=True)
+    {"rows": [{"count": 22}]}
+    True
+    >>> run_statement(handle, "visit car-7", out=sys.stdout, err=sys.stdout)
+    ... # doctest: +ELLIPSIS
+    error: line 1, column 7: no target 'car-7'...
+    False
+    >>> handle.close()
+    """
     line = text.strip()
     if not line:
         return True
@@ -214,7 +261,7 @@ def run_statement(handle: MissionHandle, text: str, *, out: IO[str], err: IO[str
         print_result(result, out, as_json=as_json)
         return True
     except LSGError as exc:
-        print_error(exc, err if not as_json else out, as_json=as_json)
+        print_error(exc, err if not as_json else out, as_json=as_json, prefix=prefix)
         return False
 
 
@@ -318,5 +365,7 @@ def run_console(handle: MissionHandle) -> int:
             run_statement(handle, text, out=sys.stdout, err=sys.stdout)
         except EOFError:
             break
+        except KeyboardInterrupt:  # Ctrl-C while a statement ran: drop it, keep the session
+            sys.stdout.write("interrupted\n")
         sys.stdout.flush()
     return 0

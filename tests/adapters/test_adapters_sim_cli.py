@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import argparse
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -11,24 +11,19 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from adapters._sim_cli import register
+from adapters import main
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _parse(argv: list[str]) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="lsg")
-    register(parser.add_subparsers(dest="command", required=True))
-    return parser.parse_args(argv)
+LSG = str(Path(sys.executable).parent / "lsg")
 
 
 @pytest.mark.slow
 def test_snapshot_command_writes_three_pngs(tmp_path: Path) -> None:
     out = tmp_path / "snap"
+    env = {k: v for k, v in os.environ.items() if k != "LSG_DEBUG"}
     proc = subprocess.run(
-        [sys.executable, "-m", "adapters._sim_cli", "snapshot", "small-city", "--out", str(out),
-         "--width", "320", "--height", "240"],
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
+        [LSG, "sim", "snapshot", "small-city", "--out", str(out), "--width", "320",
+         "--height", "240"],
+        capture_output=True, text=True, timeout=120, env=env,
     )
     assert proc.returncode == 0, proc.stderr
     for name in ("rgb.png", "depth.png", "segmentation.png"):
@@ -40,23 +35,26 @@ def test_snapshot_command_writes_three_pngs(tmp_path: Path) -> None:
     assert len(saturated) >= 8
 
 
-def test_snapshot_handler_at_a_pose(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    args = _parse(["sim", "snapshot", "showroom:car", "--out", str(tmp_path),
-                   "--pose", "0,-6,1.5,90", "--width", "160", "--height", "120"])
-    assert args.func(args) == 0
+def test_snapshot_at_a_pose(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sim", "snapshot", "showroom:car", "--out", str(tmp_path),
+                 "--pose", "0,-6,1.5,90", "--width", "160", "--height", "120"]) == 0
     assert "segmentation.png" in capsys.readouterr().out
     seg = np.asarray(Image.open(tmp_path / "segmentation.png")).reshape(-1, 3)
     assert len({tuple(c) for c in seg.tolist() if max(c) - min(c) > 60}) >= 5
 
 
-@pytest.mark.parametrize(("argv", "message"), [
-    (["sim", "snapshot", "atlantis", "--out", "x"], "unknown scenario 'atlantis'"),
-    (["sim", "snapshot", "small-city", "--out", "x", "--pose", "1,2"], "X,Y,Z,YAW"),
+@pytest.mark.parametrize(("argv", "code", "message"), [
+    (["sim", "snapshot", "atlantis", "--out", "x"], 1, "lsg: error: unknown scenario 'atlantis'"),
+    (["sim", "snapshot", "small-city", "--out", "x", "--pose", "1,2"], 2, "X,Y,Z,YAW"),
+    (["sim", "snapshot", "small-city", "--out", "x", "--pose", "1,2,nan,0"], 2, "finite"),
+    (["sim", "snapshot", "small-city", "--out", "x", "--height", "-3"], 2, "at least 1"),
 ])
-def test_snapshot_errors_are_one_line(argv: list[str], message: str, tmp_path: Path,
-                                      capsys: pytest.CaptureFixture[str]) -> None:
+def test_snapshot_errors(argv: list[str], code: int, message: str, tmp_path: Path,
+                         capsys: pytest.CaptureFixture[str],
+                         monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("LSG_DEBUG", raising=False)
     argv = [a if a != "x" else str(tmp_path / "out") for a in argv]
-    args = _parse(argv)
-    assert args.func(args) != 0
+    assert main(argv) == code
     err = capsys.readouterr().err.strip()
-    assert message in err and len(err.splitlines()) == 1
+    assert message in err.splitlines()[-1] and "Traceback" not in err
+    assert not (tmp_path / "out").exists()  # nothing written

@@ -18,8 +18,8 @@ def console(two_car_path: Path, tmp_path: Path) -> pexpect.spawn:
     env = {**os.environ, "LSG_HISTORY": str(tmp_path / "history"), "PROMPT_TOOLKIT_NO_CPR": "1",
            "TERM": "xterm"}
     env.pop("LSG_DEBUG", None)
-    child = pexpect.spawn(sys.executable, ["-m", "adapters._dsl_cli", "console",
-                                           str(two_car_path)],
+    child = pexpect.spawn(str(Path(sys.executable).parent / "lsg"), ["console",
+                                                                     str(two_car_path)],
                           cwd=str(ROOT), env=env, encoding="utf-8", timeout=30,
                           dimensions=(40, 160))
     child.expect("lsg>")

@@ -1,5 +1,5 @@
-"""``lsg query`` / ``lsg console`` run as a user runs them: subprocesses of
-``python -m adapters._dsl_cli`` (the same commands ``lsg`` registers)."""
+"""``lsg query`` / ``lsg console`` run as a user runs them: subprocesses of the installed
+``lsg`` script."""
 
 from __future__ import annotations
 
@@ -16,11 +16,12 @@ import pytest
 from lsg_db import Layer, MissionStore
 
 ROOT = Path(__file__).resolve().parents[2]
+LSG = str(Path(sys.executable).parent / "lsg")
 
 
 def query(*args: str, stdin: str | None = None) -> subprocess.CompletedProcess[str]:
     env = {k: v for k, v in os.environ.items() if k != "LSG_DEBUG"}
-    return subprocess.run([sys.executable, "-m", "adapters._dsl_cli", "query", *args],
+    return subprocess.run([LSG, "query", *args],
                           capture_output=True, text=True, input=stdin, cwd=ROOT, env=env,
                           timeout=120)
 
@@ -55,7 +56,8 @@ def test_statements_from_stdin_one_json_object_each(two_car_path: Path) -> None:
     assert (row["id"], row["status"], row["confidence"], row["area"]) == (
         "car-1", props["status"], props["confidence"], props["mask_area"])
     err = lines[1]["error"]
-    assert err["kind"] == "UnknownNameError" and (err["line"], err["column"]) == (1, 7)
+    assert err["type"] == err["kind"] == "UnknownNameError"
+    assert (err["line"], err["column"]) == (1, 7) and "car-7" in err["message"]
     assert "car-1" in err["suggestions"]
     assert lines[2] == {"rows": [{"count": 22}]}
 
@@ -66,7 +68,7 @@ def test_tables_and_caret_errors_without_json(two_car_path: Path) -> None:
     bad = query(str(two_car_path), "visit car-1 @")
     assert bad.returncode == 1 and "Traceback" not in bad.stderr
     assert bad.stderr.splitlines() == [
-        "error: line 1, column 13: syntax error: unexpected '@'; expected 'as', 'in', 'of', "
+        "lsg: error: line 1, column 13: syntax error: unexpected '@'; expected 'as', 'in', 'of', "
         "'/' or end of input",
         "  visit car-1 @",
         "              ^",
@@ -101,10 +103,12 @@ def test_path_to_json_gives_the_route(two_car_path: Path) -> None:
 
 
 def test_missing_mission_is_one_line(tmp_path: Path) -> None:
-    out = query(str(tmp_path / "nope"), "list targets", "--json")
+    """The mission is opened before any statement runs: one error for the command."""
+    out = query(str(tmp_path / "nope"), "list targets", "count targets", "--json")
     assert out.returncode == 1
-    assert json.loads(out.stdout)["error"]["kind"] == "MissionNotFoundError"
-    plain = query(str(tmp_path / "nope"), "list targets")
+    (line,) = out.stdout.splitlines()
+    assert json.loads(line)["error"]["type"] == "MissionNotFoundError"
+    plain = query(str(tmp_path / "nope"), "list targets", "count targets")
     assert plain.returncode == 1 and len(plain.stderr.strip().splitlines()) == 1
 
 
@@ -112,7 +116,7 @@ def test_cypher_writes_need_writable(two_car_path: Path, tmp_path: Path) -> None
     shutil.copytree(two_car_path, tmp_path / "m")
     stmt = "cypher CREATE (:LSGMeta {key: 'note', value: 'hi'})"
     refused = query(str(tmp_path / "m"), stmt, "--json")
-    assert json.loads(refused.stdout)["error"]["kind"] == "WriteRefusedError"
+    assert json.loads(refused.stdout)["error"]["type"] == "WriteRefusedError"
     done = query(str(tmp_path / "m"), stmt, "--writable", "--json")
     assert done.returncode == 0, done.stdout + done.stderr
     read = query(str(tmp_path / "m"), "cypher MATCH (m:LSGMeta {key: 'note'}) RETURN m.value AS v",

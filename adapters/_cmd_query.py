@@ -1,0 +1,50 @@
+"""``lsg query MISSION "STATEMENT"... [--json]``: run operator statements on a mission.
+
+The statements are the arguments, or one a line from stdin (blank lines and ``#`` comments
+skipped). With ``--json`` each statement prints one JSON object: ``{"terminal": {...}}`` for
+navigation, ``{"route": {...}}`` for ``path to``, ``{"rows": [...]}`` for questions and
+``{"error": {"type", "message", "kind", "line", "column"}}`` for a statement that failed. A
+failed statement does not stop the others; the exit status is 1 when any failed. A mission that
+cannot be opened is the command's own error (one line, exit 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Mapping
+
+from ._cmd_console import add_mission_arguments
+
+__all__ = ["register"]
+
+
+def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
+             groups: Mapping[str, argparse._SubParsersAction[argparse.ArgumentParser]]) -> None:
+    """Add ``lsg query``."""
+    p = commands.add_parser(
+        "query", help="run query-language statements on a mission",
+        description="Run statements (arguments, or one a line from stdin) on a mission.")
+    add_mission_arguments(p)
+    p.add_argument("statements", nargs="*", metavar="STATEMENT",
+                   help="statements to run; none (or '-') reads them from stdin")
+    p.add_argument("--json", action="store_true", help="print one JSON object per statement")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``lsg query``."""
+    from ._console import iter_statements, open_handle, run_statement
+
+    statements: list[str] = list(args.statements)
+    if not statements or statements == ["-"]:
+        statements = list(iter_statements(sys.stdin))
+    handle = open_handle(args)
+    ok = True
+    try:
+        for text in statements:
+            ok = run_statement(handle, text, out=sys.stdout, err=sys.stderr,
+                               as_json=args.json, prefix="lsg: error: ") and ok
+    finally:
+        handle.close()
+    return 0 if ok else 1

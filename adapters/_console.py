@@ -243,8 +243,10 @@ def run_statement(handle: MissionHandle, text: str, *, out: IO[str], err: IO[str
     {"rows": [{"count": 22}]}
     True
     >>> run_statement(handle, "visit car-7", out=sys.stdout, err=sys.stdout)
-    ... # doctest: +ELLIPSIS
-    error: line 1, column 7: no target 'car-7'...
+    error: line 1, column 7: no node labelled 'car-7' in this mission (did you mean 'car-1', \
+'car-0'?)
+      visit car-7
+            ^^^^^
     False
     >>> handle.close()
     """

@@ -1,0 +1,52 @@
+"""The doctest namespace: every docstring example in the packages may use
+
+- ``tmp``: a new temporary directory (a :class:`pathlib.Path`) for each docstring;
+- ``store``: the paper's two-car mission (``lsg_db.build_two_car_example``), open read-only,
+  shared by all doctests of the session (do not close it).
+
+Doctests run with ``--doctest-modules`` over the packages (``[tool.pytest.ini_options]`` in
+pyproject.toml); see ``docs/architecture.md#testing-the-architecture``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from lsg_db import MissionStore, build_two_car_example
+
+#: Docstring examples that fail today in files other branches own: node id -> reason. Strict
+#: xfails, so the fix turns them into a failure that says to drop the entry.
+KNOWN_BROKEN: dict[str, str] = {
+    "planner/__init__.py::planner": "planner/__init__.py: the plan_route example uses an "
+                                    "undefined robot_pose; only two of its three lines carry "
+                                    "+SKIP (i9-dsl: make it run against `store`)",
+}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        reason = KNOWN_BROKEN.get(item.nodeid)
+        if reason is not None:
+            item.add_marker(pytest.mark.xfail(strict=True, reason=reason))
+
+
+@pytest.fixture(scope="session")
+def doctest_two_car(tmp_path_factory: pytest.TempPathFactory) -> Iterator[MissionStore]:
+    """The two-car mission the doctests read, written once and open read-only."""
+    path = tmp_path_factory.mktemp("doctest") / "two-car"
+    build_two_car_example(path).close()
+    with MissionStore.open(path, read_only=True) as store:
+        yield store
+
+
+@pytest.fixture(autouse=True)
+def _doctest_names(request: pytest.FixtureRequest, doctest_namespace: dict[str, Any]) -> None:
+    if getattr(request.node, "dtest", None) is None:  # not a doctest: nothing to set up
+        return
+    tmp: Path = request.getfixturevalue("tmp_path")
+    doctest_namespace["tmp"] = tmp
+    doctest_namespace["store"] = request.getfixturevalue("doctest_two_car")

@@ -151,6 +151,7 @@ class SpotRobot:
         self._lock = threading.RLock()
         self._closed = False
         self._powered = False
+        self._time_synced = False
         self._t0 = time.monotonic()
         self.intrinsics: Intrinsics | None = None
         user = os.environ.get("BOSDYN_CLIENT_USERNAME")
@@ -173,6 +174,7 @@ class SpotRobot:
                 self.robot.authenticate(user, password, timeout=rpc_timeout)
             del password
             with self._sdk("syncing time"):
+                self._time_synced = True
                 self.robot.time_sync.wait_for_sync(timeout_sec=rpc_timeout)
             self._state = self.robot.ensure_client(RobotStateClient.default_service_name)
             self._estop = self.robot.ensure_client(EstopClient.default_service_name)
@@ -456,8 +458,8 @@ class SpotRobot:
                 timeout=self.rpc_timeout)))
         if self._keepalive is not None:
             steps.append(("returning the lease", self._keepalive.shutdown))
-        if robot is not None:
-            steps.append(("stopping time sync", robot.time_sync.stop))
+        if robot is not None and self._time_synced:
+            steps.append(("stopping time sync", robot.stop_time_sync))
         for what, step in steps:
             try:
                 step()

@@ -49,6 +49,7 @@ def serve(args: argparse.Namespace) -> int:
     import tempfile
 
     from lsg_db import ValidationError
+    from sim import SimError
 
     from .spot import SimSpot, SpotServer, ensure_certificates
 
@@ -63,12 +64,15 @@ def serve(args: argparse.Namespace) -> int:
             raise ValidationError(
                 f"--password-env {args.password_env}: that environment variable is not set")
         password = value
-    certs_dir = args.certs if args.certs is not None else Path(
-        tempfile.mkdtemp(prefix="lsg-spot-certs-"))
-    certs = ensure_certificates(certs_dir)
-    spot = SimSpot(args.scenario, seed=args.seed, username=args.username, password=password,
-                   time_scale=args.time_scale)
     try:
+        spot = SimSpot(args.scenario, seed=args.seed, username=args.username,
+                       password=password, time_scale=args.time_scale)
+    except SimError as exc:  # sim has its own error root; name the argument at fault
+        raise ValidationError(f"SCENARIO {args.scenario!r}: {exc}") from exc
+    try:
+        certs_dir = args.certs if args.certs is not None else Path(
+            tempfile.mkdtemp(prefix="lsg-spot-certs-"))
+        certs = ensure_certificates(certs_dir)
         server = SpotServer(spot, certs, port=args.port)
     except BaseException:
         spot.close()

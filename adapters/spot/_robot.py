@@ -40,10 +40,10 @@ try:
     from bosdyn.client.auth import InvalidLoginError
     from bosdyn.client.estop import EstopClient
     from bosdyn.client.image import ImageClient, build_image_request
-    from bosdyn.client.lease import LeaseClient, LeaseKeepAlive
     from bosdyn.client.lease import Error as LeaseWalletError
-    from bosdyn.client.power import PowerClient, power_off_motors, power_on_motors
+    from bosdyn.client.lease import LeaseClient, LeaseKeepAlive
     from bosdyn.client.power import EstoppedError as PowerEstoppedError
+    from bosdyn.client.power import PowerClient, power_off_motors, power_on_motors
     from bosdyn.client.robot_command import (
         NotPoweredOnError,
         RobotCommandBuilder,

@@ -241,7 +241,7 @@ class SimSpot:
         return min(e.effective_level(now) for e in self.estop_endpoints.values())
 
     def estopped(self, now: float) -> bool:
-        return self.stop_level(now) != estop_pb2.ESTOP_LEVEL_NONE
+        return self.stop_level(now) != int(estop_pb2.ESTOP_LEVEL_NONE)
 
     # ------------------------------------------------------------------------ lease
     def lease_stale(self, now: float) -> bool:

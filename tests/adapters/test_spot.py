@@ -22,28 +22,28 @@ pytest.importorskip("pybullet", reason="the simulated Spot needs the 'sim' extra
 pytest.importorskip("bosdyn.client",
                     reason="the Spot tests need the 'spot' extra: pip install 'lsg-db[spot]'")
 
-import bosdyn.client  # noqa: E402
-from bosdyn.api import image_pb2  # noqa: E402
-from bosdyn.client import frame_helpers  # noqa: E402
-from bosdyn.client.auth import InvalidLoginError  # noqa: E402
-from bosdyn.client.estop import EstopClient, EstopEndpoint, EstopKeepAlive  # noqa: E402
-from bosdyn.client.exceptions import UnauthenticatedError  # noqa: E402
-from bosdyn.client.image import (  # noqa: E402
+import bosdyn.client
+from bosdyn.api import image_pb2
+from bosdyn.client import frame_helpers
+from bosdyn.client.auth import InvalidLoginError
+from bosdyn.client.estop import EstopClient, EstopEndpoint, EstopKeepAlive
+from bosdyn.client.exceptions import UnauthenticatedError
+from bosdyn.client.image import (
     ImageClient,
     UnknownImageSourceError,
     build_image_request,
 )
-from bosdyn.client.lease import LeaseClient  # noqa: E402
-from bosdyn.client.robot_state import RobotStateClient  # noqa: E402
+from bosdyn.client.lease import LeaseClient
+from bosdyn.client.robot_state import RobotStateClient
 
-from adapters.sim_robot import SimRobot  # noqa: E402
-from adapters.spot import (  # noqa: E402
+from adapters.sim_robot import SimRobot
+from adapters.spot import (
     SpotAuthError,
     SpotEstopError,
     SpotLeaseError,
     SpotRobot,
 )
-from lsg_db import LSGError  # noqa: E402
+from lsg_db import LSGError
 
 _spec = importlib.util.spec_from_file_location(
     "_spot_test_support", Path(__file__).with_name("test_spot_support.py"))
@@ -116,9 +116,9 @@ def test_stock_sdk_client_logs_in_syncs_reads_state_and_gets_images(server: Any)
         build_image_request("frontleft_depth_in_visual_frame"),
     ], timeout=10)
     assert rgb.shot.image.format == image_pb2.Image.FORMAT_JPEG
-    from PIL import Image
-
     import io
+
+    from PIL import Image
     jpg = Image.open(io.BytesIO(rgb.shot.image.data))
     assert jpg.size == (rgb_src.cols, rgb_src.rows)
     assert depth.shot.image.pixel_format == image_pb2.Image.PIXEL_FORMAT_DEPTH_U16

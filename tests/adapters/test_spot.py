@@ -36,8 +36,9 @@ from bosdyn.client.image import (
 from bosdyn.client.lease import LeaseClient
 from bosdyn.client.robot_state import RobotStateClient
 
-from adapters.sim_robot import SimRobot
+from adapters.sim_robot import SimFrame, SimRobot
 from adapters.spot import (
+    SEGMENTATION_SOURCE,
     SpotAuthError,
     SpotEstopError,
     SpotLeaseError,
@@ -134,7 +135,7 @@ def test_spot_robot_moves_and_sees_what_the_simulator_does(server: Any, creds: N
     goals = [np.array([3.0, 1.0, 0.0, 0.0, 0.0, math.sin(math.pi / 8), math.cos(math.pi / 8)]),
              np.array([12.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])]  # the second runs into car-0
     try:
-        with spot(server) as robot:
+        with spot(server, segmentation_source=SEGMENTATION_SOURCE) as robot:
             for goal in goals:
                 got = robot.move_to(goal)
                 want = ref.move_to(goal)
@@ -154,6 +155,9 @@ def test_spot_robot_moves_and_sees_what_the_simulator_does(server: Any, creds: N
     assert both.mean() > 0.5 and np.array_equal(frame.depth > 0, truth.depth > 0)
     assert np.abs(frame.depth[both] - truth.depth[both]).max() <= 0.0005 + 1e-6  # mm steps
     assert np.mean(np.all(frame.rgb == truth.rgb, axis=-1)) > 0.999
+    assert isinstance(frame, SimFrame)  # the simulator's ground truth rides along
+    assert np.mean(frame.object_ids == truth.object_ids) > 0.999
+    assert np.mean(frame.link_ids == truth.link_ids) > 0.999
 
 
 def test_bad_or_missing_credentials_are_a_clear_error(server: Any,
@@ -216,3 +220,43 @@ def test_estop_engaged_mid_sequence_stops_the_robot(server: Any, creds: None) ->
         operator.shutdown()
     with spot(server) as robot:  # no E-Stop registered any more: free to go
         assert robot.move_to([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]).reached
+
+
+def test_malformed_and_refused_requests_get_spot_error_codes(server: Any) -> None:
+    from bosdyn.api import time_sync_pb2
+    from bosdyn.client.exceptions import InvalidRequestError
+    from bosdyn.client.lease import NotActiveLeaseError
+    from bosdyn.client.power import PowerClient, power_on_motors
+    from bosdyn.client.robot_command import (
+        ExpiredError,
+        NotPoweredOnError,
+        RobotCommandBuilder,
+        RobotCommandClient,
+        UnknownFrameError,
+    )
+    from bosdyn.client.time_sync import TimeSyncClient
+
+    robot = stock_robot(server, "malformed-client")
+    robot.authenticate("user", "password", timeout=5)
+    robot.time_sync.wait_for_sync(timeout_sec=5)
+    ts = robot.ensure_client(TimeSyncClient.default_service_name)
+    with pytest.raises(InvalidRequestError):  # a round trip needs its clock identifier
+        ts.get_time_sync_update(time_sync_pb2.TimeSyncRoundTrip(), "", timeout=5)
+    leases = robot.ensure_client(LeaseClient.default_service_name)
+    lease = leases.acquire(timeout=5)
+    command = robot.ensure_client(RobotCommandClient.default_service_name)
+    walk = RobotCommandBuilder.synchro_se2_trajectory_point_command(1.0, 0.0, 0.0, "odom")
+    with pytest.raises(NotPoweredOnError):
+        command.robot_command(walk, end_time_secs=time.time() + 10, timeout=5)
+    power_on_motors(robot.ensure_client(PowerClient.default_service_name), timeout_sec=5,
+                    update_frequency=20)
+    lost = RobotCommandBuilder.synchro_se2_trajectory_point_command(1.0, 0.0, 0.0, "nowhere")
+    with pytest.raises(UnknownFrameError):
+        command.robot_command(lost, end_time_secs=time.time() + 10, timeout=5)
+    with pytest.raises(ExpiredError):
+        command.robot_command(walk, end_time_secs=time.time() - 1, timeout=5)
+    leases.return_lease(lease, timeout=5)
+    with pytest.raises(NotActiveLeaseError):
+        leases.return_lease(lease, timeout=5)
+    robot.time_sync.stop()
+    robot.shutdown()

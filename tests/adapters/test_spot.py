@@ -260,3 +260,26 @@ def test_malformed_and_refused_requests_get_spot_error_codes(server: Any) -> Non
         leases.return_lease(lease, timeout=5)
     robot.time_sync.stop()
     robot.shutdown()
+
+
+def test_ctrl_c_mid_move_sits_the_robot_down_and_returns_the_lease(server: Any,
+                                                                   creds: None) -> None:
+    import _thread
+    import threading
+
+    with pytest.raises(KeyboardInterrupt), spot(server) as robot:
+        robot.move_to([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+        threading.Timer(0.1, _thread.interrupt_main).start()
+        robot.move_to([-6.0, 6.0, 0.0, 0.0, 0.0, 0.0, 1.0])  # ~0.4 s at 20x Spot's pace
+    watcher = stock_robot(server, "watcher")
+    watcher.authenticate("user", "password", timeout=5)
+    state = watcher.ensure_client(RobotStateClient.default_service_name).get_robot_state(
+        timeout=5)
+    body = frame_helpers.get_odom_tform_body(state.kinematic_state.transforms_snapshot)
+    assert body.z == pytest.approx(0.22)  # sitting (0.52 when standing)
+    assert -6.0 < body.x < 0.0  # stopped part-way
+    assert not watcher.is_powered_on(timeout=5)
+    leases = watcher.ensure_client(LeaseClient.default_service_name)
+    [res] = leases.list_leases(timeout=5)
+    assert not res.HasField("lease_owner") and res.is_stale  # returned, free to acquire
+    watcher.shutdown()

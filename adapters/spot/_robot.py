@@ -51,6 +51,7 @@ try:
         blocking_sit,
         blocking_stand,
     )
+    from bosdyn.client.robot_id import RobotIdClient
     from bosdyn.client.robot_state import RobotStateClient
 except ImportError as _exc:  # pragma: no cover - exercised without the extra
     raise missing_extra(_exc) from _exc
@@ -121,6 +122,13 @@ class SpotRobot:
         Seconds a move may take beyond its length at ``min_speed`` (and turn at 0.5 rad/s).
     take_lease
         Take the lease even if another client holds it (default: fail).
+
+    Attributes
+    ----------
+    robot
+        The SDK's ``Robot`` (its clients are the ones this class uses).
+    robot_id
+        The robot's ``RobotId`` (a simulated Spot's nickname names its scenario).
     """
 
     def __init__(
@@ -170,6 +178,9 @@ class SpotRobot:
                 self.robot = self._sdk_obj.create_robot(host)
                 if port is not None:
                     self.robot.update_secure_channel_port(port)
+            with self._sdk("reading the robot id"):
+                self.robot_id: Any = self.robot.ensure_client(
+                    RobotIdClient.default_service_name).get_id(timeout=rpc_timeout)
             with self._sdk("logging in"):
                 self.robot.authenticate(user, password, timeout=rpc_timeout)
             del password

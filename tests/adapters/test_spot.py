@@ -136,6 +136,7 @@ def test_spot_robot_moves_and_sees_what_the_simulator_does(server: Any, creds: N
              np.array([12.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])]  # the second runs into car-0
     try:
         with spot(server, segmentation_source=SEGMENTATION_SOURCE) as robot:
+            assert SCENARIO in robot.robot_id.nickname
             for goal in goals:
                 got = robot.move_to(goal)
                 want = ref.move_to(goal)

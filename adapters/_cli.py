@@ -49,6 +49,7 @@ COMMANDS: tuple[str, ...] = (
     "query",
     "console",
     "sim",
+    "spot",
 )
 
 #: The storage engines ``--engine`` accepts.

@@ -98,7 +98,7 @@ def _bulk(root: Path, engine: str, n_targets: int) -> dict[str, Any]:
     rebuild = []
     for _ in range(3):
         start = time.perf_counter()
-        Mirror.from_engine(eng)
+        Mirror.from_engine(eng, store.catalogue)
         rebuild.append(time.perf_counter() - start)
     eng.close()
 

@@ -13,49 +13,28 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from ._catalogue import Catalogue, NodeTable, RelTable
 from ._errors import ValidationError
-from ._model import AGENT_TABLE, EdgeKind, Layer, Status
-from ._schema import Schema
+from ._model import AGENT_TABLE, EdgeKind, Layer
 
-__all__ = ["arrow_schema", "conform_edges", "conform_nodes", "validate_bulk"]
+__all__ = ["conform_edges", "conform_nodes", "edge_columns", "validate_bulk"]
 
-_TYPES = {
-    "STRING": pa.string(),
-    "DOUBLE": pa.float64(),
-    "INT64": pa.int64(),
-    "DOUBLE[3]": pa.list_(pa.float64(), 3),
-    "DOUBLE[7]": pa.list_(pa.float64(), 7),
-    "DOUBLE[]": pa.list_(pa.float64()),
-}
-EDGE_COLUMNS = ("from", "to", "kind", "weight", "t_created")
-_PARENT_EDGE = {
-    Layer.TARGET: (AGENT_TABLE, "Target"),
-    Layer.LEVEL: ("Target", "Level"),
-    Layer.POSE: ("Level", "Pose"),
-    Layer.FEATURE: ("Pose", "Feature"),
-}
-_SIBLING_KIND = {
-    Layer.TARGET: EdgeKind.TRAVERSAL,
-    Layer.LEVEL: EdgeKind.WEIGHTED,
-    Layer.POSE: EdgeKind.WEIGHTED,
-}
-_PARENT_KIND = {
-    Layer.TARGET: EdgeKind.SYMBOLIC,
-    Layer.LEVEL: EdgeKind.SYMBOLIC,
-    Layer.POSE: EdgeKind.WEIGHTED,
-    Layer.FEATURE: EdgeKind.SYMBOLIC,
-}
+#: Columns a bulk-loaded LSG node table must carry (the rest may be left out: NULL).
+_REQUIRED = ("id", "label", "t_created", "position")
 
 
-def arrow_schema(schema: Schema, table: str) -> pa.Schema:
-    """The Arrow schema of a node table, columns in DDL order."""
-    cols = schema.node_tables()[table]
-    return pa.schema([(name, _TYPES[typ]) for name, typ in cols])
+def edge_columns(rel: RelTable) -> tuple[str, ...]:
+    """The columns of a bulk-loaded edge table: ``from``, ``to`` and the rel's properties."""
+    return ("from", "to", *rel.names)
 
 
-def conform_nodes(schema: Schema, table: str, data: pa.Table) -> pa.Table:
+def conform_nodes(table: NodeTable, data: pa.Table) -> pa.Table:
     """Cast ``data`` to the node table's columns and types (missing optional columns null)."""
-    target = arrow_schema(schema, table)
+    target = table.arrow_schema
+    required = set(_REQUIRED) if table.layer is not None else set()
+    if table.layer is not None and table.name != AGENT_TABLE:
+        required.add("parent")
+    required |= {c.name for c in table.columns if c.primary_key}
     arrays = []
     for f in target:
         if f.name in data.column_names:
@@ -63,26 +42,25 @@ def conform_nodes(schema: Schema, table: str, data: pa.Table) -> pa.Table:
                 arrays.append(data.column(f.name).cast(f.type))
             except (pa.ArrowInvalid, pa.ArrowNotImplementedError) as exc:
                 raise ValidationError(
-                    f"column {f.name!r} cannot be read as {f.type}: {exc}", record=table
+                    f"column {f.name!r} cannot be read as {f.type}: {exc}", record=table.name
                 ) from exc
-        elif f.name in ("id", "label", "t_created", "position") or (
-            f.name == "parent" and table != AGENT_TABLE
-        ):
-            raise ValidationError(f"column {f.name!r} is missing", record=table)
+        elif f.name in required:
+            raise ValidationError(f"column {f.name!r} is missing", record=table.name)
         else:
             arrays.append(pa.nulls(data.num_rows, f.type))
     return pa.Table.from_arrays(arrays, schema=target)
 
 
-def conform_edges(data: pa.Table, *, record: str) -> pa.Table:
-    """Cast edge rows to (from, to, kind, weight, t_created)."""
-    types = (pa.string(), pa.string(), pa.string(), pa.float64(), pa.float64())
+def conform_edges(rel: RelTable, data: pa.Table) -> pa.Table:
+    """Cast edge rows to (from, to, *the rel's properties)."""
+    types = (pa.string(), pa.string(), *(c.arrow for c in rel.columns))
+    names = edge_columns(rel)
     arrays = []
-    for name, typ in zip(EDGE_COLUMNS, types, strict=True):
+    for name, typ in zip(names, types, strict=True):
         if name not in data.column_names:
-            raise ValidationError(f"column {name!r} is missing", record=record)
+            raise ValidationError(f"column {name!r} is missing", record=rel.name)
         arrays.append(data.column(name).cast(typ))
-    return pa.Table.from_arrays(arrays, names=list(EDGE_COLUMNS))
+    return pa.Table.from_arrays(arrays, names=list(names))
 
 
 def _finite(values: np.ndarray, *, record: str, field: str, ids: list[str]) -> None:
@@ -97,6 +75,7 @@ def _finite(values: np.ndarray, *, record: str, field: str, ids: list[str]) -> N
 
 
 def validate_bulk(
+    catalogue: Catalogue,
     nodes: Mapping[str, pa.Table],
     edges: Mapping[Layer, Mapping[tuple[str, str], pa.Table]],
     *,
@@ -140,12 +119,13 @@ def validate_bulk(
                     f"t_removed before t_created for {ids[int(np.argmax(early))]!r}",
                     record=table, field="t_removed",
                 )
-        if table == "Target":
-            allowed = {s.value for s in Status}
+        if "status" in data.column_names:
+            allowed = {s.value for s in catalogue.statuses}
             bad = set(data.column("status").to_pylist()) - allowed
             if bad:
                 raise ValidationError(f"unknown status {sorted(map(str, bad))}", record=table,
                                       field="status")
+        if "confidence" in data.column_names:
             conf = data.column("confidence").to_numpy(zero_copy_only=False).astype(float)
             if ((conf < 0) | (conf > 1)).any():
                 raise ValidationError("confidence must lie in [0, 1]", record=table,
@@ -153,30 +133,36 @@ def validate_bulk(
     for table, data in nodes.items():
         if table == AGENT_TABLE:
             continue
-        want = Layer.of_table(table).parent_table
+        want = catalogue.node(table).layer
+        if want is None:
+            raise ValidationError(f"{table} is not a table of the LSG's layers", record=table)
+        want_table = want.parent_table
         for i, p in zip(data.column("id").to_pylist(), data.column("parent").to_pylist(),
                         strict=True):
-            if table_of.get(p) != want:
+            if table_of.get(p) != want_table:
                 raise ValidationError(
-                    f"parent {p!r} of {i!r} is not a {want} of this mission", record=table,
+                    f"parent {p!r} of {i!r} is not a {want_table} of this mission", record=table,
                     field="parent",
                 )
     for layer, groups in edges.items():
         for (src, dst), data in groups.items():
             name = layer.edge_table
-            if (src, dst) not in (_PARENT_EDGE[layer], (layer.table, layer.table)):
+            rule = catalogue.edge_rule(layer, src, dst)
+            if rule is None:
                 raise ValidationError(f"{name} cannot join {src} to {dst}", record=name)
-            kind = _PARENT_KIND[layer] if src != dst else _SIBLING_KIND.get(layer)
-            kinds = set(data.column("kind").to_pylist())
-            if kind is None or kinds - {kind.value}:
-                raise ValidationError(f"{src}–{dst} edges must be {kind}, got {kinds}",
-                                      record=name, field="kind")
+            kinds = data.column("kind").to_pylist()
+            allowed = {k.value for k in rule.kinds}
+            if set(kinds) - allowed:
+                raise ValidationError(
+                    f"{src}–{dst} edges must be {' or '.join(sorted(allowed))}, got "
+                    f"{sorted(set(map(str, kinds)) - allowed)}", record=name, field="kind")
             weights = data.column("weight").to_numpy(zero_copy_only=False).astype(float)
-            if kind is EdgeKind.SYMBOLIC:
-                if not np.isnan(weights).all():
-                    raise ValidationError("symbolic edges carry no weight", record=name,
-                                          field="weight")
-            elif not (np.isfinite(weights) & (weights >= 0)).all():
+            symbolic = np.asarray([k == EdgeKind.SYMBOLIC.value for k in kinds], dtype=bool)
+            if not np.isnan(weights[symbolic]).all():
+                raise ValidationError("symbolic edges carry no weight", record=name,
+                                      field="weight")
+            rest = weights[~symbolic]
+            if not (np.isfinite(rest) & (rest >= 0)).all():
                 raise ValidationError("weights must be finite and non-negative", record=name,
                                       field="weight")
             for u, v in zip(data.column("from").to_pylist(), data.column("to").to_pylist(),

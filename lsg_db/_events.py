@@ -94,6 +94,7 @@ class MissionEvent:
     detail_json: str | None = field(init=False, default=None, repr=False)
 
     table: ClassVar[str] = EVENT_TABLE
+    column_fields: ClassVar[Mapping[str, str]] = {"detail": "detail_json"}
 
     def __post_init__(self) -> None:
         r = EVENT_TABLE

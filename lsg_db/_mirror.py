@@ -22,16 +22,22 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from scipy import sparse
 
+from ._catalogue import Catalogue, NodeTable
 from ._derived import DerivedCache, new_token
 from ._engine import Engine
 from ._errors import UnknownNodeError, ValidationError
-from ._events import EVENT_TABLE, EventLog, MissionEvent
+from ._events import EventLog, MissionEvent
 from ._model import AGENT_TABLE, EdgeKind, Layer, Status
 
-__all__ = ["AGENT_TABLE", "LocalGraph", "Mirror"]
+__all__ = ["MIRROR_COLUMNS", "LocalGraph", "Mirror", "mirror_columns"]
 
 FloatArray = npt.NDArray[np.float64]
-NODE_TABLES = (AGENT_TABLE, "Target", "Level", "Pose", "Feature")
+#: The columns the mirror keeps (schema column -> mirror field), where a table has them.
+MIRROR_COLUMNS: Mapping[str, str] = {
+    "id": "id", "label": "label", "parent": "parent", "t_created": "t_created",
+    "t_removed": "t_removed", "position": "position", "pose": "pose", "class": "cls",
+    "status": "status", "t_inspected": "t_inspected",
+}
 _KIND_CODES = {EdgeKind.SYMBOLIC: 0, EdgeKind.WEIGHTED: 1, EdgeKind.TRAVERSAL: 2}
 _KINDS = tuple(_KIND_CODES)
 _NO_ORIENTATION = (math.nan, math.nan, math.nan, math.nan)
@@ -225,11 +231,18 @@ def _alive(times: FloatArray, t: float | None) -> npt.NDArray[np.bool_]:
     return (times[:, 0] <= t) & (np.isnan(removed) | (t < removed))
 
 
+def mirror_columns(data: pa.Table) -> pa.Table:
+    """The columns of node rows (named as in the schema) that the mirror keeps, by field."""
+    return pa.table({field: data.column(column) for column, field in MIRROR_COLUMNS.items()
+                     if column in data.column_names})
+
+
 class Mirror:
     """The mission's graph in memory. Mutated only by the store's commits."""
 
-    def __init__(self) -> None:
-        self.nodes = {table: _NodeCols(table) for table in NODE_TABLES}
+    def __init__(self, catalogue: Catalogue) -> None:
+        self.catalogue = catalogue
+        self.nodes = {table.name: _NodeCols(table.name) for table in catalogue.lsg_tables}
         self.where: dict[str, tuple[str, int]] = {}
         self.children: dict[Layer, _Groups] = {layer: _Groups() for layer in Layer}
         self.edges = {layer: _EdgeCols() for layer in Layer}
@@ -450,39 +463,28 @@ class Mirror:
 
     # ----------------------------------------------------------------- bulk
     @classmethod
-    def from_engine(cls, engine: Engine, *, events: bool = True) -> Mirror:
-        """Rebuild the mirror from the database in bulk (one Arrow scan per table); ``events``:
-        whether the schema has the mission event table."""
-        mirror = cls()
-        for table in NODE_TABLES:
+    def from_engine(cls, engine: Engine, catalogue: Catalogue) -> Mirror:
+        """Rebuild the mirror from the database in bulk (one Arrow scan per table)."""
+        mirror = cls(catalogue)
+        for table in catalogue.lsg_tables:
             mirror._load_nodes(table, engine)
         for layer in Layer:
             mirror._load_edges(layer, engine)
-        if events:
+        events = catalogue.events
+        if events is not None:
             mirror.load_events(engine.arrow(
-                f"MATCH (e:{EVENT_TABLE}) RETURN e.id AS id, e.t AS t, e.phase AS phase, "
-                f"e.kind AS kind, e.target AS target, e.detail AS detail",
+                f"MATCH (e:{events.name}) RETURN "
+                + ", ".join(f"e.{c} AS {c}" for c in events.names),
                 context="loading mission events",
             ))
         return mirror
 
-    def _load_nodes(self, table: str, engine: Engine) -> None:
-        extra = {
-            AGENT_TABLE: "n.position AS position, NULL AS cls, NULL AS status, "
-            "NULL AS t_inspected, n.pose AS pose",
-            "Pose": "n.position AS position, NULL AS cls, NULL AS status, "
-            "NULL AS t_inspected, n.pose AS pose",
-            "Target": "n.position AS position, n.class AS cls, n.status AS status, "
-            "n.t_inspected AS t_inspected",
-            "Feature": "n.position AS position, n.class AS cls, NULL AS status, "
-            "NULL AS t_inspected",
-        }.get(table, "n.position AS position, NULL AS cls, NULL AS status, NULL AS t_inspected")
-        data = engine.arrow(
-            f"MATCH (n:{table}) RETURN n.id AS id, n.label AS label, n.parent AS parent, "
-            f"n.t_created AS t_created, n.t_removed AS t_removed, {extra}",
-            context=f"loading {table} nodes",
-        )
-        self.load_node_columns(table, data)
+    def _load_nodes(self, table: NodeTable, engine: Engine) -> None:
+        fields = ", ".join(f"n.{column} AS {field}" for column, field in MIRROR_COLUMNS.items()
+                           if table.has(column))
+        data = engine.arrow(f"MATCH (n:{table.name}) RETURN {fields}",
+                            context=f"loading {table.name} nodes")
+        self.load_node_columns(table.name, data)
 
     def load_node_columns(self, table: str, data: pa.Table) -> None:
         """Append rows given as Arrow columns (id, label, parent, t_created, t_removed,

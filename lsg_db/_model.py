@@ -331,6 +331,8 @@ class Target:
     parent: str | None = None
 
     table: ClassVar[str] = "Target"
+    #: Column -> attribute, where the stored column is named otherwise than the field.
+    column_fields: ClassVar[Mapping[str, str]] = {"class": "cls"}
 
     def __post_init__(self) -> None:
         r = "Target"
@@ -360,6 +362,14 @@ class Target:
         if self.parent is not None:
             _set(self, "parent", _label(r, self.parent, "parent"))
 
+    @property
+    def image_width(self) -> int:
+        return self.image_size[0]
+
+    @property
+    def image_height(self) -> int:
+        return self.image_size[1]
+
     def node_id(self) -> str:
         return self.label
 
@@ -377,6 +387,7 @@ class Level:
     label: str | None = None
 
     table: ClassVar[str] = "Level"
+    column_fields: ClassVar[Mapping[str, str]] = {"level_index": "index"}
 
     def __post_init__(self) -> None:
         r = "Level"
@@ -404,6 +415,7 @@ class Pose:
     label: str | None = None
 
     table: ClassVar[str] = "Pose"
+    column_fields: ClassVar[Mapping[str, str]] = {"pose_index": "index"}
 
     def __post_init__(self) -> None:
         r = "Pose"
@@ -437,6 +449,7 @@ class Feature:
     mask_area: int
 
     table: ClassVar[str] = "Feature"
+    column_fields: ClassVar[Mapping[str, str]] = {"class": "cls"}
 
     def __post_init__(self) -> None:
         r = "Feature"

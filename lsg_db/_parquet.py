@@ -29,43 +29,44 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ._bulk import EDGE_COLUMNS, conform_edges, conform_nodes
+from ._bulk import conform_edges, conform_nodes, edge_columns
+from ._catalogue import Catalogue, NodeTable
 from ._errors import MissionExistsError, MissionNotFoundError, ValidationError
-from ._events import EVENT_TABLE
 from ._model import AGENT_TABLE, Agent, Layer
+from ._schema import Schema
 from ._store import MissionStore
 
 __all__ = ["export_parquet", "import_parquet", "read_mission_tables"]
 
-NODE_TABLES = (AGENT_TABLE, "Target", "Level", "Pose", "Feature")
+_META_TABLE = "LSGMeta"  # the database's own metadata: the manifest row carries it instead
 
 
 def _folder(table: str) -> str:
     return table.lower()
 
 
+def _exported(catalogue: Catalogue) -> list[NodeTable]:
+    """The node tables a dataset holds: the LSG's and the mission events."""
+    return [t for t in catalogue.node_tables.values() if t.name != _META_TABLE]
+
+
 def read_mission_tables(store: MissionStore) -> tuple[dict[str, pa.Table], dict[Layer, pa.Table]]:
-    """Every node table (all schema columns) and every edge table of a mission, as Arrow."""
+    """Every node table (all schema columns, by primary key) and every edge table of a mission,
+    as Arrow."""
     nodes = {}
-    for table in NODE_TABLES:
-        cols = [c for c, _ in store.schema.node_tables()[table]]
-        data = store.query(
-            f"MATCH (n:{table}) RETURN " + ", ".join(f"n.{c} AS {c}" for c in cols)
-            + " ORDER BY n.id"
-        )
-        nodes[table] = data
-    if EVENT_TABLE in store.schema.node_tables():
-        cols = [c for c, _ in store.schema.node_tables()[EVENT_TABLE]]
-        nodes[EVENT_TABLE] = store.query(
-            f"MATCH (n:{EVENT_TABLE}) RETURN " + ", ".join(f"n.{c} AS {c}" for c in cols)
-            + " ORDER BY n.t, n.id"
+    for table in _exported(store.catalogue):
+        key = next(c.name for c in table.columns if c.primary_key)
+        nodes[table.name] = store.query(
+            f"MATCH (n:{table.name}) RETURN " + ", ".join(f"n.{c} AS {c}" for c in table.names)
+            + f" ORDER BY n.{key}"
         )
     edges = {}
     for layer in Layer:
+        rel = store.catalogue.edges(layer)
+        props = "".join(f", e.{c} AS {c}" for c in rel.names)
         edges[layer] = store.query(
-            f"MATCH (a)-[e:{layer.edge_table}]->(b) RETURN a.id AS `from`, label(a) AS from_table, "
-            f"b.id AS `to`, label(b) AS to_table, e.kind AS kind, e.weight AS weight, "
-            f"e.t_created AS t_created ORDER BY `from`, `to`"
+            f"MATCH (a)-[e:{rel.name}]->(b) RETURN a.id AS `from`, label(a) AS from_table, "
+            f"b.id AS `to`, label(b) AS to_table{props} ORDER BY `from`, `to`"
         )
     return nodes, edges
 
@@ -125,12 +126,14 @@ def import_parquet(
     *,
     mission_id: str | None = None,
     engine: str | None = None,
+    schema: Schema | None = None,
 ) -> MissionStore:
     """Create a new mission at ``path`` from one mission of a Parquet dataset.
 
     The content (every node and edge with its properties, images) is identical to the exported
     mission's; the new mission gets a fresh id and records the source in its parameters.
-    ``mission_id`` is needed when the dataset holds several missions.
+    ``mission_id`` is needed when the dataset holds several missions; ``schema`` is the schema
+    of the new mission (default: this lsg-db's).
     """
     dataset = Path(dataset)
     found = _missions_in(dataset)
@@ -160,16 +163,27 @@ def import_parquet(
     params = {**source.get("params", {}), "imported_from": source["mission_id"]}
     created_dir = not Path(path).exists()
     store = MissionStore.create(path, agent=agent, scenario=source.get("scenario"),
-                                params=params, engine=engine)
+                                params=params, engine=engine, schema=schema)
     try:
-        schema = store.schema
+        catalogue = store.catalogue
         nodes = {}
-        for table in NODE_TABLES[1:]:
-            data = read(_folder(table))
+        events = None
+        for table in _exported(catalogue):
+            if table.name == AGENT_TABLE:
+                continue
+            if not (dataset / _folder(table.name) / partition).is_dir():
+                if table is catalogue.events:  # a dataset of a mission from before events
+                    continue
+                raise ValidationError(f"{dataset} lacks the {table.name} table of mission "
+                                      f"{mission_id}", record=table.name)
+            data = read(_folder(table.name))
             if "image_png" in data.column_names:
                 _restore_embedded(store.path, data)
                 data = data.drop_columns(["image_png"])
-            nodes[table] = conform_nodes(schema, table, data)
+            if table is catalogue.events:
+                events = conform_nodes(table, data)
+            else:
+                nodes[table.name] = conform_nodes(table, data)
         edges: dict[Layer, dict[tuple[str, str], pa.Table]] = {}
         for layer in Layer:
             data = read(layer.edge_table.lower())
@@ -180,14 +194,10 @@ def import_parquet(
                 mask = [a == src and b == dst for a, b in zip(
                     data.column("from_table").to_pylist(), data.column("to_table").to_pylist(),
                     strict=True)]
+                rel = catalogue.edges(layer)
                 groups[(src, dst)] = conform_edges(
-                    data.filter(pa.array(mask)).select(list(EDGE_COLUMNS)),
-                    record=layer.edge_table,
-                )
+                    rel, data.filter(pa.array(mask)).select(list(edge_columns(rel))))
             edges[layer] = groups
-        events = None
-        if (dataset / _folder(EVENT_TABLE) / partition).is_dir():
-            events = conform_nodes(schema, EVENT_TABLE, read(_folder(EVENT_TABLE)))
         store._bulk_load(nodes, edges, events=events)
         images = dataset / "images" / partition
         if images.is_dir():

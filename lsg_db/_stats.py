@@ -22,7 +22,7 @@ import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from ._mirror import AGENT_TABLE, Mirror
+from ._mirror import Mirror
 from ._model import Layer
 
 __all__ = ["LayerStats", "layer_stats", "timeline"]
@@ -70,7 +70,7 @@ def _intervals(mirror: Mirror, layer: Layer) -> _Intervals:
     starts = times[:, 0]
     ends = _end(times[:, 1])
     if layer is Layer.TARGET:  # the Agent is a node of the Target layer itself
-        agent = mirror.nodes[AGENT_TABLE].times.values
+        agent = mirror.nodes[Layer.TARGET.parent_table].times.values
         starts = np.concatenate([agent[:, 0], starts])
         ends = np.concatenate([_end(agent[:, 1]), ends])
     copy_starts = np.empty(0)

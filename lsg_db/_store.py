@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 import threading
@@ -17,7 +16,7 @@ import pyarrow as pa
 
 from . import _images
 from ._bulk import validate_bulk
-from ._catalogue import Catalogue
+from ._catalogue import Catalogue, EdgeShape
 from ._engine import Engine, EngineConfig, engine_name
 from ._errors import (
     DuplicateLabelError,
@@ -32,7 +31,7 @@ from ._errors import (
     ValidationError,
 )
 from ._events import EVENT_TABLE, MissionEvent, Phase, event_id, validate_events
-from ._mirror import LocalGraph, Mirror
+from ._mirror import LocalGraph, Mirror, mirror_columns
 from ._mission import Manifest, MissionPaths, WriterLock
 from ._model import (
     AGENT_TABLE,
@@ -50,6 +49,7 @@ from ._model import (
     Target,
 )
 from ._model import _polygon as validate_polygon
+from ._rows import create_edges_statement, create_rows_statement, record_row
 from ._schema import Schema, default_schema
 from ._stats import LayerStats, layer_stats, timeline
 
@@ -152,7 +152,7 @@ class LSGView:
 
     def targets(self, status: Status | None = None) -> list[str]:
         """Ids of the targets alive at this view's time (or with ``status``, pruned included)."""
-        cols = self._mirror.nodes["Target"]
+        cols = self._mirror.nodes[Layer.TARGET.table]
         out = []
         for node_id in cols.ids:
             s = self._mirror.status(node_id, self._t)
@@ -258,13 +258,17 @@ class MissionStore(LSGView):
                     "CREATE (:LSGMeta {key: $k, value: $v})", {"k": key, "v": value},
                     context="writing mission metadata",
                 )
-            eng.execute(_create_statement(AGENT_TABLE), _agent_row(agent), context="adding Agent")
+            agent_table = schema.catalogue.node(AGENT_TABLE)
+            row = record_row(agent_table, agent,
+                             {"id": agent.node_id(), "parent": None, "t_created": 0.0})
+            eng.execute(create_rows_statement(agent_table, tuple(row)), {"rows": [row]},
+                        context="adding Agent")
             eng.execute("COMMIT", context="writing mission metadata")
             manifest.write(paths.manifest)
         except BaseException:
             lock.release()
             raise
-        mirror = Mirror()
+        mirror = Mirror(schema.catalogue)
         mirror.add_node(AGENT_TABLE, agent.node_id(), label=agent.label, parent=None,
                         position=agent.position, t=0.0, orientation=agent.pose[3:])
         return cls(paths, manifest, eng, mirror, lock=lock, schema=schema)
@@ -324,7 +328,7 @@ class MissionStore(LSGView):
                         f"{stored[0][0] if stored else 'none'}, its manifest "
                         f"{manifest.schema_version}: the mission is inconsistent"
                     )
-                mirror = Mirror.from_engine(eng, events=EVENT_TABLE in schema.node_tables())
+                mirror = Mirror.from_engine(eng, schema.catalogue)
             except BaseException:
                 eng.close()
                 raise
@@ -419,7 +423,7 @@ class MissionStore(LSGView):
         if not rows:
             raise UnknownNodeError(f"no node {node_id!r} in the database")
         props = {k.removeprefix("n."): v for k, v in rows[0].items()}
-        if table == "Target":  # the polygon as (x, y) vertices, derived from its two columns
+        if table == Layer.TARGET.table:  # the polygon as (x, y) vertices, from its two columns
             xs, ys = props.get("polygon_x"), props.get("polygon_y")
             props["polygon"] = [[x, y] for x, y in zip(xs, ys or (), strict=True)] if xs else None
         return Node(
@@ -486,7 +490,7 @@ class MissionStore(LSGView):
             raise ReadOnlyError(f"mission {self.path} is open read-only")
         mirror = self._mirror
         if events is not None and events.num_rows:
-            if EVENT_TABLE not in self._schema.node_tables():
+            if self.catalogue.events is None:
                 raise SchemaVersionError(
                     f"schema version {self._schema.version} has no {EVENT_TABLE} table")
             if len(mirror.events):
@@ -494,7 +498,7 @@ class MissionStore(LSGView):
                                       "events", record=EVENT_TABLE)
             validate_events(events)
         validate_bulk(
-            nodes, edges, existing=mirror.where,
+            self.catalogue, nodes, edges, existing=mirror.where,
             existing_parent={
                 nid: mirror.nodes[t].parents[r] for nid, (t, r) in mirror.where.items()
             },
@@ -522,7 +526,7 @@ class MissionStore(LSGView):
                 raise
             eng.execute("COMMIT", context="bulk load")
             for table, data in nodes.items():
-                self._mirror.load_node_columns(table, _mirror_columns(table, data))
+                self._mirror.load_node_columns(table, mirror_columns(data))
             for layer, groups in edges.items():
                 for data in groups.values():
                     self._mirror.load_edge_columns(
@@ -540,112 +544,6 @@ def _check_engine(paths: MissionPaths, manifest: Manifest, name: str) -> None:
             f"LSG_ENGINE={manifest.engine} lsg export {paths.root} --parquet DIR, then "
             f"LSG_ENGINE={name} lsg import DIR NEW_MISSION"
         )
-
-
-def _mirror_columns(table: str, data: pa.Table) -> pa.Table:
-    cols = {
-        "id": data.column("id"),
-        "label": data.column("label"),
-        "parent": data.column("parent"),
-        "t_created": data.column("t_created"),
-        "t_removed": data.column("t_removed"),
-        "position": data.column("position"),
-    }
-    if "pose" in data.column_names:
-        cols["pose"] = data.column("pose")
-    if "class" in data.column_names:
-        cols["cls"] = data.column("class")
-    if "status" in data.column_names:
-        cols["status"] = data.column("status")
-        cols["t_inspected"] = data.column("t_inspected")
-    return pa.table(cols)
-
-
-# ----------------------------------------------------------------- rows and statements
-_COLUMNS: dict[str, tuple[str, ...]] = {
-    AGENT_TABLE: ("id", "label", "parent", "t_created", "position", "pose"),
-    "Target": ("id", "label", "parent", "t_created", "class", "status", "position", "confidence",
-               "mask_area", "image_width", "image_height", "utility", "image"),
-    "Level": ("id", "label", "parent", "t_created", "level_index", "position"),
-    "Pose": ("id", "label", "parent", "t_created", "pose_index", "position", "pose", "image"),
-    "Feature": ("id", "label", "parent", "t_created", "class", "position", "confidence",
-                "mask_area"),
-}
-
-
-_NUMERIC = {"t_created": "DOUBLE", "confidence": "DOUBLE", "utility": "DOUBLE",
-            "mask_area": "INT64", "image_width": "INT64", "image_height": "INT64",
-            "level_index": "INT64", "pose_index": "INT64"}
-
-
-def _create_statement(table: str) -> str:
-    props = ", ".join(f"{c}: ${c}" for c in _COLUMNS[table])
-    return f"CREATE (:{table} {{{props}}})"
-
-
-@functools.cache
-def _unwind_create(table: str) -> str:
-    """One statement creating every row of ``$rows``. Numbers are cast explicitly: a column
-    whose values are all None would otherwise be typed STRING."""
-    props = ", ".join(
-        f"{c}: CAST(r.{c} AS {_NUMERIC[c]})" if c in _NUMERIC else f"{c}: r.{c}"
-        for c in _COLUMNS[table]
-    )
-    return f"UNWIND $rows AS r CREATE (:{table} {{{props}}})"
-
-
-_CREATE_EVENTS = (
-    f"UNWIND $rows AS r CREATE (:{EVENT_TABLE} {{id: r.id, t: CAST(r.t AS DOUBLE), "
-    f"phase: r.phase, kind: r.kind, target: r.target, detail: r.detail}})"
-)
-
-
-@functools.cache
-def _unwind_edges(edge_table: str, from_table: str, to_table: str) -> str:
-    return (
-        f"UNWIND $rows AS r MATCH (a:{from_table} {{id: r.u}}), (b:{to_table} {{id: r.v}}) "
-        f"CREATE (a)-[:{edge_table} {{kind: r.kind, weight: CAST(r.weight AS DOUBLE), "
-        f"t_created: CAST(r.t AS DOUBLE)}}]->(b)"
-    )
-
-
-def _agent_row(agent: Agent) -> dict[str, Any]:
-    return {"id": agent.node_id(), "label": agent.label, "parent": None, "t_created": 0.0,
-            "position": list(agent.position), "pose": list(agent.pose)}
-
-
-def _node_row(record: NodeRecord, node_id: str, parent: str, t: float,
-              image: str | None) -> dict[str, Any]:
-    base: dict[str, Any] = {"id": node_id, "label": record.label, "parent": parent,
-                            "t_created": t}
-    if isinstance(record, Target):
-        base.update({"class": record.cls, "status": Status.DETECTED.value,
-                     "position": list(record.position), "confidence": record.confidence,
-                     "mask_area": record.mask_area, "image_width": record.image_size[0],
-                     "image_height": record.image_size[1], "utility": record.utility,
-                     "image": image})
-    elif isinstance(record, Level):
-        base.update({"level_index": record.index, "position": list(record.position)})
-    elif isinstance(record, Pose):
-        base.update({"pose_index": record.index, "position": list(record.position),
-                     "pose": list(record.pose), "image": image})
-    elif isinstance(record, Feature):
-        base.update({"class": record.cls, "position": list(record.position),
-                     "confidence": record.confidence, "mask_area": record.mask_area})
-    return base
-
-
-# Which tables an edge of each layer may join, and with which kinds (DESIGN.md §2). "parent":
-# the first table holds the local graph's parent, the second its child; "sibling": two children.
-_EDGE_RULES: dict[tuple[Layer, str, str], tuple[str, frozenset[EdgeKind]]] = {
-    (Layer.TARGET, AGENT_TABLE, "Target"): ("parent", frozenset({EdgeKind.SYMBOLIC})),
-    (Layer.TARGET, "Target", "Target"): ("sibling", frozenset({EdgeKind.TRAVERSAL})),
-    (Layer.LEVEL, "Target", "Level"): ("parent", frozenset({EdgeKind.SYMBOLIC})),
-    (Layer.LEVEL, "Level", "Level"): ("sibling", frozenset({EdgeKind.WEIGHTED})),
-    (Layer.POSE, "Level", "Pose"): ("parent", frozenset({EdgeKind.WEIGHTED})),
-    (Layer.POSE, "Pose", "Pose"): ("sibling", frozenset({EdgeKind.WEIGHTED})),
-    (Layer.FEATURE, "Pose", "Feature"): ("parent", frozenset({EdgeKind.SYMBOLIC})),
-}
 
 
 class _Pending:
@@ -688,12 +586,13 @@ class Transaction:
         self._edge_keys: set[tuple[str, str]] = set()
         # creations are batched per table (one UNWIND statement each: a statement costs far
         # more to compile than to run); other changes run in order after them
-        self._node_rows: dict[str, list[dict[str, Any]]] = {}
-        self._edge_rows: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+        self._catalogue = store.catalogue
+        self._node_rows: dict[tuple[str, tuple[str, ...]], list[dict[str, Any]]] = {}
+        self._edge_rows: dict[tuple[Layer, str, str, tuple[str, ...]], list[dict[str, Any]]] = {}
         self._statements: list[tuple[str, dict[str, Any], str]] = []
         self._images: list[tuple[Path, Any]] = []
         self._mirror_ops: list[tuple[str, tuple[Any, ...], dict[str, Any]]] = []
-        self._event_rows: list[dict[str, Any]] = []
+        self._events = 0
         self._done = False
 
     # ------------------------------------------------------------- lookups
@@ -771,7 +670,7 @@ class Transaction:
                                   field="parent")
         label = record.label
         assert label is not None  # records fill their default label on construction
-        node_id = f"{parent}/{label}" if table != "Target" else label
+        node_id = f"{parent}/{label}" if layer is not Layer.TARGET else label
         if self._exists(node_id):
             raise DuplicateLabelError(
                 f"label {label!r} is already taken in the {layer.name.title()} graph of "
@@ -784,8 +683,11 @@ class Transaction:
         status = Status.DETECTED if isinstance(record, Target) else None
         position = record.position
         self._pending[node_id] = _Pending(table, parent, label, position, status)
-        self._node_rows.setdefault(table, []).append(
-            _node_row(record, node_id, parent, self.t, image_rel))
+        computed: dict[str, Any] = {"id": node_id, "label": label, "parent": parent,
+                                    "t_created": self.t, "image": image_rel}
+        if status is not None:
+            computed["status"] = status
+        self._queue_row(table, record, computed)
         cls = record.cls if isinstance(record, (Target, Feature)) else None
         orientation = record.pose[3:] if isinstance(record, Pose) else None
         self._mirror_ops.append(("add_node", (table, node_id), {
@@ -795,7 +697,7 @@ class Transaction:
         return node_id
 
     def _add_event(self, event: MissionEvent) -> str:
-        if EVENT_TABLE not in self._store.schema.node_tables():
+        if self._catalogue.events is None:
             raise SchemaVersionError(
                 f"schema version {self._store.schema.version} has no {EVENT_TABLE} table: "
                 f"migrate the mission (lsg migrate {self._store.path})"
@@ -805,12 +707,15 @@ class Transaction:
                 f"target {event.target!r} is not a node of this mission", record=EVENT_TABLE,
                 field="target", suggestions=_similar(event.target, self._mirror.where),
             )
-        node_id = event_id(self._mirror.events.next_number + len(self._event_rows))
-        self._event_rows.append({"id": node_id, "t": self.t, "phase": event.phase.value,
-                                 "kind": event.kind, "target": event.target,
-                                 "detail": event.detail_json})
+        node_id = event_id(self._mirror.events.next_number + self._events)
+        self._events += 1
+        self._queue_row(EVENT_TABLE, event, {"id": node_id, "t": self.t})
         self._mirror_ops.append(("add_event", (node_id, self.t, event), {}))
         return node_id
+
+    def _queue_row(self, table: str, record: object, computed: Mapping[str, Any]) -> None:
+        row = record_row(self._catalogue.node(table), record, computed)
+        self._node_rows.setdefault((table, tuple(row)), []).append(row)
 
     # ------------------------------------------------------------- edges
     def _add_edge(self, edge: Edge) -> str:
@@ -822,16 +727,17 @@ class Transaction:
                                       suggestions=_similar(end, self._mirror.where))
         u, v = edge.u, edge.v
         iu, iv = self._info(u), self._info(v)
-        rule = _EDGE_RULES.get((layer, iu.table, iv.table))
-        if rule is None and (layer, iv.table, iu.table) in _EDGE_RULES:
-            u, v, iu, iv = v, u, iv, iu
-            rule = _EDGE_RULES[(layer, iu.table, iv.table)]
+        rule = self._catalogue.edge_rule(layer, iu.table, iv.table)
+        if rule is None:
+            rule = self._catalogue.edge_rule(layer, iv.table, iu.table)
+            if rule is not None:
+                u, v, iu, iv = v, u, iv, iu
         if rule is None:
             raise ValidationError(
                 f"a {layer.name.title()} edge cannot join a {iu.table} and a {iv.table} "
                 f"({edge.u!r}, {edge.v!r})", record=name,
             )
-        shape, kinds = rule
+        kinds = rule.kinds
         if edge.kind not in kinds:
             raise ValidationError(
                 f"a {iu.table}–{iv.table} edge is {' or '.join(k.value for k in kinds)}, "
@@ -840,7 +746,7 @@ class Transaction:
         for end, info in ((u, iu), (v, iv)):
             if not info.alive:
                 raise ValidationError(f"node {end!r} has been pruned", record=name)
-        if shape == "parent":
+        if rule.shape is EdgeShape.PARENT:
             if iv.parent != u:
                 raise ValidationError(
                     f"{v!r} is not in the local graph of {u!r} (its parent is {iv.parent!r})",
@@ -869,8 +775,10 @@ class Transaction:
         if weight is None and edge.kind is not EdgeKind.SYMBOLIC:
             weight = math.dist(iu.position, iv.position)
         self._edge_keys.add(key)
-        self._edge_rows.setdefault((layer.edge_table, iu.table, iv.table), []).append(
-            {"u": u, "v": v, "kind": edge.kind.value, "weight": weight, "t": self.t})
+        row = record_row(self._catalogue.edges(layer), edge,
+                         {"kind": edge.kind, "weight": weight, "t_created": self.t})
+        self._edge_rows.setdefault((layer, iu.table, iv.table, tuple(row)), []).append(
+            {"u": u, "v": v, **row})
         self._mirror_ops.append(("add_edge", (layer, u, v), {
             "kind": edge.kind, "weight": weight, "t": self.t, "graph": graph}))
         return u
@@ -885,25 +793,26 @@ class Transaction:
         self._check_open()
         status = Status(status)
         info = self._info(target_id) if self._exists(target_id) else None
-        if info is None or info.table != "Target":
+        if info is None or info.table != Layer.TARGET.table:
             raise UnknownNodeError(f"no target {target_id!r} in this mission",
                                    suggestions=_similar(target_id, self._mirror.where))
         assert info.status is not None
         if status not in ALLOWED_TRANSITIONS[info.status]:
             raise StatusTransitionError(
                 f"target {target_id!r} is {info.status.value}; it cannot become {status.value}",
-                record="Target", field="status",
+                record=Target.__name__, field="status",
             )
         if status is Status.PRUNED:
             self.prune(target_id, reason=reason or "pruned")
             return
-        ring = validate_polygon("Target", polygon)
+        ring = validate_polygon(Target.__name__, polygon)
         if ring is None:
             raise ValidationError("an inspected target needs its level-0 view-pose polygon",
-                                  record="Target", field="polygon")
+                                  record=Target.__name__, field="polygon")
         self._replace(target_id, info, status=status)
         self._statements.append((
-            "MATCH (n:Target {id: $id}) SET n.status = $status, n.t_inspected = $t, "
+            f"MATCH (n:{Layer.TARGET.table} {{id: $id}}) SET n.status = $status, "
+            "n.t_inspected = $t, "
             "n.polygon_x = $xs, n.polygon_y = $ys",
             {"id": target_id, "status": status.value, "t": self.t,
              "xs": [p[0] for p in ring], "ys": [p[1] for p in ring]},
@@ -915,12 +824,12 @@ class Transaction:
         """Record a target's latest utility (the ranking of DESIGN.md §3)."""
         self._check_open()
         info = self._info(target_id) if self._exists(target_id) else None
-        if info is None or info.table != "Target":
+        if info is None or info.table != Layer.TARGET.table:
             raise UnknownNodeError(f"no target {target_id!r} in this mission")
         if not isinstance(utility, (int, float)) or not math.isfinite(utility):
-            raise ValidationError(f"must be finite, got {utility!r}", record="Target",
+            raise ValidationError(f"must be finite, got {utility!r}", record=Target.__name__,
                                   field="utility")
-        self._statements.append(("MATCH (n:Target {id: $id}) SET n.utility = $u",
+        self._statements.append((f"MATCH (n:{Layer.TARGET.table} {{id: $id}}) SET n.utility = $u",
                                  {"id": target_id, "u": float(utility)},
                                  f"setting the utility of {target_id!r}"))
 
@@ -943,7 +852,7 @@ class Transaction:
         if info.status is Status.INSPECTED:
             raise StatusTransitionError(
                 f"target {node_id!r} is inspected; pruning never changes inspected targets",
-                record="Target", field="status",
+                record=Target.__name__, field="status",
             )
         removed = [node_id, *self._descendants(node_id)]
         for rid in removed:
@@ -952,7 +861,7 @@ class Transaction:
                 continue
             self._replace(rid, rinfo, alive=False,
                           status=Status.PRUNED if rinfo.status else None)
-            status_set = ", n.status = 'pruned'" if rinfo.table == "Target" else ""
+            status_set = f", n.status = '{Status.PRUNED.value}'" if rinfo.status else ""
             self._statements.append((
                 f"MATCH (n:{rinfo.table} {{id: $id}}) SET n.t_removed = $t, "
                 f"n.removed_reason = $reason{status_set}",
@@ -991,19 +900,19 @@ class Transaction:
     def _commit(self) -> None:
         self._check_open()
         self._done = True
+        order = {name: i for i, name in enumerate(self._catalogue.node_tables)}
         statements = [
-            (_unwind_create(table), {"rows": self._node_rows[table]},
-             f"adding {len(self._node_rows[table])} {table} node(s)")
-            for table in _COLUMNS if table in self._node_rows
+            (create_rows_statement(self._catalogue.node(table), keys), {"rows": rows},
+             f"adding {len(rows)} {table} row(s)")
+            for (table, keys), rows in sorted(self._node_rows.items(),
+                                              key=lambda item: order[item[0][0]])
         ]
         statements += [
-            (_unwind_edges(*key), {"rows": rows}, f"adding {len(rows)} {key[0]} edge(s)")
-            for key, rows in self._edge_rows.items()
+            (create_edges_statement(self._catalogue.edges(layer), src, dst, keys),
+             {"rows": rows}, f"adding {len(rows)} {layer.edge_table} edge(s)")
+            for (layer, src, dst, keys), rows in self._edge_rows.items()
         ]
         statements += self._statements
-        if self._event_rows:
-            statements.append((_CREATE_EVENTS, {"rows": self._event_rows},
-                               f"adding {len(self._event_rows)} mission event(s)"))
         if not statements:
             return
         store = self._store

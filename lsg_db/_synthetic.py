@@ -17,10 +17,14 @@ import numpy as np
 import pyarrow as pa
 
 from ._bulk import conform_edges, conform_nodes
-from ._model import Agent, Layer
+from ._model import AGENT_TABLE, Agent, EdgeKind, Layer, Status
 from ._store import MissionStore
 
 __all__ = ["synthetic_lsg"]
+
+AGENT = AGENT_TABLE
+TARGET, LEVEL, POSE, FEATURE = (layer.table for layer in Layer)
+SYMBOLIC, WEIGHTED, TRAVERSAL = (kind.value for kind in EdgeKind)
 
 _PARTS = ("front-bumper", "hood", "front-left-door", "front-right-door", "tailgate",
           "rear-bumper", "windshield", "roof")
@@ -76,7 +80,7 @@ def synthetic_lsg(
                                 params={"n_targets": n_targets, "levels": levels, "poses": poses,
                                         "features": features, "seed": seed}, engine=engine)
     try:
-        schema = store.schema
+        catalogue = store.catalogue
         angles = 2 * math.pi * np.arange(poses) / poses
         ring = np.column_stack([np.cos(angles), np.sin(angles)]) * ring_radius
         polygon_x = [[float(cx + x) for x in ring[:, 0]] for cx, _, _ in centre]
@@ -84,7 +88,7 @@ def synthetic_lsg(
         targets = pa.table({
             "id": tids, "label": tids, "parent": ["agent"] * n_targets,
             "t_created": t_target, "t_removed": pa.nulls(n_targets, pa.float64()),
-            "class": ["car"] * n_targets, "status": ["inspected"] * n_targets,
+            "class": ["car"] * n_targets, "status": [Status.INSPECTED.value] * n_targets,
             "t_inspected": t_target + 9.0, "position": _fsl(centre, 3),
             "confidence": rng.uniform(0.6, 0.99, n_targets),
             "mask_area": rng.integers(2000, 50000, n_targets),
@@ -133,10 +137,10 @@ def synthetic_lsg(
             "mask_area": rng.integers(500, 20000, len(fids)),
         })
         nodes = {
-            "Target": conform_nodes(schema, "Target", targets),
-            "Level": conform_nodes(schema, "Level", level_tab),
-            "Pose": conform_nodes(schema, "Pose", pose_tab),
-            "Feature": conform_nodes(schema, "Feature", feature_tab),
+            TARGET: conform_nodes(catalogue.table(Layer.TARGET), targets),
+            LEVEL: conform_nodes(catalogue.table(Layer.LEVEL), level_tab),
+            POSE: conform_nodes(catalogue.table(Layer.POSE), pose_tab),
+            FEATURE: conform_nodes(catalogue.table(Layer.FEATURE), feature_tab),
         }
         # edges
         gx = idx % side
@@ -145,36 +149,36 @@ def synthetic_lsg(
         ta = np.concatenate([right, up])
         tb = np.concatenate([right + 1, up + side])
         t_edges = {
-            ("Agent", "Target"): _edges(["agent"] * n_targets, tids, "symbolic", None, t_target),
-            ("Target", "Target"): _edges(
-                [tids[a] for a in ta], [tids[b] for b in tb], "traversal",
+            (AGENT, TARGET): _edges(["agent"] * n_targets, tids, SYMBOLIC, None, t_target),
+            (TARGET, TARGET): _edges(
+                [tids[a] for a in ta], [tids[b] for b in tb], TRAVERSAL,
                 np.linalg.norm(centre[ta] - centre[tb], axis=1),
                 np.maximum(t_target[ta], t_target[tb]) + 9.5),
         }
         same = np.nonzero(li[:-1] + 1 == li[1:])[0]
         l_edges = {
-            ("Target", "Level"): _edges([tids[t] for t in ti], lids, "symbolic", None, t_level),
-            ("Level", "Level"): _edges(
-                [lids[a] for a in same], [lids[a + 1] for a in same], "weighted",
+            (TARGET, LEVEL): _edges([tids[t] for t in ti], lids, SYMBOLIC, None, t_level),
+            (LEVEL, LEVEL): _edges(
+                [lids[a] for a in same], [lids[a + 1] for a in same], WEIGHTED,
                 np.full(len(same), level_height), t_level[same + 1]),
         }
         first = np.nonzero(pj == 0)[0]
         last = np.nonzero(pj == poses - 1)[0]
         chain = np.nonzero(pj[:-1] + 1 == pj[1:])[0]
         p_edges = {
-            ("Level", "Pose"): _edges(
+            (LEVEL, POSE): _edges(
                 [lids[lj[a]] for a in np.concatenate([first, last])],
-                [pids[a] for a in np.concatenate([first, last])], "weighted",
+                [pids[a] for a in np.concatenate([first, last])], WEIGHTED,
                 np.full(len(first) + len(last), ring_radius),
                 t_pose[np.concatenate([first, last])]),
-            ("Pose", "Pose"): _edges(
-                [pids[a] for a in chain], [pids[a + 1] for a in chain], "weighted",
+            (POSE, POSE): _edges(
+                [pids[a] for a in chain], [pids[a + 1] for a in chain], WEIGHTED,
                 np.linalg.norm(ppos[chain] - ppos[chain + 1], axis=1), t_pose[chain + 1]),
         }
-        f_edges = {("Pose", "Feature"): _edges([pids[p] for p in fp], fids, "symbolic", None,
+        f_edges = {(POSE, FEATURE): _edges([pids[p] for p in fp], fids, SYMBOLIC, None,
                                                t_pose[fp])}
         edges = {
-            layer: {pair: conform_edges(data, record=layer.edge_table)
+            layer: {pair: conform_edges(catalogue.edges(layer), data)
                     for pair, data in groups.items()}
             for layer, groups in ((Layer.TARGET, t_edges), (Layer.LEVEL, l_edges),
                                   (Layer.POSE, p_edges), (Layer.FEATURE, f_edges))

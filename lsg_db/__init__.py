@@ -83,6 +83,7 @@ from ._schema import Schema, default_schema
 from ._stats import LayerStats
 from ._store import LSGView, MissionStore, Transaction, migrate_mission
 from ._synthetic import synthetic_lsg
+from ._validate import as_pose
 
 __all__ = [
     "CORE_COLUMNS",
@@ -147,6 +148,7 @@ __all__ = [
     "UtilityWeights",
     "ValidationError",
     "ViewPose",
+    "as_pose",
     "build_two_car_example",
     "catalogue_of",
     "default_catalogue",

@@ -24,6 +24,7 @@ from typing import Any, ClassVar
 import pyarrow as pa
 
 from ._errors import ValidationError
+from ._validate import as_node_id
 
 __all__ = [
     "EVENT_TABLE", "EventLog", "MissionEvent", "Phase", "event_id", "event_number",
@@ -32,7 +33,6 @@ __all__ = [
 
 EVENT_TABLE = "MissionEvent"
 _ID = re.compile(r"^event-(\d+)$")
-_NODE_ID = re.compile(r"^[^\s/][^/]*(?<!\s)(/[^\s/][^/]*(?<!\s))*$")
 
 
 class Phase(Enum):
@@ -112,11 +112,8 @@ class MissionEvent:
                 f"must be a non-empty string without surrounding spaces, got {self.kind!r}",
                 record=r, field="kind",
             )
-        if self.target is not None and (
-            not isinstance(self.target, str) or not _NODE_ID.match(self.target)
-        ):
-            raise ValidationError(f"must be a node id or None, got {self.target!r}",
-                                  record=r, field="target")
+        if self.target is not None:
+            as_node_id(self.target, record=r, field="target")
         if self.detail is not None:
             if not isinstance(self.detail, Mapping):
                 raise ValidationError(

@@ -1,25 +1,31 @@
 """Layers, statuses and the typed records a mission is written with.
 
-Records are frozen dataclasses that validate themselves on construction: a record that exists is
-well formed (shapes, finite numbers, unit quaternions, ranges). What needs the mission to check
+Records are frozen dataclasses that validate themselves on construction with the rules of
+``lsg_db._validate``: a record that exists is well formed (shapes, finite numbers, unit
+quaternions, ranges). What needs the mission to check
 (known parent, unique label, allowed status change) is checked by the transaction before anything
 is written.
 """
 
 from __future__ import annotations
 
-import math
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
-from pathlib import Path
 from typing import Any, ClassVar, TypeAlias
 
-import numpy as np
-import numpy.typing as npt
-
 from ._errors import ValidationError
+from ._validate import (
+    ImageInput,
+    as_count,
+    as_image,
+    as_label,
+    as_node_id,
+    as_number,
+    as_pose_tuple,
+    as_unit_interval,
+    as_vector,
+)
 
 __all__ = [
     "AGENT_TABLE",
@@ -43,7 +49,6 @@ __all__ = [
 
 Vec3: TypeAlias = tuple[float, float, float]
 Pose7: TypeAlias = tuple[float, float, float, float, float, float, float]
-ImageInput: TypeAlias = "npt.NDArray[np.uint8] | Path | None"
 
 AGENT_TABLE = "Agent"
 
@@ -135,130 +140,37 @@ class EdgeKind(Enum):
     TRAVERSAL = "traversal"
 
 
-_LABEL = re.compile(r"^[^\s/][^/]*(?<!\s)$")
-
-
+# The value rules live in ._validate; these keep the records' calls short.
 def _label(record: str, value: object, name: str = "label") -> str:
-    if not isinstance(value, str) or not _LABEL.match(value) or any(c < " " for c in value):
-        raise ValidationError(
-            f"must be a non-empty string without '/', control characters or surrounding "
-            f"spaces, got {value!r}",
-            record=record,
-            field=name,
-        )
-    return value
+    return as_label(value, record=record, field=name)
 
 
 def _vector(record: str, name: str, value: object, n: int) -> tuple[float, ...]:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(
-            f"must be {n} numbers, got {value!r}", record=record, field=name
-        ) from exc
-    if arr.shape != (n,):
-        raise ValidationError(
-            f"must have shape ({n},), got shape {arr.shape}", record=record, field=name
-        )
-    if not np.all(np.isfinite(arr)):
-        raise ValidationError(
-            f"must be finite, got {arr.tolist()}", record=record, field=name
-        )
-    return tuple(float(x) for x in arr)
+    return as_vector(value, n, field=name, record=record)
 
 
 def _pose(record: str, name: str, value: object) -> Pose7:
-    pose = _vector(record, name, value, 7)
-    norm = math.sqrt(sum(q * q for q in pose[3:]))
-    if abs(norm - 1.0) > 1e-3:
-        raise ValidationError(
-            f"quaternion (qx, qy, qz, qw) = {pose[3:]} must be a unit quaternion "
-            f"(norm {norm:.6g})",
-            record=record,
-            field=name,
-        )
-    q = tuple(x / norm for x in pose[3:])
-    return (pose[0], pose[1], pose[2], q[0], q[1], q[2], q[3])
+    return as_pose_tuple(value, what=name, record=record)
 
 
 def _unit_interval(record: str, name: str, value: object) -> float:
-    x = _number(record, name, value)
-    if not 0.0 <= x <= 1.0:
-        raise ValidationError(f"must lie in [0, 1], got {x}", record=record, field=name)
-    return x
+    return as_unit_interval(value, field=name, record=record)
 
 
 def _number(record: str, name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValidationError(f"must be a number, got {value!r}", record=record, field=name)
-    x = float(value)
-    if not math.isfinite(x):
-        raise ValidationError(f"must be finite, got {x}", record=record, field=name)
-    return x
+    return as_number(value, field=name, record=record)
 
 
 def _count(record: str, name: str, value: object, *, positive: bool = False) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValidationError(
-            f"must be an integer, got {value!r}", record=record, field=name
-        )
-    n = int(value)
-    if n < (1 if positive else 0):
-        raise ValidationError(
-            f"must be {'positive' if positive else 'non-negative'}, got {n}",
-            record=record,
-            field=name,
-        )
-    return n
+    return as_count(value, field=name, record=record, positive=positive)
 
 
 def _image(record: str, value: object) -> ImageInput:
-    if value is None:
-        return None
-    if isinstance(value, (str, Path)):
-        path = Path(value)
-        if not path.is_file():
-            raise ValidationError(f"no image file at {path}", record=record, field="image")
-        return path
-    if isinstance(value, np.ndarray):
-        if value.dtype != np.uint8 or value.ndim not in (2, 3) or (
-            value.ndim == 3 and value.shape[2] not in (3, 4)
-        ):
-            raise ValidationError(
-                f"must be a uint8 array of shape HxW, HxWx3 or HxWx4, got {value.dtype} "
-                f"{value.shape}",
-                record=record,
-                field="image",
-            )
-        if value.shape[0] == 0 or value.shape[1] == 0:
-            raise ValidationError("must not be empty", record=record, field="image")
-        return value
-    raise ValidationError(
-        f"must be a uint8 numpy array, a path to an image file or None, got "
-        f"{type(value).__name__}",
-        record=record,
-        field="image",
-    )
+    return as_image(value, record=record)
 
 
-def _polygon(record: str, value: object) -> tuple[tuple[float, float], ...] | None:
-    if value is None:
-        return None
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(
-            f"must be a sequence of (x, y) vertices, got {value!r}", record=record, field="polygon"
-        ) from exc
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 3:
-        raise ValidationError(
-            f"must be at least 3 (x, y) vertices, got shape {arr.shape}",
-            record=record,
-            field="polygon",
-        )
-    if not np.all(np.isfinite(arr)):
-        raise ValidationError("vertices must be finite", record=record, field="polygon")
-    return tuple((float(x), float(y)) for x, y in arr)
+def _path(record: str, value: object) -> str:
+    return as_node_id(value, record=record)
 
 
 def _set(obj: object, name: str, value: object) -> None:
@@ -462,18 +374,6 @@ class Feature:
 
     def node_id(self) -> str:
         return f"{self.parent}/{self.label}"
-
-
-def _path(record: str, value: object) -> str:
-    if not isinstance(value, str) or not value or any(
-        not _LABEL.match(part) for part in value.split("/")
-    ):
-        raise ValidationError(
-            f"must be a node id such as 'car-0/Level-0', got {value!r}",
-            record=record,
-            field="parent",
-        )
-    return value
 
 
 NodeRecord: TypeAlias = Agent | Target | Level | Pose | Feature

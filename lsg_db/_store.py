@@ -48,10 +48,10 @@ from ._model import (
     Status,
     Target,
 )
-from ._model import _polygon as validate_polygon
 from ._rows import create_edges_statement, create_rows_statement, record_row
 from ._schema import Schema, default_schema
 from ._stats import LayerStats, layer_stats, timeline
+from ._validate import as_polygon
 
 __all__ = ["LSGView", "MissionStore", "Transaction", "migrate_mission"]
 
@@ -805,7 +805,7 @@ class Transaction:
         if status is Status.PRUNED:
             self.prune(target_id, reason=reason or "pruned")
             return
-        ring = validate_polygon(Target.__name__, polygon)
+        ring = as_polygon(polygon, record=Target.__name__)
         if ring is None:
             raise ValidationError("an inspected target needs its level-0 view-pose polygon",
                                   record=Target.__name__, field="polygon")

@@ -81,9 +81,11 @@ from ._model import (
 from ._parquet import export_parquet, import_parquet
 from ._schema import Schema, default_schema
 from ._stats import LayerStats
-from ._store import LSGView, MissionStore, Transaction, migrate_mission
+from ._store import MissionStore, migrate_mission
 from ._synthetic import synthetic_lsg
+from ._transaction import Transaction
 from ._validate import as_pose
+from ._view import LSGView
 
 __all__ = [
     "CORE_COLUMNS",

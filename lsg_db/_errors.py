@@ -8,7 +8,7 @@ the builtin exception a Python user would reach for (``ValueError``, ``KeyError`
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 __all__ = [
     "CypherError",
@@ -28,6 +28,7 @@ __all__ = [
     "TransactionError",
     "UnknownNodeError",
     "ValidationError",
+    "close_matches",
     "engine_error",
 ]
 
@@ -175,3 +176,10 @@ def engine_error(exc: BaseException, *, context: str) -> LSGError:
     if "timeout" in text.lower() or "interrupted" in text.lower():
         return QueryTimeoutError(f"{context}: {first_line}", engine_message=text)
     return EngineError(f"{context}: {first_line}", engine_message=text)
+
+
+def close_matches(name: str, known: Iterable[str], n: int = 3) -> list[str]:
+    """Up to ``n`` of ``known`` that look like ``name`` (for an error's suggestions)."""
+    import difflib
+
+    return difflib.get_close_matches(name, list(known), n=n, cutoff=0.75)

@@ -198,7 +198,7 @@ def import_parquet(
                 groups[(src, dst)] = conform_edges(
                     rel, data.filter(pa.array(mask)).select(list(edge_columns(rel))))
             edges[layer] = groups
-        store._bulk_load(nodes, edges, events=events)
+        store.bulk_load(nodes, edges, events=events)
         images = dataset / "images" / partition
         if images.is_dir():
             shutil.copytree(images, store.path / "images", dirs_exist_ok=True)

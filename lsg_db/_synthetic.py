@@ -183,7 +183,7 @@ def synthetic_lsg(
             for layer, groups in ((Layer.TARGET, t_edges), (Layer.LEVEL, l_edges),
                                   (Layer.POSE, p_edges), (Layer.FEATURE, f_edges))
         }
-        store._bulk_load(nodes, edges)
+        store.bulk_load(nodes, edges)
     except BaseException:
         store.close()
         raise

@@ -141,6 +141,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argparse.Namespace:
+    """``parse_args``, except that a command may collect positionals given after its options.
+
+    argparse gives a ``nargs="*"`` positional only the words before the first option, so
+    ``lsg query M --json "list targets"`` would be a usage error. A command that sets
+    ``set_defaults(more_positionals="dest")`` gets such trailing words appended to
+    ``args.dest``; any other leftover is the usual usage error.
+    """
+    args, extras = parser.parse_known_args(argv)
+    dest = getattr(args, "more_positionals", None)
+    unknown = extras if dest is None else [e for e in extras if e.startswith("-")]
+    if unknown:
+        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+    if extras and dest is not None:
+        getattr(args, dest).extend(extras)
+    return args
+
+
 # ----------------------------------------------------------------------------- errors
 def _is_project_error(exc: BaseException) -> bool:
     return any(cls.__module__.split(".")[0] in _PROJECT_PACKAGES for cls in type(exc).__mro__)
@@ -184,7 +202,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args: argparse.Namespace | None = None
     try:
         try:
-            args = build_parser().parse_args(argv)
+            args = _parse(build_parser(), argv)
         except SystemExit as exc:  # --help, --version (0) and usage errors (2)
             return exc.code if isinstance(exc.code, int) else 0 if exc.code is None else 2
         handler: Callable[[argparse.Namespace], Any] = args.handler

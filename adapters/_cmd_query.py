@@ -29,7 +29,7 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
     p.add_argument("statements", nargs="*", metavar="STATEMENT",
                    help="statements to run; none (or '-') reads them from stdin")
     p.add_argument("--json", action="store_true", help="print one JSON object per statement")
-    p.set_defaults(handler=run)
+    p.set_defaults(handler=run, more_positionals="statements")  # statements after --json too
 
 
 def run(args: argparse.Namespace) -> int:

@@ -156,7 +156,7 @@ def test_ctrl_c_exits_130_with_one_line(two_car_path: Path) -> None:
     proc = subprocess.Popen([*LSG, "query", str(two_car_path)], stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 20
         wchan = Path(f"/proc/{proc.pid}/wchan")
         while "pipe_read" not in wchan.read_text() and time.monotonic() < deadline:
             time.sleep(0.05)  # until it blocks reading stdin (Python's SIGINT handler is set)
@@ -168,6 +168,19 @@ def test_ctrl_c_exits_130_with_one_line(two_car_path: Path) -> None:
         proc.stdin.close()
     assert proc.returncode == 130, err
     assert err.strip() == "lsg: interrupted" and out == ""
+
+
+def test_a_closed_pipe_ends_quietly(two_car_path: Path) -> None:
+    """``lsg query … | head -1``: the reader goes away; no traceback, no 'Exception ignored'."""
+    env = {k: v for k, v in os.environ.items() if k != "LSG_DEBUG"}
+    statements = ["list features of car-1"] * 60  # far more than a pipe's 64 KiB buffer
+    proc = subprocess.Popen([*LSG, "query", str(two_car_path), "--json", *statements],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
+    assert proc.stdout is not None and proc.stderr is not None
+    assert proc.stdout.read(10).startswith(b'{"rows"')
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141 and err == ""
 
 
 def test_internal_errors_are_one_line_and_exit_70(monkeypatch: pytest.MonkeyPatch,

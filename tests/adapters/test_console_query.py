@@ -62,6 +62,16 @@ def test_statements_from_stdin_one_json_object_each(two_car_path: Path) -> None:
     assert lines[2] == {"rows": [{"count": 22}]}
 
 
+def test_statements_may_follow_the_options(two_car_path: Path) -> None:
+    out = query(str(two_car_path), "count targets", "--json", "--robot", "1,2,0",
+                "count poses of car-1")
+    assert out.returncode == 0, out.stderr
+    assert [json.loads(line) for line in out.stdout.splitlines()] == [
+        {"rows": [{"count": 2}]}, {"rows": [{"count": 22}]}]
+    unknown = query(str(two_car_path), "--json", "count targets", "--bogus")
+    assert unknown.returncode == 2 and "unrecognized arguments: --bogus" in unknown.stderr
+
+
 def test_tables_and_caret_errors_without_json(two_car_path: Path) -> None:
     out = query(str(two_car_path), "list targets")
     assert out.returncode == 0 and "car-0" in out.stdout and "2 rows" in out.stdout

@@ -61,7 +61,7 @@ _GROUPS: dict[str, str] = {
 
 _PROJECT_PACKAGES = frozenset({"lsg_db", "dsl", "planner", "sim", "adapters"})
 _EX_SOFTWARE = 70
-_ENGINE_HELP = "storage engine (default: $LSG_ENGINE or ladybug); also accepted before the command"
+_ENGINE_HELP = "storage engine (default: $LSG_ENGINE or ladybug); also accepted {where} the command"
 
 
 def _version() -> str:
@@ -125,7 +125,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Run 'lsg COMMAND --help' for a command's options. LSG_DEBUG=1 shows tracebacks.")
     parser.add_argument("--version", action="version", version=f"lsg {_version()}",
                         help="print the version of lsg-db and exit")
-    parser.add_argument("--engine", choices=ENGINES, default=None, help=_ENGINE_HELP)
+    parser.add_argument("--engine", choices=ENGINES, default=None,
+                        help=_ENGINE_HELP.format(where="after"))
     parser.set_defaults(handler=_help_handler(parser))
     commands = parser.add_subparsers(title="commands", dest="command", metavar="COMMAND")
     groups = _Groups(commands)
@@ -137,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
         if sub is not parser and is_leaf and "--engine" not in sub._option_string_actions:
             # SUPPRESS: an --engine before the command is kept unless one after overrides it
             sub.add_argument("--engine", choices=ENGINES, default=argparse.SUPPRESS,
-                             help=_ENGINE_HELP.replace("before", "before or after"))
+                             help=_ENGINE_HELP.format(where="before"))
     return parser
 
 

@@ -124,13 +124,18 @@ def private_violations(edges: Iterable[Edge]) -> list[Edge]:
     return [e for e in edges if bad(e)]
 
 
-def import_cycles(edges: Iterable[Edge]) -> list[list[Edge]]:
-    """One cycle (as its edges) per strongly connected group of modules (Tarjan)."""
+def _graph(edges: Iterable[Edge]) -> dict[str, dict[str, Edge]]:
     graph: dict[str, dict[str, Edge]] = {}
     for e in edges:
         if e.target != e.importer:
             graph.setdefault(e.importer, {}).setdefault(e.target, e)
             graph.setdefault(e.target, {})
+    return graph
+
+
+def circular_groups(edges: Iterable[Edge]) -> list[list[str]]:
+    """The modules of each strongly connected group of two or more (Tarjan), sorted."""
+    graph = _graph(edges)
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []
@@ -161,9 +166,15 @@ def import_cycles(edges: Iterable[Edge]) -> list[list[Edge]]:
     for v in sorted(graph):
         if v not in index:
             visit(v)
+    return sorted(groups)
 
+
+def import_cycles(edges: Iterable[Edge]) -> list[list[Edge]]:
+    """One cycle (as its edges) per strongly connected group of modules."""
+    edges = list(edges)
+    graph = _graph(edges)
     cycles = []
-    for group in groups:  # walk from the group's first module back to it, inside the group
+    for group in circular_groups(edges):  # from the group's first module back to it
         members, start = set(group), group[0]
         path: list[Edge] = []
         seen = {start}
@@ -236,6 +247,12 @@ KNOWN_PRIVATE: Mapping[str, str] = {
                         "splits the store, validators in one place)",
 }
 KNOWN_LAYER: Mapping[str, str] = {}
+#: Known circles (their modules) in files other branches own -> reason.
+KNOWN_CYCLES: Mapping[frozenset[str], str] = {
+    frozenset({"lsg_db._catalogue", "lsg_db._schema"}):
+        "lsg_db/_schema.py imports lsg_db/_catalogue.py (Schema.catalogue, and under "
+        "TYPE_CHECKING) while _catalogue imports Schema from _schema (i9-store)",
+}
 
 
 def _per_file(known: Mapping[str, str]) -> list[object]:
@@ -251,8 +268,19 @@ def test_the_scan_sees_the_packages() -> None:
 
 
 def test_no_import_circles() -> None:
-    cycles = import_cycles(EDGES)
+    cycles = [c for g, c in zip(circular_groups(EDGES), import_cycles(EDGES), strict=True)
+              if frozenset(g) not in KNOWN_CYCLES]
     assert not cycles, "import circles:\n" + "\n\n".join("\n".join(map(str, c)) for c in cycles)
+
+
+@pytest.mark.parametrize("group", [
+    pytest.param(group, id="+".join(sorted(group)),
+                 marks=pytest.mark.xfail(strict=True, reason=reason))
+    for group, reason in KNOWN_CYCLES.items()])
+def test_known_circle_is_gone(group: frozenset[str]) -> None:
+    """Fails (as expected) while the known circle is there; passes, and so breaks its strict
+    xfail, once the owner's fix lands."""
+    assert all(frozenset(g) != group for g in circular_groups(EDGES))
 
 
 @pytest.mark.parametrize("file", _per_file(KNOWN_LAYER))

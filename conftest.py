@@ -10,6 +10,7 @@ pyproject.toml); see ``docs/architecture.md#testing-the-architecture``.
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -17,6 +18,17 @@ from typing import Any
 import pytest
 
 from lsg_db import MissionStore, build_two_car_example
+
+#: Package paths whose modules import an optional extra at import time: doctest collection skips
+#: them when the extra's package is missing (``make test`` installs every extra, so CI skips
+#: nothing). A new extra-only subpackage (e.g. ``adapters/vision`` with torch) adds a line.
+EXTRA_ONLY: dict[str, tuple[str, ...]] = {
+    "pybullet": ("sim", "adapters/sim_robot.py", "adapters/segmenters.py"),
+    "bosdyn": ("adapters/spot",),
+    "grpc": ("adapters/spot",),
+}
+collect_ignore = sorted({path for module, paths in EXTRA_ONLY.items()
+                         if importlib.util.find_spec(module) is None for path in paths})
 
 #: Docstring examples that fail today in files other branches own: node id -> reason. Strict
 #: xfails, so the fix turns them into a failure that says to drop the entry.

@@ -243,8 +243,6 @@ KNOWN_PRIVATE: Mapping[str, str] = {
     "lsg_db/_constructor.py": "lsg_db/_constructor.py imports _count, _image, _label, _number, "
                               "_unit_interval, _vector from lsg_db/_model.py (i9-construction "
                               "moves it into lsg_db/construction/, validators in one place)",
-    "lsg_db/_store.py": "lsg_db/_store.py imports _polygon from lsg_db/_model.py (i9-store "
-                        "splits the store, validators in one place)",
 }
 KNOWN_LAYER: Mapping[str, str] = {}
 #: Known circles (their modules) in files other branches own -> reason.

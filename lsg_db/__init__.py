@@ -12,6 +12,18 @@ for planning, and answers questions about it at any mission time.
 
 from __future__ import annotations
 
+from ._catalogue import (
+    CORE_COLUMNS,
+    EDGE_KINDS,
+    Catalogue,
+    Column,
+    EdgeRule,
+    EdgeShape,
+    NodeTable,
+    RelTable,
+    catalogue_of,
+    default_catalogue,
+)
 from ._constructor import (
     Candidate,
     ConstructionState,
@@ -46,6 +58,7 @@ from ._errors import (
     UnknownNodeError,
     ValidationError,
 )
+from ._events import MissionEvent, Phase
 from ._example import build_two_car_example
 from ._mirror import LocalGraph
 from ._mission import Manifest
@@ -68,13 +81,20 @@ from ._model import (
 from ._parquet import export_parquet, import_parquet
 from ._schema import Schema, default_schema
 from ._stats import LayerStats
-from ._store import LSGView, MissionStore, Transaction, migrate_mission
+from ._store import MissionStore, migrate_mission
 from ._synthetic import synthetic_lsg
+from ._transaction import Transaction
+from ._validate import as_pose
+from ._view import LSGView
 
 __all__ = [
+    "CORE_COLUMNS",
+    "EDGE_KINDS",
     "ENGINES",
     "Agent",
     "Candidate",
+    "Catalogue",
+    "Column",
     "ConstructionState",
     "CypherError",
     "CypherSyntaxError",
@@ -82,6 +102,8 @@ __all__ = [
     "DuplicateLabelError",
     "Edge",
     "EdgeKind",
+    "EdgeRule",
+    "EdgeShape",
     "EngineConfig",
     "EngineError",
     "EngineMismatchError",
@@ -98,12 +120,15 @@ __all__ = [
     "LocalGraph",
     "Manifest",
     "MissingExtraError",
+    "MissionEvent",
     "MissionExistsError",
     "MissionLockedError",
     "MissionNotFoundError",
     "MissionStore",
     "Node",
+    "NodeTable",
     "PartObservation",
+    "Phase",
     "Pose",
     "PoseEdge",
     "PruneDecision",
@@ -111,6 +136,7 @@ __all__ = [
     "QueryTimeoutError",
     "ReadOnlyError",
     "Registration",
+    "RelTable",
     "Schema",
     "SchemaVersionError",
     "Status",
@@ -124,7 +150,10 @@ __all__ = [
     "UtilityWeights",
     "ValidationError",
     "ViewPose",
+    "as_pose",
     "build_two_car_example",
+    "catalogue_of",
+    "default_catalogue",
     "default_schema",
     "engine_name",
     "export_parquet",

@@ -22,14 +22,22 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from scipy import sparse
 
+from ._catalogue import Catalogue, NodeTable
+from ._derived import DerivedCache, new_token
 from ._engine import Engine
 from ._errors import UnknownNodeError, ValidationError
+from ._events import EventLog, MissionEvent
 from ._model import AGENT_TABLE, EdgeKind, Layer, Status
 
-__all__ = ["AGENT_TABLE", "LocalGraph", "Mirror"]
+__all__ = ["MIRROR_COLUMNS", "LocalGraph", "Mirror", "mirror_columns"]
 
 FloatArray = npt.NDArray[np.float64]
-NODE_TABLES = (AGENT_TABLE, "Target", "Level", "Pose", "Feature")
+#: The columns the mirror keeps (schema column -> mirror field), where a table has them.
+MIRROR_COLUMNS: Mapping[str, str] = {
+    "id": "id", "label": "label", "parent": "parent", "t_created": "t_created",
+    "t_removed": "t_removed", "position": "position", "pose": "pose", "class": "cls",
+    "status": "status", "t_inspected": "t_inspected",
+}
 _KIND_CODES = {EdgeKind.SYMBOLIC: 0, EdgeKind.WEIGHTED: 1, EdgeKind.TRAVERSAL: 2}
 _KINDS = tuple(_KIND_CODES)
 _NO_ORIENTATION = (math.nan, math.nan, math.nan, math.nan)
@@ -223,18 +231,26 @@ def _alive(times: FloatArray, t: float | None) -> npt.NDArray[np.bool_]:
     return (times[:, 0] <= t) & (np.isnan(removed) | (t < removed))
 
 
+def mirror_columns(data: pa.Table) -> pa.Table:
+    """The columns of node rows (named as in the schema) that the mirror keeps, by field."""
+    return pa.table({field: data.column(column) for column, field in MIRROR_COLUMNS.items()
+                     if column in data.column_names})
+
+
 class Mirror:
     """The mission's graph in memory. Mutated only by the store's commits."""
 
-    def __init__(self) -> None:
-        self.nodes = {table: _NodeCols(table) for table in NODE_TABLES}
+    def __init__(self, catalogue: Catalogue) -> None:
+        self.catalogue = catalogue
+        self.nodes = {table.name: _NodeCols(table.name) for table in catalogue.lsg_tables}
         self.where: dict[str, tuple[str, int]] = {}
         self.children: dict[Layer, _Groups] = {layer: _Groups() for layer in Layer}
         self.edges = {layer: _EdgeCols() for layer in Layer}
         self.graph_edges: dict[Layer, _Groups] = {layer: _Groups() for layer in Layer}
-        self._cache: dict[tuple[Layer, str], LocalGraph] = {}
-        self._past: dict[tuple[Layer, str, float], LocalGraph] = {}  # as of a time, bounded
-        self._past_version = -1
+        self._cache: dict[tuple[Layer, str], LocalGraph] = {}  # live graphs, per-graph dropped
+        self.token = new_token()  # never reused in this process: the mirror's cache identity
+        self.derived = DerivedCache(past_limit=_PAST_GRAPHS)  # incl. local graphs as of a time
+        self.events = EventLog()
         self.t_last = 0.0
         self.version = 0  # grows with every change: a key for caches derived from the mirror
 
@@ -312,6 +328,17 @@ class Mirror:
         cols.orientation.append(orientation if orientation is not None else _NO_ORIENTATION)
         cols.times.append((t, math.nan, math.nan))
 
+    def add_event(self, node_id: str, t: float, event: MissionEvent) -> None:
+        self.events.append(node_id, t, event)
+        self.version += 1
+
+    def load_events(self, data: pa.Table) -> None:
+        """Append mission events given as Arrow columns (id, t, phase, kind, target, detail)."""
+        if data.num_rows:
+            self.events.load(data)
+            self.t_last = max(self.t_last, float(pc.max(data.column("t")).as_py()))
+            self.version += 1
+
     def add_edge(
         self, layer: Layer, u: str, v: str, *, kind: EdgeKind, weight: float | None, t: float,
         graph: str,
@@ -368,12 +395,13 @@ class Mirror:
             if cached is not None:
                 return cached
         else:  # past graphs change only when the mission does: keep recent ones
-            if self._past_version != self.version:
-                self._past.clear()
-                self._past_version = self.version
-            cached = self._past.get((layer, parent, t))
-            if cached is not None:
-                return cached
+            return self.derived.get(f"local_graph/{layer.value}/{parent}", self.version, t,
+                                    lambda: self._build_local_graph(layer, parent, t))
+        graph = self._build_local_graph(layer, parent, None)
+        self._cache[(layer, parent)] = graph
+        return graph
+
+    def _build_local_graph(self, layer: Layer, parent: str, t: float | None) -> LocalGraph:
         ptable, prow = self.locate(parent)
         if ptable != layer.parent_table:
             raise ValidationError(
@@ -431,42 +459,32 @@ class Mirror:
             t=t,
             index=index,
         )
-        if t is None:
-            self._cache[(layer, parent)] = graph
-        else:
-            if len(self._past) >= _PAST_GRAPHS:
-                self._past.pop(next(iter(self._past)))
-            self._past[(layer, parent, t)] = graph
         return graph
 
     # ----------------------------------------------------------------- bulk
     @classmethod
-    def from_engine(cls, engine: Engine) -> Mirror:
+    def from_engine(cls, engine: Engine, catalogue: Catalogue) -> Mirror:
         """Rebuild the mirror from the database in bulk (one Arrow scan per table)."""
-        mirror = cls()
-        for table in NODE_TABLES:
+        mirror = cls(catalogue)
+        for table in catalogue.lsg_tables:
             mirror._load_nodes(table, engine)
         for layer in Layer:
             mirror._load_edges(layer, engine)
+        events = catalogue.events
+        if events is not None:
+            mirror.load_events(engine.arrow(
+                f"MATCH (e:{events.name}) RETURN "
+                + ", ".join(f"e.{c} AS {c}" for c in events.names),
+                context="loading mission events",
+            ))
         return mirror
 
-    def _load_nodes(self, table: str, engine: Engine) -> None:
-        extra = {
-            AGENT_TABLE: "n.position AS position, NULL AS cls, NULL AS status, "
-            "NULL AS t_inspected, n.pose AS pose",
-            "Pose": "n.position AS position, NULL AS cls, NULL AS status, "
-            "NULL AS t_inspected, n.pose AS pose",
-            "Target": "n.position AS position, n.class AS cls, n.status AS status, "
-            "n.t_inspected AS t_inspected",
-            "Feature": "n.position AS position, n.class AS cls, NULL AS status, "
-            "NULL AS t_inspected",
-        }.get(table, "n.position AS position, NULL AS cls, NULL AS status, NULL AS t_inspected")
-        data = engine.arrow(
-            f"MATCH (n:{table}) RETURN n.id AS id, n.label AS label, n.parent AS parent, "
-            f"n.t_created AS t_created, n.t_removed AS t_removed, {extra}",
-            context=f"loading {table} nodes",
-        )
-        self.load_node_columns(table, data)
+    def _load_nodes(self, table: NodeTable, engine: Engine) -> None:
+        fields = ", ".join(f"n.{column} AS {field}" for column, field in MIRROR_COLUMNS.items()
+                           if table.has(column))
+        data = engine.arrow(f"MATCH (n:{table.name}) RETURN {fields}",
+                            context=f"loading {table.name} nodes")
+        self.load_node_columns(table.name, data)
 
     def load_node_columns(self, table: str, data: pa.Table) -> None:
         """Append rows given as Arrow columns (id, label, parent, t_created, t_removed,

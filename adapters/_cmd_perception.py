@@ -68,7 +68,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     ev = evaluate(seg, args.scenario, args.seed, frames=args.frames, width=width,
                   height=height, progress=_progress(args))
     if args.record:
-        from adapters.vision._model_file import file_sha256
+        from adapters.vision import file_sha256
 
         record = {"model": seg.model.path.name, "sha256": file_sha256(seg.model.path),
                   "evaluation": ev.as_json(), "training": seg.model.meta,

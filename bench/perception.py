@@ -61,8 +61,7 @@ def bench_inference(model: str | None, n: int) -> dict[str, Any]:
 
 
 def bench_training(steps: int) -> dict[str, Any]:
-    from adapters.vision import scene_frames, train
-    from adapters.vision._data import downsample
+    from adapters.vision import downsample, scene_frames, train
 
     frames = [downsample(f, (160, 120)) for f in scene_frames("small-city", 901)]
     data = {"rgb": np.stack([f.rgb for f in frames]),
@@ -77,8 +76,7 @@ def bench_training(steps: int) -> dict[str, Any]:
 
 
 def bench_geometry() -> dict[str, Any]:
-    from adapters.vision import integrate_tsdf, localise_target
-    from adapters.vision._data import ring_poses
+    from adapters.vision import integrate_tsdf, localise_target, ring_poses
     from sim import World, scenario
 
     cam, intr = _camera(320, 240)
@@ -107,8 +105,7 @@ def bench_geometry() -> dict[str, Any]:
 def localisation_table(model: str | None, learned: bool) -> list[dict[str, Any]]:
     """Per-target errors (metres, xy) over small-city and campus-two-cars, seed 0."""
     from adapters.localise import localise
-    from adapters.vision import localise_target
-    from adapters.vision._data import ring_poses
+    from adapters.vision import localise_target, ring_poses
     from sim import World, scenario
 
     seg = None

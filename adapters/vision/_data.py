@@ -31,6 +31,7 @@ __all__ = [
     "DATASET_FORMAT",
     "LabelledFrame",
     "Lighting",
+    "downsample",
     "label_maps",
     "load_dataset",
     "mission_views",

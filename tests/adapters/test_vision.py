@@ -25,12 +25,13 @@ from adapters.vision import (
     ModelFileError,
     ModelNotFoundError,
     SegNet,
+    downsample,
     load_model,
+    parse_seeds,
     save_model,
     scene_frames,
     train,
 )
-from adapters.vision._data import downsample, parse_seeds
 from lsg_db import LSGError, ValidationError
 from planner.ports import Frame, Intrinsics
 

@@ -92,3 +92,13 @@ def test_shipped_checkpoint_evaluation_is_reproduced() -> None:
     assert abs(ev.miou - rec["miou"]) <= 0.05
     trained_on = {(d["scenario"], d["seed"]) for d in card["training"]["data"]}
     assert (rec["scenario"], rec["seed"]) not in trained_on
+
+
+def test_errors_through_the_lsg_main(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from adapters._cli import main
+
+    rc = main(["perception", "eval", "--model", str(tmp_path / "gone.pt"), "--scenario",
+               "small-city", "--seed", "1", "--json"])
+    assert rc == 1
+    err = json.loads(capsys.readouterr().out)["error"]
+    assert err["type"] == "ModelNotFoundError" and "lsg perception train" in err["message"]

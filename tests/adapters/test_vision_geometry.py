@@ -14,8 +14,7 @@ import open3d as o3d
 
 import sim
 from adapters.localise import localise
-from adapters.vision import FrameError, integrate_tsdf, localise_target, write_mesh
-from adapters.vision._data import ring_poses
+from adapters.vision import FrameError, integrate_tsdf, localise_target, ring_poses, write_mesh
 from planner.ports import Frame, Intrinsics
 
 CAM = sim.CameraModel.d455(320, 240)

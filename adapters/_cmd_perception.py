@@ -94,7 +94,13 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
     del groups
     top = commands.add_parser("perception", help="learned perception: data, training, "
                               "evaluation of the segmenter (needs the vision extra)")
-    sub = top.add_subparsers(dest="perception_command", required=True, metavar="COMMAND")
+    sub = top.add_subparsers(title="commands", dest="perception_command", metavar="COMMAND")
+
+    def show_help(args: argparse.Namespace) -> int:
+        top.print_help(sys.stderr)
+        return 2
+
+    top.set_defaults(handler=show_help)
 
     p = sub.add_parser("dataset", help="render labelled frames from mission-like viewpoints")
     p.add_argument("--scenario", required=True,

@@ -1,0 +1,209 @@
+"""The paper's Table I for any mission: time, length and |E|/|N| per layer of each query's
+hierarchical route, beside the values the paper measured on its field run.
+
+A query's route comes from the mission's own event log when the mission loop recorded it (an
+event whose detail holds the route's ``segments``, as :meth:`planner.Route.to_json` writes
+them); otherwise the statement is resolved through the DSL and planned here with
+:func:`planner.plan_route`, from where the robot ended the mission.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import dsl
+from lsg_db import Layer, MissionStore, Phase, Status
+from planner import Terminal, plan_route
+
+from ._mission import trajectory
+
+__all__ = [
+    "PAPER_QUERIES",
+    "PAPER_TABLE_I",
+    "LayerCost",
+    "QueryPlan",
+    "operator_queries",
+    "recorded_plans",
+    "table_one",
+    "table_rows",
+]
+
+#: The paper's Table I (field run, Jetson Orin): per layer (time ms, length m, "|E|/|N|");
+#: None where the paper says "Nil". ``*`` marks values summed over several local graphs.
+PAPER_TABLE_I: dict[str, dict[Layer, tuple[float | None, float | None, str]]] = {
+    "Target-D-car-0": {Layer.TARGET: (None, None, "1/2"), Layer.LEVEL: (None, None, "1/2"),
+                       Layer.POSE: (0.178, 12.541, "23/24")},
+    "Return to Base": {Layer.TARGET: (0.0486, 9.798, "3/3"), Layer.LEVEL: (None, None, "2/4"),
+                       Layer.POSE: (0.120, 12.541, "22/23")},
+    "Visit front-bumper-1 in Level-0 of car-1": {
+        Layer.TARGET: (0.05302, 9.798, "3/3"), Layer.LEVEL: (None, None, "2/4*"),
+        Layer.POSE: (0.2018, 19.499, "45/47*")},
+    "Visit front-right-door-1 in Level-0 of car-0": {
+        Layer.TARGET: (0.0542, 9.798, "3/3"), Layer.LEVEL: (None, None, "2/4*"),
+        Layer.POSE: (0.1602, 13.14, "23/24")},
+    "Visit tailgate-1 in Level-0 of car-1": {
+        Layer.TARGET: (0.0593, 9.798, "3/3"), Layer.LEVEL: (None, None, "2/4*"),
+        Layer.POSE: (0.1754, 12.579, "45/47*")},
+}
+#: The paper's operator queries, in its order (the robot starts where the mission ended).
+PAPER_QUERIES = ("Return to Base", "Visit front-bumper-1 in Level-0 of car-1",
+                 "Visit front-right-door-1 in Level-0 of car-0",
+                 "Visit tailgate-1 in Level-0 of car-1")
+
+
+@dataclass(frozen=True, slots=True)
+class LayerCost:
+    """One layer's part of a route: planning time, length, |E| and |N| summed over the
+    ``graphs`` local graphs planned over."""
+
+    time_ms: float
+    length: float
+    edges: int
+    order: int
+    graphs: int
+
+    @property
+    def edges_nodes(self) -> str:
+        return f"{self.edges}/{self.order}" + ("*" if self.graphs > 1 else "")
+
+
+@dataclass(frozen=True)
+class QueryPlan:
+    """One row of Table I: the query, where its route came from and its per-layer costs."""
+
+    query: str
+    source: str  # "events" (recorded by the mission) or "planned" (here, now)
+    layers: dict[Layer, LayerCost]
+    length: float
+    total_ms: float
+    t: float | None = None
+    detail: dict[str, Any] = field(default_factory=dict, compare=False)
+
+
+def _costs(segments: Sequence[dict[str, Any]]) -> dict[Layer, LayerCost]:
+    acc: dict[Layer, list[float]] = {}
+    for seg in segments:
+        row = acc.setdefault(Layer(seg["layer"]), [0.0, 0.0, 0, 0, 0])
+        row[0] += float(seg["time_ms"])
+        row[1] += float(seg["length"])
+        row[2] += int(seg["edges"])
+        row[3] += int(seg["order"])
+        row[4] += 1
+    return {layer: LayerCost(v[0], v[1], int(v[2]), int(v[3]), int(v[4]))
+            for layer, v in acc.items()}
+
+
+def recorded_plans(store: MissionStore, *, phase: Phase | None = Phase.OPERATOR) -> list[QueryPlan]:
+    """Routes the mission loop recorded in its event log (events whose detail holds
+    ``segments``), of one phase (operator queries by default; None for every phase)."""
+    events = store.events(phase=phase)
+    out = []
+    for t, kind, target, detail in zip(
+        events.column("t").to_pylist(), events.column("kind").to_pylist(),
+        events.column("target").to_pylist(), events.column("detail").to_pylist(), strict=True,
+    ):
+        data = json.loads(detail) if detail else {}
+        route = data.get("route", data) if isinstance(data, dict) else {}
+        segments = route.get("segments") if isinstance(route, dict) else None
+        if not segments:
+            continue
+        layers = _costs(segments)
+        query = str(data.get("query") or data.get("statement") or f"{kind} {target or ''}")
+        out.append(QueryPlan(query.strip(), "events", layers,
+                             length=sum(c.length for c in layers.values()),
+                             total_ms=float(data.get("time_ms", sum(c.time_ms for c in
+                                                                    layers.values()))),
+                             t=float(t), detail=data))
+    return out
+
+
+def operator_queries(store: MissionStore) -> list[str]:
+    """The queries to put in Table I: the paper's when the mission holds the paper's parts
+    (the two-car field mission), else ``Return to Base`` and one ``Visit <feature> in
+    Level-0 of <target>`` per inspected target (the feature seen from its middle view pose)."""
+    session = dsl.Session(store)
+    try:
+        for q in PAPER_QUERIES:
+            session.run(q)
+        return list(PAPER_QUERIES)
+    except dsl.QueryError:
+        pass
+    queries = ["Return to Base"]
+    for target in sorted(store.targets(Status.INSPECTED)):
+        levels = store.local_graph(Layer.LEVEL, target).children
+        if not levels:
+            continue
+        poses = store.local_graph(Layer.POSE, levels[0]).children
+        for pose in poses[len(poses) // 2:] + poses[: len(poses) // 2]:
+            features = store.local_graph(Layer.FEATURE, pose)
+            if features.children:
+                level_label = store.local_graph(Layer.LEVEL, target).labels[1]
+                target_label = store.local_graph(Layer.TARGET).labels[
+                    store.local_graph(Layer.TARGET).ids.index(target)]
+                queries.append(f"Visit {features.labels[1]} in {level_label} of {target_label}")
+                break
+    return queries
+
+
+def table_one(store: MissionStore, queries: Sequence[str] | None = None, *,
+              robot: Sequence[float] | None = None, repeats: int = 5) -> list[QueryPlan]:
+    """Table I of a mission: the recorded operator routes if the mission has them, else
+    ``queries`` (default :func:`operator_queries`) resolved through the DSL and planned with
+    the hierarchical planner from ``robot`` (default: the robot's last recorded pose), each
+    from where the previous one ended. Times are the median of ``repeats`` plans."""
+    if queries is None:
+        recorded = recorded_plans(store)
+        if recorded:
+            return recorded
+        queries = operator_queries(store)
+    session = dsl.Session(store)
+    if robot is None:
+        path = trajectory(store)
+        robot = (path.poses[-1] if len(path.t) else
+                 store.local_graph(Layer.TARGET).pose_of(store.agent)).tolist()
+    position: list[float] = [float(v) for v in robot]
+    out = []
+    for query in queries:
+        result = session.run(query)
+        if not isinstance(result, dsl.TerminalResult):
+            raise dsl.InvalidQueryError(f"{query!r} is not a navigation statement")
+        term = result.terminal
+        goal = (Terminal.base() if term.target == store.agent
+                else Terminal(term.target, term.level, term.pose, term.feature))
+        runs = []
+        for _ in range(max(1, repeats)):
+            t0 = time.perf_counter_ns()
+            route = plan_route(store, position, goal)
+            runs.append(((time.perf_counter_ns() - t0) / 1e6, route))
+        runs.sort(key=lambda r: r[0])
+        total, route = runs[len(runs) // 2]
+        layers = _costs([s.to_json() for s in route.segments])
+        out.append(QueryPlan(query, "planned", layers, length=route.length, total_ms=total,
+                             detail={"waypoints": len(route.waypoints)}))
+        if len(route.waypoints):
+            position = [float(v) for v in route.waypoints[-1]]
+    return out
+
+
+def table_rows(plans: Sequence[QueryPlan]) -> list[dict[str, Any]]:
+    """Flat rows for a DataFrame: per layer ``<layer> ms``, ``<layer> m``, ``<layer> E/N``
+    for this mission and ``paper <layer> ...`` where the paper has the same query."""
+    rows = []
+    for plan in plans:
+        row: dict[str, Any] = {"query": plan.query, "source": plan.source}
+        paper = PAPER_TABLE_I.get(plan.query, {})
+        for layer in (Layer.TARGET, Layer.LEVEL, Layer.POSE):
+            cost = plan.layers.get(layer)
+            row[f"{layer.value} ms"] = None if cost is None else round(cost.time_ms, 4)
+            row[f"{layer.value} m"] = None if cost is None else round(cost.length, 3)
+            row[f"{layer.value} E/N"] = None if cost is None else cost.edges_nodes
+            p = paper.get(layer)
+            row[f"paper {layer.value} ms"] = None if p is None else p[0]
+            row[f"paper {layer.value} m"] = None if p is None else p[1]
+            row[f"paper {layer.value} E/N"] = None if p is None else p[2]
+        rows.append(row)
+    return rows

@@ -18,6 +18,8 @@ from pathlib import Path
 
 __all__ = ["format_lsg", "main"]
 
+_COMMAND_MODULES = ("_cmd_report", "_cmd_viz", "_cmd_fleet")
+
 
 def format_lsg(store: object) -> str:
     """A human summary of a mission's LSG: per-layer counts and the Target graph."""
@@ -161,6 +163,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("dir")
     p.set_defaults(func=_cmd_migrate)
 
+    for name in _COMMAND_MODULES:  # modules under the command-line contract
+        importlib.import_module(f"adapters.{name}").register(sub, {})
     from adapters._dsl_cli import register as register_dsl
 
     register_dsl(sub)
@@ -178,7 +182,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from lsg_db import LSGError
 
     try:
-        code: int = args.func(args)
+        handler = getattr(args, "handler", None) or args.func
+        code: int = handler(args)
     except LSGError as exc:
         if os.environ.get("LSG_DEBUG"):
             raise

@@ -29,6 +29,7 @@ from ._mission import (
     trajectory,
 )
 from ._notebooks import NOTEBOOKS, NotebookError, notebook_path, run_notebook
+from ._report import Report, render_html, write_report
 from ._table import (
     PAPER_QUERIES,
     PAPER_TABLE_I,
@@ -51,6 +52,7 @@ __all__ = [
     "NotebookError",
     "PhaseSpan",
     "QueryPlan",
+    "Report",
     "Trajectory",
     "append_mission",
     "check_dataset",
@@ -65,9 +67,11 @@ __all__ = [
     "phase_at",
     "phase_spans",
     "recorded_plans",
+    "render_html",
     "run_notebook",
     "scenario_of",
     "table_one",
     "table_rows",
     "trajectory",
+    "write_report",
 ]

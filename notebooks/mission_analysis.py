@@ -187,22 +187,28 @@ display(table)
 
 # %%
 routes = pd.DataFrame([
-    {"t": p.t, "query": p.query, "planner": str(p.detail.get("planner", "hp")),
+    {"t": p.t, "phase": p.detail["phase"], "query": p.query, "planner": p.detail["planner"],
      "time_ms": p.total_ms, "length": p.length}
-    for p in recorded_plans(store, phase=None)
-])
-planners = set(routes["planner"]) if len(routes) else set()
+    for p in recorded_plans(store, phase=None, planner=None)
+], columns=["t", "phase", "query", "planner", "time_ms", "length"])
+planners = set(routes["planner"])
 if {"hp", "vp"} <= planners:
     fig, (ax_t, ax_l) = plt.subplots(1, 2, figsize=(9, 3.5))
     for name, group in routes.groupby("planner"):
-        ax_t.hist(group["time_ms"], bins=20, alpha=0.6, label=name)
-        ax_l.hist(group["length"], bins=20, alpha=0.6, label=name)
-    ax_t.set_xlabel("planning time (ms)")
-    ax_l.set_xlabel("route length (m)")
-    ax_t.legend()
+        ax_t.scatter(group["t"], group["time_ms"], label=name)
+        ax_l.scatter(group["t"], group["length"], label=name)
+    ax_t.set_yscale("log")
+    ax_t.set_ylabel("planning time (ms)")
+    ax_l.set_ylabel("route length (m)")
+    for ax in (ax_t, ax_l):
+        ax.set_xlabel("mission time (s)")
+        ax.legend()
     fig.suptitle("HP against VP on the mission's routes")
+    fig.tight_layout()
     plt.show()
-    print(routes.groupby("planner")[["time_ms", "length"]].median())
+    medians = routes.groupby("planner")[["time_ms", "length"]].median()
+    assert (medians["time_ms"] > 0).all()
+    display(medians)
 else:
     print(f"this mission recorded {len(routes)} route(s) from planner(s) "
           f"{sorted(planners) or 'none'}: no HP/VP comparison to draw")

@@ -97,27 +97,68 @@ def _costs(segments: Sequence[dict[str, Any]]) -> dict[Layer, LayerCost]:
             for layer, v in acc.items()}
 
 
-def recorded_plans(store: MissionStore, *, phase: Phase | None = Phase.OPERATOR) -> list[QueryPlan]:
-    """Routes the mission loop recorded in its event log (events whose detail holds
-    ``segments``), of one phase (operator queries by default; None for every phase)."""
+def _layer_costs(layers: dict[str, Any]) -> dict[Layer, LayerCost]:
+    """Costs from a ``Route.by_layer()``-shaped mapping ({layer: {time_ms, length, edges,
+    order, graphs}})."""
+    return {Layer(k): LayerCost(float(v.get("time_ms", 0.0)), float(v.get("length", 0.0)),
+                                int(v.get("edges", 0)), int(v.get("order", 0)),
+                                int(v.get("graphs", 1)))
+            for k, v in layers.items()}
+
+
+def _routes_of(data: dict[str, Any]) -> list[tuple[str, dict[Layer, LayerCost], float,
+                                                    float]]:
+    """(planner, per-layer costs, length, time_ms) of every route an event's detail holds:
+    ``segments`` (``Route.to_json``), ``hp`` / ``layers`` (``Route.by_layer``), ``vp`` (a
+    volumetric leg or a list of them), or ``planner`` with ``time_ms``."""
+    out = []
+    if data.get("segments"):
+        layers = _costs(data["segments"])
+        out.append((str(data.get("planner", "hp")), layers,
+                    float(data.get("length", sum(c.length for c in layers.values()))),
+                    float(data.get("time_ms", sum(c.time_ms for c in layers.values())))))
+    elif isinstance(data.get("layers"), dict):
+        layers = _layer_costs(data["layers"])
+        out.append((str(data.get("planner", "hp")), layers,
+                    float(data.get("length", sum(c.length for c in layers.values()))),
+                    float(data.get("time_ms", sum(c.time_ms for c in layers.values())))))
+    elif "planner" in data and "time_ms" in data:
+        out.append((str(data["planner"]), {}, float(data.get("length", 0.0)),
+                    float(data["time_ms"])))
+    hp = data.get("hp")
+    if isinstance(hp, dict):
+        out.extend(("hp", layers, length, ms) for _, layers, length, ms in
+                   _routes_of({**hp, "planner": "hp"}))
+    vp = data.get("vp")
+    for leg in vp if isinstance(vp, list) else [vp] if isinstance(vp, dict) else []:
+        if isinstance(leg, dict) and "time_ms" in leg:
+            out.append(("vp", {}, float(leg.get("length", 0.0)), float(leg["time_ms"])))
+    return out
+
+
+def recorded_plans(store: MissionStore, *, phase: Phase | None = Phase.OPERATOR,
+                   planner: str | None = "hp") -> list[QueryPlan]:
+    """Routes the mission loop recorded in its event log, of one ``phase`` (operator queries
+    by default; None for all) and ``planner`` (``hp``, ``vp``; None for both); each
+    :class:`QueryPlan` has ``detail["planner"]`` and ``detail["phase"]``."""
     events = store.events(phase=phase)
     out = []
-    for t, kind, target, detail in zip(
-        events.column("t").to_pylist(), events.column("kind").to_pylist(),
-        events.column("target").to_pylist(), events.column("detail").to_pylist(), strict=True,
+    for t, ph, kind, target, detail in zip(
+        events.column("t").to_pylist(), events.column("phase").to_pylist(),
+        events.column("kind").to_pylist(), events.column("target").to_pylist(),
+        events.column("detail").to_pylist(), strict=True,
     ):
         data = json.loads(detail) if detail else {}
-        route = data.get("route", data) if isinstance(data, dict) else {}
-        segments = route.get("segments") if isinstance(route, dict) else None
-        if not segments:
+        if not isinstance(data, dict):
             continue
-        layers = _costs(segments)
-        query = str(data.get("query") or data.get("statement") or f"{kind} {target or ''}")
-        out.append(QueryPlan(query.strip(), "events", layers,
-                             length=sum(c.length for c in layers.values()),
-                             total_ms=float(data.get("time_ms", sum(c.time_ms for c in
-                                                                    layers.values()))),
-                             t=float(t), detail=data))
+        if isinstance(data.get("route"), dict):
+            data = {**data, **data["route"]}
+        query = str(data.get("query") or data.get("statement")
+                    or f"{kind} {data.get('to') or target or ''}").strip()
+        for name, layers, length, ms in _routes_of(data):
+            if planner is None or name == planner:
+                out.append(QueryPlan(query, "events", layers, length=length, total_ms=ms,
+                                     t=float(t), detail={"planner": name, "phase": ph}))
     return out
 
 

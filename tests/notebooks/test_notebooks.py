@@ -65,6 +65,26 @@ def test_mission_analysis_on_the_two_car_mission(two_car_path: Path) -> None:
     assert "Visit tailgate-1 in Level-0 of car-1" in html and "paper pose ms" in html
 
 
+def test_mission_analysis_on_a_logged_mission(short_mission_path: Path) -> None:
+    """With an event log: the trajectory by phase, HP against VP and phase durations too."""
+    nb = run_notebook("mission_analysis", mission=short_mission_path)
+    images = _images(nb)
+    assert len(images) == 5  # layers, map, Table I, HP vs VP, phases
+    assert all(_non_empty(im) for im in images)
+    out = _stdout(nb)
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["events"] == 17 and summary["queries"] == 1
+    # phase durations as the log says: explore_360 0-6 s, inspect 12-40 s, operator 60-75 s
+    durations = dict(ln.split() for ln in out.splitlines()
+                     if ln.split() and ln.split()[0] in {"explore_360", "inspect", "operator"}
+                     and len(ln.split()) == 2)
+    assert {k: float(v) for k, v in durations.items()} == {
+        "explore_360": 6.0, "inspect": 28.0, "operator": 15.0}
+    html = "".join(o["data"].get("text/html", "") for c in nb.cells
+                   for o in c.get("outputs", []) if "data" in o)
+    assert "Visit door-4 in Level-0 of car-0" in html and ">events<" in html
+
+
 def test_lsg_explorer_on_the_two_car_mission(two_car_path: Path) -> None:
     nb = run_notebook("lsg_explorer", mission=two_car_path)
     assert len(_images(nb)) == 1 and _non_empty(_images(nb)[0])

@@ -36,8 +36,8 @@ def _fleet(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
-             groups: Mapping[str, argparse._SubParsersAction]) -> None:  # type: ignore[type-arg]
+def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
+             groups: Mapping[str, argparse._SubParsersAction[argparse.ArgumentParser]]) -> None:
     """Add ``lsg fleet``."""
     p = commands.add_parser(
         "fleet", help="run DuckDB SQL over a Parquet dataset of many missions",

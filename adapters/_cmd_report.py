@@ -17,8 +17,8 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
-             groups: Mapping[str, argparse._SubParsersAction]) -> None:  # type: ignore[type-arg]
+def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
+             groups: Mapping[str, argparse._SubParsersAction[argparse.ArgumentParser]]) -> None:
     """Add ``lsg report``."""
     p = commands.add_parser(
         "report", help="run the mission-analysis notebook on a mission and write one HTML file",

@@ -24,8 +24,8 @@ def _viz(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
-             groups: Mapping[str, argparse._SubParsersAction]) -> None:  # type: ignore[type-arg]
+def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
+             groups: Mapping[str, argparse._SubParsersAction[argparse.ArgumentParser]]) -> None:
     """Add ``lsg viz``."""
     p = commands.add_parser(
         "viz", help="write a mission as a Rerun recording (.rrd) on its own timeline",

@@ -9,6 +9,8 @@ executes it with ``nbclient`` in an ipykernel of this Python, the mission passed
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -69,7 +71,12 @@ def run_notebook(name: str, *, mission: str | os.PathLike[str] | None = None,
     environ.setdefault("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     environ["PYDEVD_DISABLE_FILE_VALIDATION"] = "1"
     nb = jupytext.read(path)
-    client = nbclient.NotebookClient(nb, kernel_name="python3", timeout=timeout,
+    from jupyter_client import KernelManager
+
+    # the kernel talks over Unix sockets in a private folder (not TCP on localhost)
+    sockets = Path(tempfile.mkdtemp(prefix="lsg-kernel-"))
+    km = KernelManager(kernel_name="python3", transport="ipc", ip=str(sockets / "kernel"))
+    client = nbclient.NotebookClient(nb, km=km, timeout=timeout,
                                      resources={"metadata": {"path": str(Path.cwd())}})
     try:
         client.execute(env=environ)
@@ -79,4 +86,8 @@ def run_notebook(name: str, *, mission: str | os.PathLike[str] | None = None,
         cell = next((i for i, c in enumerate(nb.cells) if any(
             o.get("output_type") == "error" for o in c.get("outputs", []))), None)
         raise NotebookError(f"notebook {path.name} failed in cell {cell}: {cause}") from None
+    finally:
+        if km.has_kernel:
+            km.shutdown_kernel(now=True)
+        shutil.rmtree(sockets, ignore_errors=True)
     return nb

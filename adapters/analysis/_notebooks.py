@@ -71,7 +71,7 @@ def run_notebook(name: str, *, mission: str | os.PathLike[str] | None = None,
     environ.setdefault("MPLBACKEND", "module://matplotlib_inline.backend_inline")
     environ["PYDEVD_DISABLE_FILE_VALIDATION"] = "1"
     nb = jupytext.read(path)
-    from jupyter_client import KernelManager
+    from jupyter_client.manager import KernelManager
 
     # the kernel talks over Unix sockets in a private folder (not TCP on localhost)
     sockets = Path(tempfile.mkdtemp(prefix="lsg-kernel-"))

@@ -151,15 +151,17 @@ assert len(path.t) >= 1 + len(layers.poses)
 #
 # Per layer: planning time (ms), route length (m) and |E|/|N| of the local graphs planned
 # over (`*`: summed over several graphs), beside the paper's values (field run on a Jetson
-# Orin) where the query is one of the paper's. Routes the mission recorded are shown as
-# recorded; otherwise each query is resolved through the DSL and planned here from where the
-# robot ended, each from where the previous one ended.
+# Orin) where the query is one of the paper's. First the operator queries the mission ran
+# (source `events`, as its loop recorded them), then queries planned here on the final LSG
+# (source `planned`: the paper's when the mission has its parts, else one visit per inspected
+# target), from where the robot ended, each from where the previous one ended.
 
 # %%
 plans = table_one(store)
 table = pd.DataFrame(table_rows(plans)).set_index("query")
-assert len(plans) >= 1 and all(p.length >= 0 for p in plans)
-assert all(p.layers for p in plans), "every query's route has at least one layer"
+assert len(plans) >= 1
+for p in plans:  # a route is at least as long as its parts through the local graphs
+    assert p.length >= sum(c.length for c in p.layers.values()) - 1e-6, p.query
 
 labels = [p.query for p in plans]
 fig, ax = plt.subplots(figsize=(9, 4))

@@ -91,19 +91,33 @@ class PhaseSpan:
 
 
 def phase_spans(store: MissionStore) -> list[PhaseSpan]:
-    """The mission's phases in time order, from its event log: each span runs from the first
-    event of a phase to the first event of the next one (the last span to ``t_last``).
+    """The mission's phases in time order, from its event log.
 
-    Empty for a mission without events (the two-car example).
+    Where the loop logs its phase changes (events of kind ``phase``, whose phase is the one
+    entered), a span runs from one change to the next, the first from mission time 0 in the
+    phase of the first event; otherwise each run of events of one phase starts a span. The
+    last span ends at the mission's last change. Empty for a mission without events.
     """
     events = store.events()
     times = events.column("t").to_pylist()
     phases = [Phase(p) for p in events.column("phase").to_pylist()]
+    kinds = events.column("kind").to_pylist()
+    if not times:
+        return []
+    end = max(store.t_last, *times)
+    if "phase" in kinds:
+        marks = [(min(0.0, times[0]), phases[0])] + [
+            (t, ph) for t, ph, k in zip(times, phases, kinds, strict=True) if k == "phase"]
+    else:
+        marks = list(zip(times, phases, strict=True))
     spans: list[PhaseSpan] = []
-    end = max([store.t_last, *times]) if times else store.t_last
-    for i, (t, phase) in enumerate(zip(times, phases, strict=True)):
-        if i and phase is phases[i - 1]:
+    for t, phase in marks:
+        if spans and phase is spans[-1].phase:
             continue
+        if spans and t <= spans[-1].start:  # two changes at one instant: the later one wins
+            spans.pop()
+            if spans and phase is spans[-1].phase:
+                continue
         if spans:
             spans[-1] = PhaseSpan(spans[-1].phase, spans[-1].start, t)
         spans.append(PhaseSpan(phase, t, end))
@@ -243,7 +257,8 @@ def scenario_of(store: MissionStore) -> Any | None:
         import sim
     except ImportError:
         return None
-    seed = params.get("scenario_seed", params.get("seed"))
+    nested = params.get("mission") if isinstance(params.get("mission"), dict) else {}
+    seed = params.get("scenario_seed", params.get("seed", nested.get("seed")))
     try:
         return sim.scenario(m.scenario, seed=int(seed) if seed is not None else None)
     except sim.SimError:

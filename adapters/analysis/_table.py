@@ -26,6 +26,7 @@ __all__ = [
     "PAPER_TABLE_I",
     "LayerCost",
     "QueryPlan",
+    "end_position",
     "operator_queries",
     "recorded_plans",
     "table_one",
@@ -190,24 +191,44 @@ def operator_queries(store: MissionStore) -> list[str]:
     return queries
 
 
+def end_position(store: MissionStore) -> list[float]:
+    """Where the robot ended the mission: the terminal of the last operator query the loop
+    logged, else the base if it returned there, else its last recorded pose."""
+    base = store.local_graph(Layer.TARGET).pose_of(store.agent)
+    events = store.events()
+    for phase, kind, detail in reversed(list(zip(
+            events.column("phase").to_pylist(), events.column("kind").to_pylist(),
+            events.column("detail").to_pylist(), strict=True))):
+        data = json.loads(detail) if detail else {}
+        terminal = data.get("terminal") if isinstance(data, dict) else None
+        if kind == "query" and isinstance(terminal, dict):
+            pose = terminal.get("pose")
+            if pose and store.alive(pose):
+                parent = store.parent_of(pose)
+                if parent is not None:
+                    return [float(v) for v in store.local_graph(Layer.POSE, parent)
+                            .pose_of(pose)]
+            if terminal.get("target") in (None, store.agent):
+                return [float(v) for v in base]
+        if phase == Phase.RETURN_TO_BASE.value:
+            return [float(v) for v in base]
+    path = trajectory(store)
+    return [float(v) for v in (path.poses[-1] if len(path.t) else base)]
+
+
 def table_one(store: MissionStore, queries: Sequence[str] | None = None, *,
-              robot: Sequence[float] | None = None, repeats: int = 5) -> list[QueryPlan]:
-    """Table I of a mission: the recorded operator routes if the mission has them, else
-    ``queries`` (default :func:`operator_queries`) resolved through the DSL and planned with
-    the hierarchical planner from ``robot`` (default: the robot's last recorded pose), each
-    from where the previous one ended. Times are the median of ``repeats`` plans."""
+              robot: Sequence[float] | None = None, recorded: bool = True,
+              repeats: int = 5) -> list[QueryPlan]:
+    """Table I of a mission: the operator routes the mission loop recorded (``recorded``),
+    then ``queries`` (default :func:`operator_queries`) resolved through the DSL and planned
+    here with the hierarchical planner on the final LSG from ``robot`` (default
+    :func:`end_position`), each from where the previous one ended. Planned times are the
+    median of ``repeats`` plans."""
+    out = recorded_plans(store) if recorded else []
     if queries is None:
-        recorded = recorded_plans(store)
-        if recorded:
-            return recorded
         queries = operator_queries(store)
     session = dsl.Session(store)
-    if robot is None:
-        path = trajectory(store)
-        robot = (path.poses[-1] if len(path.t) else
-                 store.local_graph(Layer.TARGET).pose_of(store.agent)).tolist()
-    position: list[float] = [float(v) for v in robot]
-    out = []
+    position = [float(v) for v in (end_position(store) if robot is None else robot)]
     for query in queries:
         result = session.run(query)
         if not isinstance(result, dsl.TerminalResult):
@@ -224,7 +245,7 @@ def table_one(store: MissionStore, queries: Sequence[str] | None = None, *,
         total, route = runs[len(runs) // 2]
         layers = _costs([s.to_json() for s in route.segments])
         out.append(QueryPlan(query, "planned", layers, length=route.length, total_ms=total,
-                             detail={"waypoints": len(route.waypoints)}))
+                             detail={"planner": "hp", "waypoints": len(route.waypoints)}))
         if len(route.waypoints):
             position = [float(v) for v in route.waypoints[-1]]
     return out

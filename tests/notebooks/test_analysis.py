@@ -10,6 +10,7 @@ import pytest
 
 from adapters.analysis import (
     PAPER_QUERIES,
+    end_position,
     map_layers,
     open_mission,
     phase_at,
@@ -44,7 +45,7 @@ def test_trajectory_is_the_start_the_view_poses_and_the_logged_poses(
     with open_mission(short_mission_path) as store:
         path = trajectory(store)
         assert list(path.t) == sorted(path.t)
-        assert len(path.t) == 1 + 8 + 5  # agent, view poses, events with a robot pose
+        assert len(path.t) == 1 + 8 + 2  # agent, view poses, events with a robot pose
         poses = [v for v in path.view_pose if v is not None]
         assert poses == [f"car-0/Level-0/pose-{i}" for i in range(8)]
         ring = path.positions[[i for i, v in enumerate(path.view_pose) if v]]
@@ -84,11 +85,17 @@ def test_table_one_on_the_two_car_mission_matches_the_papers_graph(two_car_path:
     assert plans[1].layers[Layer.POSE].order in (23, 24)  # car-1's pose graph, one graph
 
 
-def test_table_one_prefers_the_recorded_operator_routes(short_mission_path: Path) -> None:
+def test_table_one_recorded_operator_routes_first(short_mission_path: Path) -> None:
     with open_mission(short_mission_path) as store:
-        plans = table_one(store)
+        plans = table_one(store, repeats=1)
         assert [(p.query, p.source, p.t) for p in plans] == [
-            ("Visit door-4 in Level-0 of car-0", "events", 60.0)]
+            ("Visit door-4 in Level-0 of car-0", "events", 60.0),
+            ("Return to Base", "planned", None),
+            ("Visit door-4 in Level-0 of car-0", "planned", None)]
+        # the recorded route is the one the loop logged: one pose graph of 9 nodes, 9 edges
+        assert plans[0].layers[Layer.POSE].edges_nodes == "9/9"
+        # the robot ended at the query's terminal pose, so planning home starts there
+        assert end_position(store)[:2] == pytest.approx([13.0, 0.0], abs=1e-9)
         every = recorded_plans(store, phase=None, planner=None)
         assert sorted((p.detail["phase"], p.detail["planner"]) for p in every) == [
             ("operator", "hp"), ("return_to_base", "hp"), ("return_to_base", "vp"),

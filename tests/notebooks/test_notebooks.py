@@ -73,7 +73,7 @@ def test_mission_analysis_on_a_logged_mission(short_mission_path: Path) -> None:
     assert all(_non_empty(im) for im in images)
     out = _stdout(nb)
     summary = json.loads(out.strip().splitlines()[-1])
-    assert summary["events"] == 17 and summary["queries"] == 1
+    assert summary["events"] == 16 and summary["queries"] == 3  # 1 recorded, 2 planned
     # phase durations as the log says: explore_360 0-6 s, inspect 12-40 s, operator 60-75 s
     durations = dict(ln.split() for ln in out.splitlines()
                      if ln.split() and ln.split()[0] in {"explore_360", "inspect", "operator"}

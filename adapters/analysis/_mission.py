@@ -257,7 +257,8 @@ def scenario_of(store: MissionStore) -> Any | None:
         import sim
     except ImportError:
         return None
-    nested = params.get("mission") if isinstance(params.get("mission"), dict) else {}
+    mission = params.get("mission")
+    nested: dict[str, Any] = mission if isinstance(mission, dict) else {}
     seed = params.get("scenario_seed", params.get("seed", nested.get("seed")))
     try:
         return sim.scenario(m.scenario, seed=int(seed) if seed is not None else None)

@@ -108,7 +108,8 @@ def record_mission(store: MissionStore, path: str | os.PathLike[str], *,
     images
         Log each view pose's RGB image (where the mission has the file).
     intrinsics
-        (focal length px, width, height) of the frustums drawn at view poses.
+        (focal length px, width, height) of the frustums drawn at view poses without an
+        image; with one, the frustum takes the image's size and the focal length scales.
 
     Raises
     ------
@@ -162,15 +163,19 @@ def record_mission(store: MissionStore, path: str | os.PathLike[str], *,
             if pose_id is None:
                 continue
             x, y, z, qx, qy, qz, qw = path_.poses[i]
-            rec.log(f"{ENTITY_ROOT}/robot/camera", rr.Transform3D(
-                translation=(x, y, z), quaternion=rr.Quaternion(xyzw=(qx, qy, qz, qw))))
-            rec.log(f"{ENTITY_ROOT}/robot/camera", rr.Pinhole(
-                focal_length=f, width=w, height=h, camera_xyz=rr.ViewCoordinates.FLU,
-                image_plane_distance=0.5))
             rel = image_files.get(pose_id)
+            rgb = None
             if images and rel and (store.path / rel).is_file():
                 with Image.open(store.path / rel) as im:
                     rgb = np.asarray(im.convert("RGB"))
+            # the frustum has the image's own size (focal length scaled to it)
+            width, height = (rgb.shape[1], rgb.shape[0]) if rgb is not None else (w, h)
+            rec.log(f"{ENTITY_ROOT}/robot/camera", rr.Transform3D(
+                translation=(x, y, z), quaternion=rr.Quaternion(xyzw=(qx, qy, qz, qw))))
+            rec.log(f"{ENTITY_ROOT}/robot/camera", rr.Pinhole(
+                focal_length=f * width / w, width=width, height=height,
+                camera_xyz=rr.ViewCoordinates.FLU, image_plane_distance=0.5))
+            if rgb is not None:
                 rec.log(f"{ENTITY_ROOT}/robot/camera/rgb", rr.Image(rgb))
                 n_images += 1
         rec.flush()

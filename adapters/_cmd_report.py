@@ -11,7 +11,8 @@ __all__ = ["register"]
 def _report(args: argparse.Namespace) -> int:
     from adapters.analysis import write_report
 
-    report = write_report(args.mission, args.out, timeout=args.timeout)
+    report = write_report(args.mission, args.out, timeout=args.timeout,
+                          engine=getattr(args, "engine", None))
     print(f"wrote {report.path} ({report.figures} figures, {report.tables} tables, "
           f"{report.bytes / 1e6:.1f} MB)")
     return 0

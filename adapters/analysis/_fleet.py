@@ -5,9 +5,10 @@ every table folder (the layout of :func:`lsg_db.export_parquet`): the mission is
 staging folder inside the dataset, then each partition is renamed into place, the
 ``missions/`` row last, so a reader listing ``missions/`` never sees half a mission. An
 existing partition of the same mission is refused unless ``replace=True``; a dataset written by
-another schema version is refused outright. :func:`fleet_query` runs DuckDB SQL over views
-named after the table folders (``missions``, ``target``, ``pose``, ``missionevent``,
-``target_edge`` ...), each with a ``mission_id`` column.
+another schema version is refused outright. One writer at a time per dataset (appends of
+different missions from one process in turn, or a lock of the caller's).
+:func:`fleet_query` runs DuckDB SQL over views named after the table folders (``missions``,
+``target``, ``pose``, ``missionevent``, ``target_edge`` ...), each with a ``mission_id`` column.
 """
 
 from __future__ import annotations

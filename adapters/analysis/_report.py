@@ -100,8 +100,10 @@ def render_html(nb: Any, *, title: str) -> tuple[str, int, int]:
 
 
 def write_report(mission: str | os.PathLike[str], out: str | os.PathLike[str], *,
-                 notebook: str = "mission_analysis", timeout: float = 300.0) -> Report:
-    """Execute the analysis notebook on a mission and write one self-contained HTML file.
+                 notebook: str = "mission_analysis", timeout: float = 300.0,
+                 engine: str | None = None) -> Report:
+    """Execute the analysis notebook on a mission and write one self-contained HTML file
+    (``engine`` opens the mission with that engine, as ``$LSG_ENGINE`` would).
 
     Raises
     ------
@@ -116,7 +118,8 @@ def write_report(mission: str | os.PathLike[str], out: str | os.PathLike[str], *
     if not target.parent.is_dir():
         raise ValidationError(f"cannot write {target}: the directory {target.parent} does not "
                               "exist")
-    nb = run_notebook(notebook, mission=mission, timeout=timeout)
+    nb = run_notebook(notebook, mission=mission, timeout=timeout,
+                      env={"LSG_ENGINE": engine} if engine else None)
     page, figures, tables = render_html(nb, title=f"lsg report: {Path(mission).name}")
     tmp = target.with_name(target.name + ".tmp")
     tmp.write_text(page, encoding="utf-8")

@@ -6,6 +6,14 @@ without it :func:`record_mission` raises :class:`lsg_db.MissingExtraError` namin
 
 from __future__ import annotations
 
-from ._record import ENTITY_ROOT, RERUN_VERSION, Recording, layer_entity, record_mission
+from ._record import (
+    ENTITY_ROOT,
+    RERUN_VERSION,
+    Recording,
+    check_recording_path,
+    layer_entity,
+    record_mission,
+)
 
-__all__ = ["ENTITY_ROOT", "RERUN_VERSION", "Recording", "layer_entity", "record_mission"]
+__all__ = ["ENTITY_ROOT", "RERUN_VERSION", "Recording", "check_recording_path", "layer_entity",
+           "record_mission"]

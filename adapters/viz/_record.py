@@ -26,7 +26,8 @@ from PIL import Image
 
 from lsg_db import Layer, MissingExtraError, MissionStore, ValidationError
 
-__all__ = ["ENTITY_ROOT", "RERUN_VERSION", "Recording", "layer_entity", "record_mission"]
+__all__ = ["ENTITY_ROOT", "RERUN_VERSION", "Recording", "check_recording_path", "layer_entity",
+           "record_mission"]
 
 #: The rerun-sdk version this module is written and tested against (the read API changed
 #: within 0.3x-0.4x).
@@ -86,7 +87,10 @@ def _layer_geometry(view: Any, layer: Layer, gap: float) -> tuple[np.ndarray, li
     return xyz, labels, strips
 
 
-def _check_output(path: Path) -> None:
+def check_recording_path(path: str | os.PathLike[str]) -> Path:
+    """Check where a recording will go before a long run writes it (``--rerun FILE.rrd``):
+    a ``.rrd`` name in an existing directory. Returns the path; raises ValidationError."""
+    path = Path(path)
     if path.suffix != ".rrd":
         raise ValidationError(f"a Rerun recording's file name ends in .rrd, not {path.name!r}")
     if not path.parent.is_dir():
@@ -94,6 +98,7 @@ def _check_output(path: Path) -> None:
             f"cannot write {path}: the directory {path.parent} does not exist")
     if path.is_dir():
         raise ValidationError(f"cannot write {path}: it is a directory")
+    return path
 
 
 def record_mission(store: MissionStore, path: str | os.PathLike[str], *,
@@ -120,8 +125,7 @@ def record_mission(store: MissionStore, path: str | os.PathLike[str], *,
     """
     from adapters.analysis import scenario_of, trajectory
 
-    out = Path(path)
-    _check_output(out)
+    out = check_recording_path(path)
     rr = _rerun()
     rec = rr.RecordingStream(f"lsg-db-{store.mission_id}", recording_id=store.mission_id)
     tmp = out.with_name(out.name + ".tmp")

@@ -113,21 +113,29 @@ if len(layers.poses):
     ax.scatter(layers.poses[:, 0], layers.poses[:, 1], s=8, color="tab:blue",
                label="view poses")
 xy = path.positions[:, :2]
-phases = phase_at(spans, path.t) if spans else [None] * len(path.t)
+# each step is coloured by the phase half-way through it; a step between two view poses of
+# one level is the inspection's own, any other is drawn dashed: the robot's way there was
+# not logged, the line is straight
+middle = (path.t[1:] + path.t[:-1]) / 2 if len(path.t) > 1 else np.empty(0)
+phases = phase_at(spans, middle) if spans else [None] * len(middle)
+parent = [store.parent_of(v) if v else None for v in path.view_pose]
 for i in range(1, len(xy)):
-    colour = PHASE_COLOURS.get(phases[i], "0.3")
-    ax.plot(xy[i - 1:i + 1, 0], xy[i - 1:i + 1, 1], color=colour, lw=1.5)
+    colour = PHASE_COLOURS.get(phases[i - 1], "0.3")
+    same_level = parent[i] is not None and parent[i] == parent[i - 1]
+    ax.plot(xy[i - 1:i + 1, 0], xy[i - 1:i + 1, 1], color=colour, lw=1.5,
+            ls="-" if same_level else "--")
 for phase in sorted({p for p in phases if p is not None}, key=list(Phase).index):
     ax.plot([], [], color=PHASE_COLOURS[phase], label=f"trajectory: {phase.value}")
 if not spans:
     ax.plot([], [], color="0.3", label="trajectory (no mission events)")
+ax.plot([], [], color="0.3", ls="--", label="straight line (way not logged)")
 for status, (marker, colour) in STATUS_MARKERS.items():
     pts = [t for t in layers.targets if t["status"] == status.value]
     if pts:
         p = np.asarray([t["position"] for t in pts])
         ax.scatter(p[:, 0], p[:, 1], marker=marker, s=90, color=colour,
                    label=f"{status.value} targets", zorder=5)
-        for t in pts:
+        for t in pts if status is not Status.PRUNED else ():  # pruned ones: marker only
             ax.annotate(f"Target-{status.letter}-{t['label']}", t["position"][:2], fontsize=8,
                         xytext=(4, 4), textcoords="offset points")
 if len(xy):

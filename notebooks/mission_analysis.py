@@ -148,11 +148,11 @@ ax.legend(fontsize=7, loc="best")
 plt.show()
 
 counts = layers.status_counts()
-assert counts[Status.INSPECTED] == len(store.targets(Status.INSPECTED))
-assert counts[Status.PRUNED] == len(store.targets(Status.PRUNED))
-assert len(layers.poses) == stats[Layer.POSE].order_union
-assert len(layers.features) == stats[Layer.FEATURE].order_union
-assert len(path.t) >= 1 + len(layers.poses)
+for status in Status:
+    assert counts[status] == len(store.targets(status)), f"{status.value} targets on the map"
+assert len(layers.poses) == stats[Layer.POSE].order_union, "view poses on the map"
+assert len(layers.features) == stats[Layer.FEATURE].order_union, "features on the map"
+assert len(path.t) >= 1 + len(layers.poses), "the trajectory passes every view pose"
 
 # %% [markdown]
 # ## Table I: the operator's queries

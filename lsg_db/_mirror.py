@@ -1,7 +1,7 @@
 """The in-memory mirror of a mission's graph, and the local graphs served from it.
 
 Planning over the engine with Cypher per hop costs milliseconds; over this mirror it costs
-microseconds (DESIGN.md §8). The mirror holds, per node table, the columns planning and time
+microseconds. The mirror holds, per node table, the columns planning and time
 travel need (id, label, parent, position, lifetime, class, status) in growable numpy buffers, and
 per layer the edges of each local graph. It is rebuilt in bulk from Arrow on open and updated by
 every commit. :class:`LocalGraph` objects are built on demand and cached until their graph changes.

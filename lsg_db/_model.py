@@ -123,7 +123,7 @@ class Status(Enum):
         return {"detected": "D", "inspected": "I", "pruned": "P"}[self.value]
 
 
-#: Status changes the LSG rules allow (DESIGN.md §3): a detection is inspected or pruned;
+#: Status changes the LSG rules allow: a detection is inspected or pruned;
 #: an inspected target is final.
 ALLOWED_TRANSITIONS: Mapping[Status, frozenset[Status]] = {
     Status.DETECTED: frozenset({Status.INSPECTED, Status.PRUNED}),
@@ -227,7 +227,7 @@ class Target:
     image
         RGB image of the detection (uint8 array) or a path to an image file, or None.
     utility
-        Utility at registration (DESIGN.md §3), if computed.
+        Utility at registration (the ranking of docs/architecture.md), if computed.
     parent
         Id of the agent; None means the mission's agent.
     """

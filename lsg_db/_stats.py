@@ -4,7 +4,7 @@ Every count comes from lifetimes, so "now", "as of t" and the timeline share one
 
 - a node lives over ``[t_created, t_removed)``;
 - an edge lives from its ``t_created`` while both its ends live;
-- a **parent copy** (the frontier node each local graph holds, DESIGN.md §2) lives while its
+- a **parent copy** (the frontier node each local graph holds) lives while its
   parent lives and its local graph is non-empty: from its first child's creation to the last
   removal of a child (or the parent's removal).
 

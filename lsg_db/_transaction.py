@@ -155,7 +155,7 @@ class Transaction:
             raise ValidationError(f"not an LSG record: {record!r}")
         return self._add_node(record)
 
-    def add_all(self, records: Iterable[NodeRecord | Edge]) -> list[str]:
+    def add_all(self, records: Iterable[NodeRecord | Edge | MissionEvent]) -> list[str]:
         """Add several records in order; see :meth:`add`."""
         return [self.add(r) for r in records]
 
@@ -335,7 +335,7 @@ class Transaction:
         self._mirror_ops.append(("set_inspected", (target_id, self.t), {}))
 
     def set_utility(self, target_id: str, utility: float) -> None:
-        """Record a target's latest utility (the ranking of DESIGN.md §3)."""
+        """Record a target's latest utility (the candidate ranking of the construction rules)."""
         self._check_open()
         info = self._info(target_id) if self._exists(target_id) else None
         if info is None or info.table != Layer.TARGET.table:

@@ -1,4 +1,4 @@
-"""A plain engine session that knows only DESIGN.md §10 can answer questions about a mission."""
+"""A plain engine session that knows only the documented schema can answer mission questions."""
 
 from __future__ import annotations
 

@@ -150,14 +150,15 @@ def validate_bulk(
             rule = catalogue.edge_rule(layer, src, dst)
             if rule is None:
                 raise ValidationError(f"{name} cannot join {src} to {dst}", record=name)
-            kinds = data.column("kind").to_pylist()
+            kinds = set(pc.unique(data.column("kind")).to_pylist())
             allowed = {k.value for k in rule.kinds}
-            if set(kinds) - allowed:
+            if kinds - allowed:
                 raise ValidationError(
                     f"{src}–{dst} edges must be {' or '.join(sorted(allowed))}, got "
-                    f"{sorted(set(map(str, kinds)) - allowed)}", record=name, field="kind")
+                    f"{sorted(map(str, kinds - allowed))}", record=name, field="kind")
             weights = data.column("weight").to_numpy(zero_copy_only=False).astype(float)
-            symbolic = np.asarray([k == EdgeKind.SYMBOLIC.value for k in kinds], dtype=bool)
+            symbolic = pc.fill_null(pc.equal(data.column("kind"), EdgeKind.SYMBOLIC.value),
+                                    False).to_numpy(zero_copy_only=False)
             if not np.isnan(weights[symbolic]).all():
                 raise ValidationError("symbolic edges carry no weight", record=name,
                                       field="weight")

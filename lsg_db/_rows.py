@@ -21,6 +21,9 @@ from ._catalogue import NodeTable, RelTable
 __all__ = ["create_edges_statement", "create_rows_statement", "record_row"]
 
 
+_ABSENT = object()
+
+
 def _db_value(value: Any) -> Any:
     if isinstance(value, Enum):
         return value.value
@@ -34,8 +37,9 @@ def _db_value(value: Any) -> Any:
 def record_row(table: NodeTable | RelTable, record: object,
                computed: Mapping[str, Any]) -> dict[str, Any]:
     """The row of ``record`` for ``table``: every column it has a value for (``computed``
-    first, then the record's fields). An array column without a value is left out, so that the
-    engine types the parameter from the rows that have it."""
+    first, then the record's fields). Columns the record does not have are left out (they stay
+    NULL, and a shorter statement compiles faster), and so is an array column without a value,
+    so that the engine types the parameter from the rows that have it."""
     fields: Mapping[str, str] = getattr(record, "column_fields", {})
     row: dict[str, Any] = {}
     for column in table.columns:
@@ -43,7 +47,9 @@ def record_row(table: NodeTable | RelTable, record: object,
         if name in computed:
             value = computed[name]
         else:
-            value = getattr(record, fields.get(name, name), None)
+            value = getattr(record, fields.get(name, name), _ABSENT)
+            if value is _ABSENT:  # not the record's: left NULL, and out of the statement
+                continue
         value = _db_value(value)
         if value is None and column.is_array:
             continue

@@ -4,10 +4,9 @@ The store keeps a mission's LSG (layers Target > Level > Pose > Feature, each lo
 nested in a node of the layer above) in an embedded Kùzu-family database, mirrors it in memory
 for planning, and answers questions about it at any mission time.
 
->>> from lsg_db import MissionStore, Layer                          # doctest: +SKIP
->>> store = MissionStore.open("missions/two-car", read_only=True)   # doctest: +SKIP
->>> store.local_graph(Layer.TARGET).labels                          # doctest: +SKIP
-('agent', 'car-0', 'car-1')
+>>> from lsg_db import Layer
+>>> store.local_graph(Layer.TARGET).labels  # the two-car mission, open read-only
+('spot', 'car-0', 'car-1')
 """
 
 from __future__ import annotations

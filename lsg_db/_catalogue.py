@@ -86,8 +86,6 @@ _SCALARS: Mapping[str, pa.DataType] = {
     "BOOLEAN": pa.bool_(),
 }
 _TYPE = re.compile(r"^([A-Z0-9]+)(?:\[(\d*)\])?$")
-_CREATE = re.compile(r"^CREATE (NODE|REL) TABLE (\w+)\s*\((.*)\)\s*$", re.S)
-_PAIR = re.compile(r"^FROM\s+(\w+)\s+TO\s+(\w+)$")
 
 
 @dataclass(frozen=True, slots=True)
@@ -169,30 +167,7 @@ class RelTable:
         return tuple(c.name for c in self.columns)
 
 
-def _split_top_level(body: str) -> list[str]:
-    parts: list[str] = []
-    current: list[str] = []
-    depth = 0
-    for ch in body:
-        if ch in "([":
-            depth += 1
-        elif ch in ")]":
-            depth -= 1
-        if ch == "," and depth == 0:
-            parts.append("".join(current).strip())
-            current = []
-        else:
-            current.append(ch)
-    if "".join(current).strip():
-        parts.append("".join(current).strip())
-    return parts
-
-
-def _column(table: str, text: str) -> Column:
-    words = text.split()
-    if len(words) < 2:
-        raise ValidationError(f"cannot read column declaration {text!r}", record=table)
-    name, typ = words[0], words[1]
+def _column(table: str, name: str, typ: str, primary_key: bool) -> Column:
     m = _TYPE.match(typ)
     if not m or m.group(1) not in _SCALARS:
         raise ValidationError(
@@ -201,8 +176,7 @@ def _column(table: str, text: str) -> Column:
         )
     is_array = m.group(2) is not None
     width = int(m.group(2)) if m.group(2) else None
-    return Column(name, typ, m.group(1), is_array, width,
-                  primary_key=" ".join(words[2:4]).upper() == "PRIMARY KEY")
+    return Column(name, typ, m.group(1), is_array, width, primary_key=primary_key)
 
 
 def _layer_of(table: str) -> Layer | None:
@@ -222,14 +196,10 @@ class Catalogue:
         self.schema = schema
         nodes: dict[str, NodeTable] = {}
         rels: dict[str, RelTable] = {}
-        for statement in schema.statements:
-            m = _CREATE.match(statement)
-            if not m:
-                continue
-            kind, name, body = m.groups()
-            parts = _split_top_level(body)
-            if kind == "NODE":
-                cols = tuple(_column(name, p) for p in parts)
+        for decl in schema.declarations():
+            name = decl.name
+            cols = tuple(_column(name, *c) for c in decl.columns)
+            if decl.kind == "NODE":
                 nodes[name] = NodeTable(name, cols, _layer_of(name))
                 continue
             layer = next((la for la in Layer if la.edge_table == name), None)
@@ -237,13 +207,7 @@ class Catalogue:
                 raise ValidationError(f"relationship table {name} belongs to no layer "
                                       f"(expected one of {[la.edge_table for la in Layer]})")
             rules: list[EdgeRule] = []
-            props: list[Column] = []
-            for p in parts:
-                pm = _PAIR.match(p)
-                if pm is None:
-                    props.append(_column(name, p))
-                    continue
-                src, dst = pm.groups()
+            for src, dst in decl.pairs:
                 if (src, dst) == (layer.parent_table, layer.table):
                     shape = EdgeShape.PARENT
                 elif (src, dst) == (layer.table, layer.table):
@@ -259,7 +223,7 @@ class Catalogue:
                     raise ValidationError(f"the {layer.name.title()} layer has no "
                                           f"{shape.value} edges ({src} to {dst})", record=name)
                 rules.append(EdgeRule(layer, src, dst, shape, kinds))
-            rels[name] = RelTable(name, layer, tuple(rules), tuple(props))
+            rels[name] = RelTable(name, layer, tuple(rules), cols)
         for layer in Layer:
             for table in {layer.table, layer.parent_table}:
                 if table not in nodes:

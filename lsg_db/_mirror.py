@@ -129,9 +129,10 @@ class LocalGraph:
 
     Examples
     --------
-    >>> g = store.local_graph(Layer.POSE, "car-1/Level-0")          # doctest: +SKIP
-    >>> g.parent, g.order, g.size                                   # doctest: +SKIP
-    ('car-1/Level-0', 24, 24)
+    >>> from lsg_db import Layer
+    >>> g = store.local_graph(Layer.POSE, "car-1/Level-0")
+    >>> g.parent, g.order, g.size
+    ('car-1/Level-0', 23, 23)
     """
 
     layer: Layer

@@ -10,17 +10,15 @@ import functools
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from ._errors import SchemaVersionError
 
-if TYPE_CHECKING:
-    from ._catalogue import Catalogue
-
-__all__ = ["SCHEMA_DIR", "Schema", "default_schema", "split_statements"]
+__all__ = ["SCHEMA_DIR", "Schema", "TableDeclaration", "default_schema", "split_statements"]
 
 _VERSION_LINE = re.compile(r"^//\s*lsg-db schema, version (\d+)\.", re.MULTILINE)
 _MIGRATION = re.compile(r"^v(\d+)_to_v(\d+)\.cypher$")
+_CREATE = re.compile(r"^CREATE (NODE|REL) TABLE (\w+)\s*\((.*)\)\s*$", re.S)
+_PAIR = re.compile(r"^FROM\s+(\w+)\s+TO\s+(\w+)$")
 
 
 def _find_schema_dir() -> Path:
@@ -41,6 +39,40 @@ def split_statements(text: str) -> list[str]:
 
 
 @dataclass(frozen=True)
+class TableDeclaration:
+    """One ``CREATE NODE TABLE`` / ``CREATE REL TABLE`` statement as written.
+
+    ``kind`` is ``"NODE"`` or ``"REL"``; ``columns`` holds (name, Cypher type, primary key);
+    ``pairs`` the (FROM, TO) node tables of a relationship table.
+    """
+
+    kind: str
+    name: str
+    columns: tuple[tuple[str, str, bool], ...]
+    pairs: tuple[tuple[str, str], ...]
+
+
+def _split_top_level(body: str) -> list[str]:
+    """Split a table body on the commas outside brackets."""
+    parts: list[str] = []
+    current: list[str] = []
+    depth = 0
+    for ch in body:
+        if ch in "([":
+            depth += 1
+        elif ch in ")]":
+            depth -= 1
+        if ch == "," and depth == 0:
+            parts.append("".join(current).strip())
+            current = []
+        else:
+            current.append(ch)
+    if "".join(current).strip():
+        parts.append("".join(current).strip())
+    return parts
+
+
+@dataclass(frozen=True)
 class Schema:
     """A schema directory: the current DDL and the migration steps to it."""
 
@@ -52,22 +84,40 @@ class Schema:
     def load(cls, directory: Path) -> Schema:
         return _load(Path(directory).resolve())
 
-    @property
-    def catalogue(self) -> Catalogue:
-        """The typed description of this schema's tables (see :class:`lsg_db.Catalogue`)."""
-        from ._catalogue import catalogue_of
-
-        return catalogue_of(self)
+    def declarations(self) -> tuple[TableDeclaration, ...]:
+        """Every ``CREATE NODE/REL TABLE`` statement of the DDL as declared, in order (the
+        typed view with layers and edge rules is :class:`lsg_db.Catalogue`)."""
+        out = []
+        for statement in self.statements:
+            m = _CREATE.match(statement)
+            if not m:
+                continue
+            kind, name, body = m.groups()
+            columns: list[tuple[str, str, bool]] = []
+            pairs: list[tuple[str, str]] = []
+            for part in _split_top_level(body):
+                pair = _PAIR.match(part)
+                if pair is not None:
+                    pairs.append((pair.group(1), pair.group(2)))
+                    continue
+                words = part.split()
+                if len(words) < 2:
+                    raise SchemaVersionError(
+                        f"{self.directory / 'lsg.cypher'}: cannot read {part!r} in table {name}")
+                columns.append((words[0], words[1],
+                                " ".join(words[2:4]).upper() == "PRIMARY KEY"))
+            out.append(TableDeclaration(kind, name, tuple(columns), tuple(pairs)))
+        return tuple(out)
 
     def node_tables(self) -> dict[str, list[tuple[str, str]]]:
-        """Node table name -> [(column, type)] as the DDL declares them (from the catalogue)."""
-        return {name: [(c.name, c.type) for c in t.columns]
-                for name, t in self.catalogue.node_tables.items()}
+        """Node table name -> [(column, type)] as the DDL declares them."""
+        return {d.name: [(c, t) for c, t, _ in d.columns]
+                for d in self.declarations() if d.kind == "NODE"}
 
     def rel_tables(self) -> dict[str, list[tuple[str, str]]]:
-        """Relationship table name -> [(column, type)] (properties only; from the catalogue)."""
-        return {name: [(c.name, c.type) for c in t.columns]
-                for name, t in self.catalogue.rel_tables.items()}
+        """Relationship table name -> [(column, type)] (properties only)."""
+        return {d.name: [(c, t) for c, t, _ in d.columns]
+                for d in self.declarations() if d.kind == "REL"}
 
     def migration_steps(self, from_version: int) -> list[tuple[int, list[str]]]:
         """The statements that bring a ``from_version`` database to :attr:`version`, step by

@@ -19,7 +19,7 @@ from typing import Any
 import pyarrow as pa
 
 from ._bulk import validate_bulk
-from ._catalogue import Catalogue
+from ._catalogue import Catalogue, catalogue_of
 from ._engine import Engine, EngineConfig, engine_name
 from ._errors import (
     EngineMismatchError,
@@ -52,13 +52,14 @@ class MissionStore(LSGView):
 
     Examples
     --------
-    >>> from lsg_db import MissionStore, Target, TargetEdge, EdgeKind
-    >>> with MissionStore.create(tmp / "m") as store:                  # doctest: +SKIP
-    ...     with store.transaction(t=1.5) as tx:
+    >>> from lsg_db import EdgeKind, Layer, MissionEvent, MissionStore, Phase, Target, TargetEdge
+    >>> with MissionStore.create(tmp / "m") as mission:
+    ...     with mission.transaction(t=1.5) as tx:
     ...         car = tx.add(Target("car-0", "car", (4, 2, 0.8), 0.9, 5000, (640, 480)))
-    ...         tx.add(TargetEdge(store.agent, car, EdgeKind.SYMBOLIC))
-    ...     store.local_graph(Layer.TARGET).ids
-    ('agent', 'car-0')
+    ...         _ = tx.add(TargetEdge(mission.agent, car, EdgeKind.SYMBOLIC))
+    ...         _ = tx.add(MissionEvent(Phase.EXPLORE_360, "register", target=car))
+    ...     print(mission.local_graph(Layer.TARGET).ids, mission.events().num_rows)
+    ('agent', 'car-0') 1
     """
 
     def __init__(
@@ -133,7 +134,7 @@ class MissionStore(LSGView):
                     "CREATE (:LSGMeta {key: $k, value: $v})", {"k": key, "v": value},
                     context="writing mission metadata",
                 )
-            agent_table = schema.catalogue.node(AGENT_TABLE)
+            agent_table = catalogue_of(schema).node(AGENT_TABLE)
             row = record_row(agent_table, agent,
                              {"id": agent.node_id(), "parent": None, "t_created": 0.0})
             eng.execute(create_rows_statement(agent_table, tuple(row)), {"rows": [row]},
@@ -143,7 +144,7 @@ class MissionStore(LSGView):
         except BaseException:
             lock.release()
             raise
-        mirror = Mirror(schema.catalogue)
+        mirror = Mirror(catalogue_of(schema))
         mirror.add_node(AGENT_TABLE, agent.node_id(), label=agent.label, parent=None,
                         position=agent.position, t=0.0, orientation=agent.pose[3:])
         return cls(paths, manifest, eng, mirror, lock=lock, schema=schema)
@@ -203,7 +204,7 @@ class MissionStore(LSGView):
                         f"{stored[0][0] if stored else 'none'}, its manifest "
                         f"{manifest.schema_version}: the mission is inconsistent"
                     )
-                mirror = Mirror.from_engine(eng, schema.catalogue)
+                mirror = Mirror.from_engine(eng, catalogue_of(schema))
             except BaseException:
                 eng.close()
                 raise
@@ -268,7 +269,7 @@ class MissionStore(LSGView):
     @property
     def catalogue(self) -> Catalogue:
         """The tables, columns and edge rules of this mission's schema."""
-        return self._schema.catalogue
+        return catalogue_of(self._schema)
 
     @property
     def t_last(self) -> float:

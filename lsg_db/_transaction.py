@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from . import _images
-from ._catalogue import EdgeShape
+from ._catalogue import EdgeShape, catalogue_of
 from ._engine import Engine
 from ._errors import (
     DuplicateLabelError,
@@ -94,7 +94,7 @@ class Transaction:
         self._edge_keys: set[tuple[str, str]] = set()
         # creations are batched per table (one UNWIND statement each: a statement costs far
         # more to compile than to run); other changes run in order after them
-        self._catalogue = schema.catalogue
+        self._catalogue = catalogue_of(schema)
         self._node_rows: dict[tuple[str, tuple[str, ...]], list[dict[str, Any]]] = {}
         self._edge_rows: dict[tuple[Layer, str, str, tuple[str, ...]], list[dict[str, Any]]] = {}
         self._statements: list[tuple[str, dict[str, Any], str]] = []

@@ -76,7 +76,8 @@ class LSGView:
 
         Examples
         --------
-        >>> n = store.derived("example/targets", lambda view: len(view.targets()))  # doctest: +SKIP
+        >>> store.derived("example/targets", lambda view: len(view.targets()))
+        2
         """
         if not isinstance(name, str) or not name:
             raise ValidationError(f"a derived value needs a non-empty name, got {name!r}")

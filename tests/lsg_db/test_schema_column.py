@@ -26,6 +26,7 @@ from lsg_db import (
     Schema,
     Target,
     TargetEdge,
+    catalogue_of,
     default_schema,
     export_parquet,
     import_parquet,
@@ -85,7 +86,7 @@ def _check(store: MissionStore) -> None:
 
 def test_a_new_column_is_written_exported_and_imported(tmp_path: Path) -> None:
     v3 = v3_schema(tmp_path)
-    assert v3.catalogue.node("Target").column("occluded").type == "BOOLEAN"
+    assert catalogue_of(v3).node("Target").column("occluded").type == "BOOLEAN"
     with MissionStore.create(tmp_path / "m", schema=v3) as store:
         _write(store)
         _check(store)

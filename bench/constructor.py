@@ -28,7 +28,7 @@ import shapely
 from scipy.spatial.distance import cdist
 
 from lsg_db import Detection, LSGConstructor, MissionStore
-from lsg_db._geometry import points_in_polygons, polygon_geometry, suppress_neighbours
+from lsg_db.construction import points_in_polygons, polygon_geometry, suppress_neighbours
 
 
 def best_of(fn: Callable[[], Any], repeat: int = 5) -> float:

@@ -12,20 +12,6 @@ for planning, and answers questions about it at any mission time.
 
 from __future__ import annotations
 
-from ._constructor import (
-    Candidate,
-    ConstructionState,
-    Detection,
-    Inspection,
-    LSGConstructor,
-    PartObservation,
-    PruneDecision,
-    PruneRule,
-    Registration,
-    TraversalEdge,
-    UtilityWeights,
-    ViewPose,
-)
 from ._engine import ENGINES, EngineConfig, engine_name
 from ._errors import (
     CypherError,
@@ -70,6 +56,20 @@ from ._schema import Schema, default_schema
 from ._stats import LayerStats
 from ._store import LSGView, MissionStore, Transaction, migrate_mission
 from ._synthetic import synthetic_lsg
+from .construction import (
+    Candidate,
+    ConstructionState,
+    Detection,
+    Inspection,
+    LSGConstructor,
+    PartObservation,
+    PruneDecision,
+    PruneRule,
+    Registration,
+    TraversalEdge,
+    UtilityWeights,
+    ViewPose,
+)
 
 __all__ = [
     "ENGINES",

@@ -18,9 +18,9 @@ import os
 
 import numpy as np
 
-from ._constructor import Detection, LSGConstructor, PartObservation
 from ._model import Agent, Layer
 from ._store import MissionStore
+from .construction import Detection, LSGConstructor, PartObservation
 
 __all__ = ["CAR_PARTS", "build_two_car_example"]
 

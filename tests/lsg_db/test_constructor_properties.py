@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from lsg_db import Detection, LSGConstructor, MissionStore, Status
-from lsg_db._geometry import points_in_polygons, polygon_geometry, suppress_neighbours
+from lsg_db.construction import points_in_polygons, polygon_geometry, suppress_neighbours
 
 TABLES = ("Agent", "Target", "Level", "Pose", "Feature")
 D_VALID = 5.0

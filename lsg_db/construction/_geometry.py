@@ -1,4 +1,4 @@
-"""Geometry behind the LSG construction rules (DESIGN.md §3), vectorised over all candidates.
+"""Geometry behind the LSG construction rules, vectorised over all candidates.
 
 Pure functions on NumPy arrays, no store: the view-pose polygon of an inspected target, the
 point-in-polygon test against every inspected polygon at once, the ``d_valid`` neighbourhood
@@ -18,7 +18,7 @@ import shapely
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
 
-from ._errors import ValidationError
+from .._errors import ValidationError
 
 __all__ = [
     "UtilityTerms",
@@ -214,7 +214,7 @@ def utility_terms(
     s_n: float,
     min_distance: float,
 ) -> UtilityTerms:
-    """``U = S_p·P + S_a·A + S_n·N`` for every candidate at once (DESIGN.md §3 rule 3).
+    """``U = S_p·P + S_a·A + S_n·N`` for every candidate at once.
 
     ``P = 1/max(‖x_robot − x‖, min_distance)``, ``A`` is given (mask area over image area),
     ``N = 1/max(d̄, min_distance)`` with ``d̄`` the mean 3-D distance to the *other* candidates.

@@ -36,6 +36,7 @@ from ._records import (
     Candidate,
     ConstructionState,
     Detection,
+    EventSource,
     Inspection,
     PartObservation,
     PruneDecision,
@@ -97,6 +98,13 @@ class LSGConstructor:
       opened yet (it writes nothing; call it again), and whether a one-pose level was closed
       (closing it writes nothing; it comes back open, which :meth:`open_level` and
       :meth:`finish_inspection` resolve by closing it again).
+
+    *Events*: every writing call takes ``events``, :class:`~lsg_db.MissionEvent` records written
+    in the call's own transaction, so the mission log and the graph change it explains commit
+    together. Either the events, or a function of the call's result (the
+    :class:`~lsg_db.Registration`, the prune decisions, the new level's id ...) that returns
+    them: ``prune(t, events=lambda ds: [MissionEvent(Phase.PRUNE_AND_RANK, "prune",
+    target=d.target, detail={"by": d.by}) for d in ds])``.
 
     One constructor writes a mission at a time; it caches what it reads (target attributes,
     polygons, label counters) and keeps them in step with its own commits. Labels another
@@ -250,7 +258,8 @@ class LSGConstructor:
 
     # ------------------------------------------------------------------ target layer
     def register_detections(
-        self, t: float, detections: Sequence[Detection], *, around: str | None = None
+        self, t: float, detections: Sequence[Detection], *, around: str | None = None,
+        events: EventSource[Registration] = (),
     ) -> Registration:
         """Register a frame's detections as detected targets (one transaction at ``t``).
 
@@ -271,11 +280,15 @@ class LSGConstructor:
             Before any inspection, and while one is in progress (the robot is then around the
             target it inspects, not an inspected one), there is none and no traversal edge is
             added.
+        events
+            Mission events written in the same transaction (see :class:`LSGConstructor`).
         """
-        return self._exploration.register_detections(t, detections, around=around)
+        return self._exploration.register_detections(t, detections, around=around,
+                                                     events=events)
 
     def observe_targets(
-        self, t: float, positions: npt.ArrayLike, *, around: str | None = None
+        self, t: float, positions: npt.ArrayLike, *, around: str | None = None,
+        events: EventSource[tuple[TraversalEdge, ...]] = (),
     ) -> tuple[TraversalEdge, ...]:
         """Add the traversal edges implied by targets seen while exploring around ``around``.
 
@@ -299,15 +312,18 @@ class LSGConstructor:
         around
             The inspected target explored around; default :attr:`current_inspected` (required
             while an inspection is in progress).
+        events
+            Mission events written in the same transaction (see :class:`LSGConstructor`).
 
         Returns
         -------
         tuple of TraversalEdge
             The edges added (``u`` is ``around``).
         """
-        return self._exploration.observe_targets(t, positions, around=around)
+        return self._exploration.observe_targets(t, positions, around=around, events=events)
 
-    def prune(self, t: float) -> tuple[PruneDecision, ...]:
+    def prune(self, t: float, *, events: EventSource[tuple[PruneDecision, ...]] = ()
+              ) -> tuple[PruneDecision, ...]:
         """Prune the provisional Target graph at the end of an exploration phase (``t``).
 
         First every live detected target whose position estimate lies in an inspected target's
@@ -323,10 +339,10 @@ class LSGConstructor:
         ValidationError
             An inspection is in progress (finish it first).
         """
-        return self._exploration.prune(t)
+        return self._exploration.prune(t, events=events)
 
-    def rank(self, robot_position: npt.ArrayLike, *, t: float | None = None
-             ) -> tuple[Candidate, ...]:
+    def rank(self, robot_position: npt.ArrayLike, *, t: float | None = None,
+             events: EventSource[tuple[Candidate, ...]] = ()) -> tuple[Candidate, ...]:
         """Rank the live detected targets by utility, best (the argmax, inspected next) first.
 
         ``U = S_p·P + S_a·A + S_n·N`` with ``P = 1/‖x_robot − x_target‖``,
@@ -342,16 +358,19 @@ class LSGConstructor:
         t
             When given, each candidate's utility is stored on its target in one transaction at
             ``t`` (``Target.utility``); without it nothing is written.
+        events
+            Mission events written with the utilities (needs ``t``).
         """
-        return self._exploration.rank(robot_position, t=t)
+        return self._exploration.rank(robot_position, t=t, events=events)
 
     # ------------------------------------------------------------------ inspection
-    def start_inspection(self, t: float, target: str) -> None:
+    def start_inspection(self, t: float, target: str, *, events: EventSource[None] = ()
+                         ) -> None:
         """Start inspecting a live detected target; its levels follow with :meth:`open_level`.
 
-        Writes nothing (the inspection shows in the store with its first level); ``t`` is
-        checked like a frame's time. Calling it again for the target already under inspection
-        (e.g. after reopening the mission) continues that inspection.
+        Writes nothing but ``events`` (the inspection shows in the store with its first
+        level); ``t`` is checked like a frame's time. Calling it again for the target already
+        under inspection (e.g. after reopening the mission) continues that inspection.
 
         Raises
         ------
@@ -362,16 +381,16 @@ class LSGConstructor:
         ValidationError
             Another target is under inspection.
         """
-        self._inspector.start(t, target)
+        self._inspector.start(t, target, events=events)
 
-    def open_level(self, t: float, height: float) -> str:
+    def open_level(self, t: float, height: float, *, events: EventSource[str] = ()) -> str:
         """Open the next level of the target under inspection (closing the open one first).
 
         Writes the level node (index ``0, 1, …``, label ``Level-<index>``, position: the
         target's x, y at ``height``), a symbolic edge target–level and a weighted edge from the
         previous level. Returns the level's id.
         """
-        return self._inspector.open_level(t, height)
+        return self._inspector.open_level(t, height, events=events)
 
     def add_view_pose(
         self,
@@ -380,6 +399,7 @@ class LSGConstructor:
         *,
         image: ImageInput = None,
         observations: Iterable[PartObservation] = (),
+        events: EventSource[ViewPose] = (),
     ) -> ViewPose:
         """Add a view pose to the open level, with the parts segmented in its image.
 
@@ -397,11 +417,15 @@ class LSGConstructor:
             The pose's RGB image, or None.
         observations
             Parts segmented in the image.
+        events
+            Mission events written in the same transaction (see :class:`LSGConstructor`).
         """
-        return self._inspector.add_view_pose(t, pose, image=image, observations=observations)
+        return self._inspector.add_view_pose(t, pose, image=image, observations=observations,
+                                             events=events)
 
     def add_observations(
-        self, t: float, pose: str, observations: Iterable[PartObservation]
+        self, t: float, pose: str, observations: Iterable[PartObservation], *,
+        events: EventSource[tuple[str, ...]] = (),
     ) -> tuple[str, ...]:
         """Add parts observed from an existing view pose to its feature graph.
 
@@ -416,22 +440,24 @@ class LSGConstructor:
             ``pose`` is not a view pose, or has been pruned; an observation is not a
             :class:`~lsg_db.PartObservation`.
         """
-        return self._inspector.add_observations(t, pose, observations)
+        return self._inspector.add_observations(t, pose, observations, events=events)
 
-    def close_level(self, t: float) -> None:
+    def close_level(self, t: float, *, events: EventSource[str] = ()) -> None:
         """Close the open level: its last view pose gets a weighted edge to the level node.
 
         A level with one pose is valid: its first pose is its last, whose edge to the level
-        exists already, so nothing is written.
+        exists already, so nothing is written (but ``events``, whose function gets the level's
+        id).
 
         Raises
         ------
         ValidationError
             No level is open, or the open level has no view pose.
         """
-        self._inspector.close_level(t)
+        self._inspector.close_level(t, events=events)
 
-    def finish_inspection(self, t: float) -> Inspection:
+    def finish_inspection(self, t: float, *, events: EventSource[Inspection] = ()
+                          ) -> Inspection:
         """Finish the inspection: close the open level, store the polygon, mark it inspected.
 
         The polygon is the 2-D convex hull of level 0's view poses (see
@@ -444,4 +470,4 @@ class LSGConstructor:
             The target has no level 0, or level 0's poses bound no area (fewer than three
             non-collinear), or the open level has no view pose.
         """
-        return self._inspector.finish(t)
+        return self._inspector.finish(t, events=events)

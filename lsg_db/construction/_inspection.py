@@ -37,7 +37,15 @@ from .._model import (
 )
 from .._store import MissionStore
 from ._geometry import view_pose_polygon
-from ._records import Inspection, PartObservation, ViewPose, as_records
+from ._records import (
+    EventSource,
+    Inspection,
+    PartObservation,
+    ViewPose,
+    add_events,
+    as_records,
+    event_records,
+)
 from ._recovery import InspectionProgress, LevelState, feature_counter, load_inspection
 from ._targets import TargetCache, require_target
 
@@ -94,10 +102,14 @@ class Inspector:
         return f"{part}-{self._feature_counter(level).get(part, 0)}"
 
     # ------------------------------------------------------------------ transitions
-    def start(self, t: float, target: str) -> None:
+    def start(self, t: float, target: str, *, events: EventSource[None] = ()) -> None:
         """Start (or, for the target already under inspection, continue) an inspection."""
         if self._progress is not None:
             if target == self._progress.target:
+                extra = event_records(events, None)
+                if extra:  # the caller's events still go in
+                    with self._store.transaction(t=t) as tx:
+                        add_events(tx, extra, None)
                 return
             raise ValidationError(f"target {self._progress.target!r} is being inspected; "
                                   f"finish it before starting {target!r}")
@@ -112,11 +124,12 @@ class Inspector:
             raise StatusTransitionError(
                 f"target {target!r} is {status.value}; only a detected target can be inspected",
                 record="Target", field="status")
-        with self._store.transaction(t=t):
-            pass  # checks t (time never goes backwards) and that the store is writable
+        # checks t (time never goes backwards) and that the store is writable
+        with self._store.transaction(t=t) as tx:
+            add_events(tx, events, None)
         self._progress = load_inspection(self._store, target)
 
-    def open_level(self, t: float, height: float) -> str:
+    def open_level(self, t: float, height: float, *, events: EventSource[str] = ()) -> str:
         progress = self._require()
         z = _number("Level", "height", height)
         close = self._closing_edge() if self.level_open else None
@@ -131,13 +144,15 @@ class Inspector:
             tx.add(LevelEdge(progress.target, level_id, EdgeKind.SYMBOLIC))
             if previous is not None and self._store.alive(previous):
                 tx.add(LevelEdge(previous, level_id))
+            add_events(tx, events, level_id)
         progress.levels[level.index] = level_id
         progress.next_level_index = level.index + 1
         progress.level = LevelState(level_id, level.index, open_=True)
         return level_id
 
     def add_view_pose(self, t: float, pose: npt.ArrayLike, *, image: ImageInput,
-                      observations: Iterable[PartObservation]) -> ViewPose:
+                      observations: Iterable[PartObservation],
+                      events: EventSource[ViewPose] = ()) -> ViewPose:
         self._require()
         level = self.level
         if level is None or not level.open:
@@ -146,21 +161,23 @@ class Inspector:
         record = Pose(level.id, level.next_pose_index, pose, image=image)  # type: ignore[arg-type]
         pose_id = record.node_id()
         features, counter = self._features(level.id, pose_id, observations)
+        result = ViewPose(pose_id, record.index, tuple(f.node_id() for f in features))
         with self._store.transaction(t=t) as tx:
             tx.add(record)
             tx.add(PoseEdge(level.last_pose or level.id, pose_id))
             for feature in features:
                 fid = tx.add(feature)
                 tx.add(FeatureEdge(pose_id, fid, EdgeKind.SYMBOLIC))
+            add_events(tx, events, result)
         self._feature_next[level.id] = counter
         level.poses += 1
         level.first_pose = level.first_pose or pose_id
         level.last_pose = pose_id
         level.next_pose_index = record.index + 1
-        return ViewPose(pose_id, record.index, tuple(f.node_id() for f in features))
+        return result
 
-    def add_observations(self, t: float, pose: str, observations: Iterable[PartObservation]
-                         ) -> tuple[str, ...]:
+    def add_observations(self, t: float, pose: str, observations: Iterable[PartObservation], *,
+                         events: EventSource[tuple[str, ...]] = ()) -> tuple[str, ...]:
         store = self._store
         try:
             table = store.table_of(pose)
@@ -176,25 +193,28 @@ class Inspector:
         level = store.parent_of(pose)
         assert level is not None
         features, counter = self._features(level, pose, observations)
+        result = tuple(f.node_id() for f in features)
         with store.transaction(t=t) as tx:
             for feature in features:
                 fid = tx.add(feature)
                 tx.add(FeatureEdge(pose, fid, EdgeKind.SYMBOLIC))
+            add_events(tx, events, result)
         self._feature_next[level] = counter
-        return tuple(f.node_id() for f in features)
+        return result
 
-    def close_level(self, t: float) -> None:
+    def close_level(self, t: float, *, events: EventSource[str] = ()) -> None:
         self._require()
         if not self.level_open:
             raise ValidationError("no level is open")
         edge = self._closing_edge()
+        assert self.level is not None
         with self._store.transaction(t=t) as tx:
             if edge is not None:
                 tx.add(edge)
-        assert self.level is not None
+            add_events(tx, events, self.level.id)
         self.level.open = False
 
-    def finish(self, t: float) -> Inspection:
+    def finish(self, t: float, *, events: EventSource[Inspection] = ()) -> Inspection:
         progress = self._require()
         target = progress.target
         close = self._closing_edge() if self.level_open else None
@@ -204,15 +224,17 @@ class Inspector:
                                   record="Target", field="polygon")
         poses = self._store.local_graph(Layer.POSE, level0).positions[1:]
         ring = view_pose_polygon(poses, where=level0)
+        levels = sum(1 for lv in progress.levels.values() if self._store.alive(lv))
+        result = Inspection(target, ring, levels, len(poses))
         with self._store.transaction(t=t) as tx:
             if close is not None:
                 tx.add(close)
             tx.set_status(target, Status.INSPECTED, polygon=ring)
+            add_events(tx, events, result)
         self._targets.set_polygon(target, ring)
-        levels = sum(1 for lv in progress.levels.values() if self._store.alive(lv))
         self._current_inspected = target
         self._progress = None
-        return Inspection(target, ring, levels, len(poses))
+        return result
 
     # ------------------------------------------------------------------ helpers
     def _require(self) -> InspectionProgress:

@@ -11,12 +11,13 @@ segmented in a frame), :class:`PartObservation` (a part segmented in a view pose
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any, TypeVar
+from typing import Any, TypeAlias, TypeVar
 
 from .._errors import ValidationError
+from .._events import MissionEvent
 from .._model import (
     ImageInput,
     Vec3,
@@ -27,12 +28,14 @@ from .._model import (
     _unit_interval,
     _vector,
 )
+from .._store import Transaction
 from ._geometry import Ring
 
 __all__ = [
     "Candidate",
     "ConstructionState",
     "Detection",
+    "EventSource",
     "Inspection",
     "PartObservation",
     "PruneDecision",
@@ -42,9 +45,14 @@ __all__ = [
     "UtilityWeights",
     "ViewPose",
     "as_records",
+    "event_records",
 ]
 
 R = TypeVar("R")
+
+#: Mission events a writing call adds to its own transaction: the events themselves, or a
+#: function of the call's result (known before the commit) that returns them.
+EventSource: TypeAlias = Iterable[MissionEvent] | Callable[[R], Iterable[MissionEvent]]
 
 
 def _set(obj: object, name: str, value: object) -> None:
@@ -293,3 +301,16 @@ def as_records(values: Iterable[Any], kind: type[R], where: str) -> list[R]:
             raise ValidationError(f"{where}[{i}] must be a {kind.__name__}, got "
                                   f"{type(value).__name__}")
     return out
+
+
+def event_records(events: EventSource[R], result: R) -> list[MissionEvent]:
+    """The events of ``events`` for a call that returns ``result``, checked to be
+    :class:`~lsg_db.MissionEvent` records."""
+    values = events(result) if callable(events) else events
+    return as_records(values, MissionEvent, "events")
+
+
+def add_events(tx: Transaction, events: EventSource[R], result: R) -> None:
+    """Add the events of ``events`` for ``result`` to the call's transaction ``tx``."""
+    for event in event_records(events, result):
+        tx.add(event)

@@ -30,12 +30,15 @@ from ._inspection import Inspector
 from ._records import (
     Candidate,
     Detection,
+    EventSource,
     PruneDecision,
     PruneRule,
     Registration,
     TraversalEdge,
     UtilityWeights,
+    add_events,
     as_records,
+    event_records,
 )
 from ._recovery import TargetInfo
 from ._targets import TargetCache, node_exists, require_target
@@ -85,7 +88,8 @@ class Exploration:
 
     # ------------------------------------------------------------------ rules
     def register_detections(self, t: float, detections: Sequence[Detection], *,
-                            around: str | None) -> Registration:
+                            around: str | None, events: EventSource[Registration] = ()
+                            ) -> Registration:
         dets = as_records(detections, Detection, "detections")
         centre = self._around(around, required=False)
         points = np.array([d.position for d in dets], dtype=np.float64).reshape(-1, 3)
@@ -98,6 +102,7 @@ class Exploration:
                 continue
             new, counters[det.cls] = self._allocate(det.cls, counters.get(det.cls))
             labels.append(new)
+        result = Registration(tuple(labels), tuple(holder), tuple(edges))
         store = self._store
         with store.transaction(t=t) as tx:
             for det, label in zip(dets, labels, strict=True):
@@ -108,6 +113,7 @@ class Exploration:
                 tx.add(TargetEdge(store.agent, label, EdgeKind.SYMBOLIC))
             for edge in edges:
                 tx.add(TargetEdge(edge.u, edge.v, EdgeKind.TRAVERSAL))
+            add_events(tx, events, result)
         self._next_index.update(counters)
         for det, label in zip(dets, labels, strict=True):
             if label is not None:
@@ -116,9 +122,10 @@ class Exploration:
                     "confidence": det.confidence, "mask_area": det.mask_area,
                     "width": det.image_size[0], "height": det.image_size[1], "t_created": tx.t,
                 }))
-        return Registration(tuple(labels), tuple(holder), tuple(edges))
+        return result
 
-    def observe_targets(self, t: float, positions: npt.ArrayLike, *, around: str | None
+    def observe_targets(self, t: float, positions: npt.ArrayLike, *, around: str | None,
+                        events: EventSource[tuple[TraversalEdge, ...]] = ()
                         ) -> tuple[TraversalEdge, ...]:
         centre = self._around(around, required=True)
         pts = np.asarray(positions, dtype=np.float64)
@@ -126,12 +133,15 @@ class Exploration:
             raise ValidationError(f"positions must be finite (n, 2) or (n, 3) metres, got "
                                   f"{np.asarray(positions).tolist()!r}", field="positions")
         _, edges = self._sightings(pts, centre)
+        result = tuple(edges)
         with self._store.transaction(t=t) as tx:
-            for edge in edges:
+            for edge in result:
                 tx.add(TargetEdge(edge.u, edge.v, EdgeKind.TRAVERSAL))
-        return tuple(edges)
+            add_events(tx, events, result)
+        return result
 
-    def prune(self, t: float) -> tuple[PruneDecision, ...]:
+    def prune(self, t: float, *, events: EventSource[tuple[PruneDecision, ...]] = ()
+              ) -> tuple[PruneDecision, ...]:
         inspecting = self._inspector.inspecting
         if inspecting is not None:
             raise ValidationError(f"target {inspecting!r} is being inspected; finish the "
@@ -161,12 +171,15 @@ class Exploration:
                 loser.id, PruneRule.NEIGHBOURHOOD, winner.id, float(dist[k]),
                 f"within d_valid={self.d_valid:g} m of {winner.id!r} (d={dist[k]:.3f} m), which "
                 f"has {why_better(winner, loser)}"))
+        result = tuple(decisions)
         with store.transaction(t=t) as tx:
-            for decision in decisions:
+            for decision in result:
                 tx.prune(decision.target, reason=decision.reason)
-        return tuple(decisions)
+            add_events(tx, events, result)
+        return result
 
-    def rank(self, robot_position: npt.ArrayLike, *, t: float | None) -> tuple[Candidate, ...]:
+    def rank(self, robot_position: npt.ArrayLike, *, t: float | None,
+             events: EventSource[tuple[Candidate, ...]] = ()) -> tuple[Candidate, ...]:
         robot = np.asarray(_vector("rank", "robot_position", robot_position, 3))
         infos = self._targets.infos(self._store.targets(Status.DETECTED))
         w = self.weights
@@ -188,10 +201,15 @@ class Exploration:
             )
             for k in order
         )
-        if t is not None:
-            with self._store.transaction(t=t) as tx:
-                for c in ranked:
-                    tx.set_utility(c.target, c.utility)
+        if t is None:
+            if callable(events) or event_records(events, ranked):
+                raise ValidationError("events are written with the utilities: pass t",
+                                      field="events")
+            return ranked
+        with self._store.transaction(t=t) as tx:
+            for c in ranked:
+                tx.set_utility(c.target, c.utility)
+            add_events(tx, events, ranked)
         return ranked
 
     # ------------------------------------------------------------------ helpers

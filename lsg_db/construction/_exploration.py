@@ -118,9 +118,10 @@ class Exploration:
         for det, label in zip(dets, labels, strict=True):
             if label is not None:
                 self._targets.remember(TargetInfo({
-                    "id": label, "cls": det.cls, "position": det.position,
+                    "id": label, "class": det.cls, "position": det.position,
                     "confidence": det.confidence, "mask_area": det.mask_area,
-                    "width": det.image_size[0], "height": det.image_size[1], "t_created": tx.t,
+                    "image_width": det.image_size[0], "image_height": det.image_size[1],
+                    "t_created": tx.t,
                 }))
         return result
 

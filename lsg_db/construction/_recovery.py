@@ -44,6 +44,7 @@ __all__ = [
     "label_counters",
     "last_inspected",
     "load_inspection",
+    "node_table",
     "read_polygon",
     "read_target_infos",
     "recover",
@@ -52,11 +53,18 @@ __all__ = [
 #: ``<prefix>-<k>``: a label with an index (targets ``car-3``, features ``hood-0``).
 INDEXED = re.compile(r"^(.*)-(\d+)$")
 
-_TARGET_COLUMNS = (
-    "n.id AS id, n.class AS cls, n.position AS position, n.confidence AS confidence, "
-    "n.mask_area AS mask_area, n.image_width AS width, n.image_height AS height, "
-    "n.t_created AS t_created"
-)
+#: The Target columns the rules read (:class:`TargetInfo`), by their names in the schema.
+RULE_COLUMNS = ("id", "class", "position", "confidence", "mask_area", "image_width",
+                "image_height", "t_created")
+
+
+def node_table(store: MissionStore, layer: Layer, *columns: str) -> str:
+    """The name of ``layer``'s node table in the mission's schema catalogue, checked to have
+    ``columns`` (a schema without one raises :class:`~lsg_db.ValidationError` naming it)."""
+    table = store.catalogue.table(layer)
+    for name in columns:
+        table.column(name)
+    return table.name
 
 
 # ----------------------------------------------------------------------------- working state
@@ -67,11 +75,13 @@ class TargetInfo:
     __slots__ = ("area", "cls", "confidence", "id", "polygon", "position", "t_created")
 
     def __init__(self, row: Mapping[str, Any]) -> None:
+        """From a row of :data:`RULE_COLUMNS`."""
         self.id: str = row["id"]
-        self.cls: str = row["cls"]
+        self.cls: str = row["class"]
         self.position: npt.NDArray[np.float64] = np.asarray(row["position"], dtype=np.float64)
         self.confidence = float(row["confidence"])
-        self.area = float(row["mask_area"]) / (float(row["width"]) * float(row["height"]))
+        self.area = float(row["mask_area"]) / (float(row["image_width"])
+                                               * float(row["image_height"]))
         self.t_created = float(row["t_created"])
         self.polygon: shapely.Polygon | None = None
 
@@ -174,8 +184,9 @@ def load_inspection(store: MissionStore, target: str) -> InspectionProgress:
     """
     # A query, not the read API: tombstoned levels keep their index (never reused) and the
     # read API shows live nodes only.
+    level_table = node_table(store, Layer.LEVEL, "level_index")
     levels = store.query(
-        "MATCH (l:Level) WHERE l.parent = $p RETURN l.id AS id, l.level_index AS i, "
+        f"MATCH (l:{level_table}) WHERE l.parent = $p RETURN l.id AS id, l.level_index AS i, "
         "l.t_removed AS removed", {"p": target}).to_pylist()
     alive = sorted((r["i"], r["id"]) for r in levels if r["removed"] is None)
     progress = InspectionProgress(target, dict(alive),
@@ -184,8 +195,9 @@ def load_inspection(store: MissionStore, target: str) -> InspectionProgress:
         return progress
     index, level_id = alive[-1]
     # A query for the same reason: tombstoned poses keep their index.
+    pose_table = node_table(store, Layer.POSE, "pose_index")
     poses = store.query(
-        "MATCH (p:Pose) WHERE p.parent = $l RETURN p.id AS id, p.pose_index AS i, "
+        f"MATCH (p:{pose_table}) WHERE p.parent = $l RETURN p.id AS id, p.pose_index AS i, "
         "p.t_removed AS removed", {"l": level_id}).to_pylist()
     live = [pid for _, pid in sorted((r["i"], r["id"]) for r in poses if r["removed"] is None)]
     first, last = (live[0], live[-1]) if live else (None, None)
@@ -207,7 +219,9 @@ def read_target_infos(store: MissionStore, ids: Sequence[str]) -> list[TargetInf
         return []
     # A query, not MissionStore.node: the mirror holds no confidence, mask area or image size,
     # and node() is one database read per target where a prune reads hundreds at once.
-    rows = store.query(f"MATCH (n:Target) WHERE n.id IN $ids RETURN {_TARGET_COLUMNS}",
+    table = node_table(store, Layer.TARGET, *RULE_COLUMNS)
+    columns = ", ".join(f"n.{name} AS {name}" for name in RULE_COLUMNS)
+    rows = store.query(f"MATCH (n:{table}) WHERE n.id IN $ids RETURN {columns}",
                        {"ids": list(ids)}).to_pylist()
     by_id = {row["id"]: TargetInfo(row) for row in rows}
     return [by_id[i] for i in ids]
@@ -215,6 +229,7 @@ def read_target_infos(store: MissionStore, ids: Sequence[str]) -> list[TargetInf
 
 def read_polygon(store: MissionStore, target: str) -> Ring:
     """An inspected target's stored view-pose polygon (its ``polygon_x`` / ``polygon_y``)."""
+    node_table(store, Layer.TARGET, "polygon_x", "polygon_y")
     props = store.node(target).properties
     xs, ys = props.get("polygon_x"), props.get("polygon_y")
     if not xs or not ys or len(xs) != len(ys) or len(xs) < 3:
@@ -228,8 +243,9 @@ def feature_counter(store: MissionStore, level: str) -> dict[str, int]:
     """Per part class, one past the highest ``<part>-<k>`` feature label in ``level``."""
     # A query, not the read API: tombstoned features keep their labels (never reused), and the
     # read API shows live nodes only and no feature class.
+    table = node_table(store, Layer.FEATURE, "class")
     rows = store.query(
-        "MATCH (f:Feature) WHERE f.parent STARTS WITH $prefix "
+        f"MATCH (f:{table}) WHERE f.parent STARTS WITH $prefix "
         "RETURN f.class AS cls, f.label AS label", {"prefix": f"{level}/"}).to_pylist()
     counter: dict[str, int] = {}
     for row in rows:

@@ -127,9 +127,11 @@ def build_two_car_example(
 
     Examples
     --------
-    >>> store = build_two_car_example(tmp / "two-car")                # doctest: +SKIP
-    >>> {l.value: s.order for l, s in store.stats().items()}          # doctest: +SKIP
-    {'target': 3, 'level': 4, 'pose': 47, 'feature': ...}
+    >>> mission = build_two_car_example(tmp / "two-car", images=False)
+    >>> {layer.value: s.order for layer, s in mission.stats().items()}
+    {'target': 3, 'level': 4, 'pose': 47, 'feature': 202}
+    >>> mission.targets(), mission.close()
+    (['car-0', 'car-1'], None)
     """
     rng = np.random.default_rng(seed)
     store = MissionStore.create(path, agent=Agent(label="spot"), scenario="campus-two-cars",

@@ -116,11 +116,9 @@ class LSGConstructor:
     A survey sees a car and misdetects a truck on it; the prune keeps the car, which is ranked
     and inspected; a later sighting inside its polygon is a re-observation, not a new target:
 
-    >>> import pathlib, shutil, tempfile
     >>> from lsg_db import Detection, MissionStore, PartObservation
-    >>> tmp = pathlib.Path(tempfile.mkdtemp())
-    >>> store = MissionStore.create(tmp / "m")
-    >>> c = LSGConstructor(store, d_valid=5.0)
+    >>> mission = MissionStore.create(tmp / "m")
+    >>> c = LSGConstructor(mission, d_valid=5.0)
     >>> c.register_detections(1.0, [Detection("car", (6, 2, .75), .9, 42000, (640, 480)),
     ...                             Detection("truck", (7, 2, .75), .4, 3100, (640, 480))]
     ...                       ).registered
@@ -146,7 +144,7 @@ class LSGConstructor:
     ('car-0',)
     >>> c.state.current_inspected, c.next_label("car")
     ('car-0', 'car-1')
-    >>> store.close(); shutil.rmtree(tmp)
+    >>> mission.close()
     """
 
     __slots__ = ("_exploration", "_inspector", "_store", "_targets")

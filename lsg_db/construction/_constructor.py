@@ -110,7 +110,6 @@ class LSGConstructor:
     polygons, label counters) and keeps them in step with its own commits. Labels another
     writer took meanwhile are skipped.
 
-
     Examples
     --------
     A survey sees a car and misdetects a truck on it; the prune keeps the car, which is ranked

@@ -7,6 +7,7 @@ segmented in a frame), :class:`PartObservation` (a part segmented in a view pose
 :class:`Registration`, :class:`TraversalEdge`, :class:`PruneDecision` (with its
 :class:`PruneRule`), :class:`Candidate`, :class:`ViewPose`, :class:`Inspection` and the
 :class:`ConstructionState` snapshot. All are frozen; none touches the store.
+:data:`EventSource` is what the writing calls' ``events`` option takes.
 """
 
 from __future__ import annotations

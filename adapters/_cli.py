@@ -62,7 +62,7 @@ _GROUPS: dict[str, str] = {
 
 _PROJECT_PACKAGES = frozenset({"lsg_db", "dsl", "planner", "sim", "adapters"})
 _EX_SOFTWARE = 70
-_ENGINE_HELP = "storage engine (default: $LSG_ENGINE or ladybug); also accepted before the command"
+_ENGINE_HELP = "storage engine (default: $LSG_ENGINE or ladybug); also accepted {where} the command"
 
 
 def _version() -> str:
@@ -126,7 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Run 'lsg COMMAND --help' for a command's options. LSG_DEBUG=1 shows tracebacks.")
     parser.add_argument("--version", action="version", version=f"lsg {_version()}",
                         help="print the version of lsg-db and exit")
-    parser.add_argument("--engine", choices=ENGINES, default=None, help=_ENGINE_HELP)
+    parser.add_argument("--engine", choices=ENGINES, default=None,
+                        help=_ENGINE_HELP.format(where="after"))
     parser.set_defaults(handler=_help_handler(parser))
     commands = parser.add_subparsers(title="commands", dest="command", metavar="COMMAND")
     groups = _Groups(commands)
@@ -138,8 +139,26 @@ def build_parser() -> argparse.ArgumentParser:
         if sub is not parser and is_leaf and "--engine" not in sub._option_string_actions:
             # SUPPRESS: an --engine before the command is kept unless one after overrides it
             sub.add_argument("--engine", choices=ENGINES, default=argparse.SUPPRESS,
-                             help=_ENGINE_HELP.replace("before", "before or after"))
+                             help=_ENGINE_HELP.format(where="before"))
     return parser
+
+
+def _parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argparse.Namespace:
+    """``parse_args``, except that a command may collect positionals given after its options.
+
+    argparse gives a ``nargs="*"`` positional only the words before the first option, so
+    ``lsg query M --json "list targets"`` would be a usage error. A command that sets
+    ``set_defaults(more_positionals="dest")`` gets such trailing words appended to
+    ``args.dest``; any other leftover is the usual usage error.
+    """
+    args, extras = parser.parse_known_args(argv)
+    dest = getattr(args, "more_positionals", None)
+    unknown = extras if dest is None else [e for e in extras if e.startswith("-")]
+    if unknown:
+        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+    if extras and dest is not None:
+        getattr(args, dest).extend(extras)
+    return args
 
 
 # ----------------------------------------------------------------------------- errors
@@ -185,7 +204,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args: argparse.Namespace | None = None
     try:
         try:
-            args = build_parser().parse_args(argv)
+            args = _parse(build_parser(), argv)
         except SystemExit as exc:  # --help, --version (0) and usage errors (2)
             return exc.code if isinstance(exc.code, int) else 0 if exc.code is None else 2
         handler: Callable[[argparse.Namespace], Any] = args.handler

@@ -67,8 +67,11 @@ from ._model import (
 from ._parquet import export_parquet, import_parquet
 from ._schema import Schema, default_schema
 from ._stats import LayerStats
-from ._store import LSGView, MissionStore, Transaction, migrate_mission
+from ._store import MissionStore, migrate_mission
 from ._synthetic import synthetic_lsg
+from ._transaction import Transaction
+from ._validate import as_pose
+from ._view import LSGView
 from .construction import (
     Candidate,
     ConstructionState,
@@ -147,6 +150,7 @@ __all__ = [
     "UtilityWeights",
     "ValidationError",
     "ViewPose",
+    "as_pose",
     "build_two_car_example",
     "catalogue_of",
     "default_catalogue",

@@ -27,8 +27,9 @@ from collections.abc import Iterable, Sequence
 import numpy.typing as npt
 
 from .._errors import StatusTransitionError, ValidationError
-from .._model import ImageInput, Status, _label, _number
+from .._model import Status
 from .._store import MissionStore
+from .._validate import ImageInput, as_label, as_number
 from ._exploration import Exploration
 from ._geometry import Ring
 from ._inspection import Inspector
@@ -157,7 +158,7 @@ class LSGConstructor:
         min_distance: float = 0.1,
     ) -> None:
         for name, value in (("d_valid", d_valid), ("min_distance", min_distance)):
-            x = _number("LSGConstructor", name, value)
+            x = as_number(value, field=name, record="LSGConstructor")
             if x <= 0:
                 raise ValidationError(f"must be positive, got {x}", record="LSGConstructor",
                                       field=name)
@@ -237,7 +238,7 @@ class LSGConstructor:
 
     def next_label(self, cls: str) -> str:
         """The label the next detection of ``cls`` would get (indices are never reused)."""
-        return self._exploration.next_label(_label("Detection", cls, "cls"))
+        return self._exploration.next_label(as_label(cls, record="Detection", field="cls"))
 
     def polygon(self, target: str) -> Ring:
         """The view-pose polygon of an inspected target: x, y vertices, counter-clockwise."""

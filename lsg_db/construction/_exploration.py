@@ -23,8 +23,9 @@ import numpy as np
 import numpy.typing as npt
 
 from .._errors import ValidationError
-from .._model import EdgeKind, Layer, Status, Target, TargetEdge, _vector
+from .._model import EdgeKind, Layer, Status, Target, TargetEdge
 from .._store import MissionStore
+from .._validate import as_vector
 from ._geometry import suppress_neighbours, utility_terms
 from ._inspection import Inspector
 from ._records import (
@@ -181,7 +182,7 @@ class Exploration:
 
     def rank(self, robot_position: npt.ArrayLike, *, t: float | None,
              events: EventSource[tuple[Candidate, ...]] = ()) -> tuple[Candidate, ...]:
-        robot = np.asarray(_vector("rank", "robot_position", robot_position, 3))
+        robot = np.asarray(as_vector(robot_position, 3, field="robot_position", record="rank"))
         infos = self._targets.infos(self._store.targets(Status.DETECTED))
         w = self.weights
         terms = utility_terms(

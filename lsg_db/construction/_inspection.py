@@ -26,16 +26,15 @@ from .._model import (
     EdgeKind,
     Feature,
     FeatureEdge,
-    ImageInput,
     Layer,
     Level,
     LevelEdge,
     Pose,
     PoseEdge,
     Status,
-    _number,
 )
 from .._store import MissionStore
+from .._validate import ImageInput, as_number
 from ._geometry import view_pose_polygon
 from ._records import (
     EventSource,
@@ -131,7 +130,7 @@ class Inspector:
 
     def open_level(self, t: float, height: float, *, events: EventSource[str] = ()) -> str:
         progress = self._require()
-        z = _number("Level", "height", height)
+        z = as_number(height, field="height", record="Level")
         close = self._closing_edge() if self.level_open else None
         x, y, _ = self._targets.infos([progress.target])[0].position.tolist()
         level = Level(progress.target, progress.next_level_index, (x, y, z))

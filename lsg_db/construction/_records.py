@@ -19,17 +19,17 @@ from typing import Any, TypeAlias, TypeVar
 
 from .._errors import ValidationError
 from .._events import MissionEvent
-from .._model import (
+from .._model import Vec3
+from .._transaction import Transaction
+from .._validate import (
     ImageInput,
-    Vec3,
-    _count,
-    _image,
-    _label,
-    _number,
-    _unit_interval,
-    _vector,
+    as_count,
+    as_image,
+    as_label,
+    as_number,
+    as_unit_interval,
+    as_vector,
 )
-from .._store import Transaction
 from ._geometry import Ring
 
 __all__ = [
@@ -66,8 +66,8 @@ def _image_size(record: str, value: Any) -> tuple[int, int]:
     except (TypeError, ValueError) as exc:
         raise ValidationError(f"must be (width, height), got {value!r}", record=record,
                               field="image_size") from exc
-    return (_count(record, "image_size", w, positive=True),
-            _count(record, "image_size", h, positive=True))
+    return (as_count(w, field="image_size", record=record, positive=True),
+            as_count(h, field="image_size", record=record, positive=True))
 
 
 # ----------------------------------------------------------------------------- input records
@@ -108,16 +108,16 @@ class Detection:
 
     def __post_init__(self) -> None:
         r = "Detection"
-        _set(self, "cls", _label(r, self.cls, "cls"))
-        _set(self, "position", _vector(r, "position", self.position, 3))
-        _set(self, "confidence", _unit_interval(r, "confidence", self.confidence))
-        _set(self, "mask_area", _count(r, "mask_area", self.mask_area))
+        _set(self, "cls", as_label(self.cls, record=r, field="cls"))
+        _set(self, "position", as_vector(self.position, 3, field="position", record=r))
+        _set(self, "confidence", as_unit_interval(self.confidence, field="confidence", record=r))
+        _set(self, "mask_area", as_count(self.mask_area, field="mask_area", record=r))
         size = _image_size(r, self.image_size)
         _set(self, "image_size", size)
         if self.mask_area > size[0] * size[1]:
             raise ValidationError(f"{self.mask_area} pixels exceed the {size[0]}x{size[1]} image",
                                   record=r, field="mask_area")
-        _set(self, "image", _image(r, self.image))
+        _set(self, "image", as_image(self.image, record=r))
 
     @property
     def area_fraction(self) -> float:
@@ -145,10 +145,10 @@ class PartObservation:
 
     def __post_init__(self) -> None:
         r = "PartObservation"
-        _set(self, "cls", _label(r, self.cls, "cls"))
-        _set(self, "position", _vector(r, "position", self.position, 3))
-        _set(self, "confidence", _unit_interval(r, "confidence", self.confidence))
-        _set(self, "mask_area", _count(r, "mask_area", self.mask_area))
+        _set(self, "cls", as_label(self.cls, record=r, field="cls"))
+        _set(self, "position", as_vector(self.position, 3, field="position", record=r))
+        _set(self, "confidence", as_unit_interval(self.confidence, field="confidence", record=r))
+        _set(self, "mask_area", as_count(self.mask_area, field="mask_area", record=r))
 
 
 @dataclass(frozen=True, slots=True)
@@ -169,7 +169,7 @@ class UtilityWeights:
 
     def __post_init__(self) -> None:
         for name in ("proximity", "area", "centrality"):
-            w = _number("UtilityWeights", name, getattr(self, name))
+            w = as_number(getattr(self, name), field=name, record="UtilityWeights")
             if w < 0:
                 raise ValidationError(f"must be non-negative, got {w}", record="UtilityWeights",
                                       field=name)

@@ -23,20 +23,6 @@ from ._catalogue import (
     catalogue_of,
     default_catalogue,
 )
-from ._constructor import (
-    Candidate,
-    ConstructionState,
-    Detection,
-    Inspection,
-    LSGConstructor,
-    PartObservation,
-    PruneDecision,
-    PruneRule,
-    Registration,
-    TraversalEdge,
-    UtilityWeights,
-    ViewPose,
-)
 from ._engine import ENGINES, EngineConfig, engine_name
 from ._errors import (
     CypherError,
@@ -85,6 +71,20 @@ from ._synthetic import synthetic_lsg
 from ._transaction import Transaction
 from ._validate import as_pose
 from ._view import LSGView
+from .construction import (
+    Candidate,
+    ConstructionState,
+    Detection,
+    Inspection,
+    LSGConstructor,
+    PartObservation,
+    PruneDecision,
+    PruneRule,
+    Registration,
+    TraversalEdge,
+    UtilityWeights,
+    ViewPose,
+)
 
 __all__ = [
     "CORE_COLUMNS",

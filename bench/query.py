@@ -32,12 +32,24 @@ import lark
 import dsl
 from lsg_db import LSGError, MissionStore, build_two_car_example, synthetic_lsg
 
+#: The parse target (p50 of every statement form), microseconds.
+PARSE_TARGET_US = 100.0
+#: One statement of every form the grammar has (and the paper's query in its three spellings).
 PARSE = {
     "paper query": "Visit front-bumper-1 in Level-0 of car-1",
     "display label": "visit Target-D-car-0",
-    "return to base": "return to base",
     "path form": "visit car-1/Level-0/front-bumper-1",
+    "go to": "go to car-1 as of 100",
+    "inspect": "inspect car-0",
+    "return to base": "return to base",
     "filter": "list targets where class = car and confidence > 0.8",
+    "list (scope, distance, limit)": "list features of car-1 where distance to robot < 3 limit 5",
+    "list (not, or, in)": "list targets where not (status = pruned or class in (car, truck))",
+    "count": "count poses of Level-0 of car-1",
+    "show": "show car-1",
+    "path to": "path to tailgate-1 of car-1",
+    "nearest": "nearest tailgate to car-0 where confidence > 0.5",
+    "cypher": "cypher MATCH (t:Target) RETURN t.label",
 }
 
 
@@ -90,11 +102,15 @@ def run(n: int = 2000, n_targets: int = 1000, cache: Path | None = None) -> dict
     cache = cache or Path(tempfile.gettempdir()) / "lsg-bench-dsl"
     results: dict[str, Any] = {
         "python": platform.python_version(), "machine": platform.machine(),
-        "lark": lark.__version__, "parser": "lalr, contextual lexer, inline transformer",
+        "lark": lark.__version__,
+        "parser": "lark public API: lalr, contextual lexer, inline transformer, cache=True",
         "n": n, "parse": {}, "resolve": {},
     }
     for name, text in PARSE.items():
         results["parse"][name] = {"statement": text, **_percentiles(lambda t=text: dsl.parse(t), n)}
+    worst = max(row["p50_us"] for row in results["parse"].values())
+    results["parse_target"] = {"p50_us_at_most": PARSE_TARGET_US, "worst_p50_us": worst,
+                               "met": worst <= PARSE_TARGET_US}
 
     with tempfile.TemporaryDirectory() as tmp:
         store = build_two_car_example(Path(tmp) / "two-car", images=False)
@@ -143,13 +159,16 @@ def run(n: int = 2000, n_targets: int = 1000, cache: Path | None = None) -> dict
 
 
 def table(results: dict[str, Any]) -> str:
-    lines = [f"{'what':<44} {'p50 µs':>9} {'p99 µs':>9}"]
+    lines = [f"{'what':<52} {'p50 µs':>9} {'p99 µs':>9}"]
     for name, row in results["parse"].items():
-        lines.append(f"{'parse  ' + name:<44} {row['p50_us']:>9.1f} {row['p99_us']:>9.1f}")
+        lines.append(f"{'parse  ' + name:<52} {row['p50_us']:>9.1f} {row['p99_us']:>9.1f}")
     for mission, rows in results["resolve"].items():
         for name, row in rows.items():
             label = f"resolve {mission}: {name}"
-            lines.append(f"{label:<44} {row['p50_us']:>9.1f} {row['p99_us']:>9.1f}")
+            lines.append(f"{label:<52} {row['p50_us']:>9.1f} {row['p99_us']:>9.1f}")
+    target = results["parse_target"]
+    lines.append(f"parse target p50 <= {target['p50_us_at_most']:.0f} µs for every form: "
+                 f"{'met' if target['met'] else 'NOT met'} (worst {target['worst_p50_us']:.1f})")
     syn = results["synthetic"]
     lines.append(f"synthetic-{syn['targets']}: open {syn['open_s']:.2f} s"
                  + (f", built in {syn['build_s']:.1f} s" if syn["build_s"] else " (cached)")

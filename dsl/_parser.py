@@ -1,10 +1,10 @@
 """Parsing statements of the operator query language into the AST (:mod:`dsl._ast`).
 
-The grammar is ``grammars/lsg.lark`` (package data), compiled once per process into an LALR(1)
-parser. Its lexer is lark's contextual lexer specialised to this grammar (:class:`_Lexer`: one
-regex; a word is a keyword only where the parser accepts it), and the AST is built while
-parsing (an inline transformer, no intermediate parse tree), which keeps a typical statement's
-parse in the tens of microseconds. Every AST node carries its :class:`~dsl.Span`.
+The grammar is ``grammars/lsg.lark`` (package data), compiled once per process into lark's
+LALR(1) parser with its contextual lexer (a word is a keyword only where the parser accepts
+it) and ``cache=True``. The AST is built while parsing (lark's inline transformer, no
+intermediate parse tree), so a statement parses in tens of microseconds (``bench/query.py``).
+Only lark's public API is used. Every AST node carries its :class:`~dsl.Span`.
 Every failure is a :class:`~dsl.QuerySyntaxError` (with line, column, a caret and what was
 expected, in words) or an :class:`~dsl.InvalidQueryError`; lark's own exceptions never escape.
 """
@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import difflib
 import functools
-import itertools
 import math
 import re
 from collections.abc import Iterator, Sequence
@@ -23,7 +22,6 @@ from typing import Any, NamedTuple, cast
 
 from lark import Lark, Token, Transformer
 from lark.exceptions import LarkError, UnexpectedCharacters, UnexpectedInput, UnexpectedToken
-from lark.lexer import Lexer, PatternStr
 
 from lsg_db import Layer
 
@@ -107,6 +105,7 @@ _OPS = {"EQ": Comparator.EQ, "NE": Comparator.NE, "LT": Comparator.LT, "LE": Com
         "GT": Comparator.GT, "GE": Comparator.GE}
 _FIELDS = {f.name: f for f in Field}
 _WORD = re.compile(r"[\w\-]+|\S")
+_KEYWORD = re.compile(r"^([a-z]+)\(\?!")
 
 
 def grammar_text() -> str:
@@ -157,8 +156,25 @@ def _number(tok: Token) -> float:
     return value
 
 
-def _value(item: Any) -> float | Name:
-    return item if isinstance(item, Name) else float(item.value)
+def _value(tok: Token) -> float | Name:
+    """A comparison's value: a number, a label or a quoted label."""
+    return _number(tok) if tok.type == "NUMBER" else _name(tok)
+
+
+def _name(tok: Token) -> Name:
+    if tok.type == "STRING":
+        text = _unquote(str(tok))
+        if not text:
+            raise InvalidQueryError("an empty quoted label names nothing", span=_tspan(tok))
+        return Name(text, True, _tspan(tok))
+    return Name(str(tok), False, _tspan(tok))
+
+
+def _node(item: Token | Path) -> Node:
+    """A reference's part: a label, a quoted label, ``base`` or a path (already built)."""
+    if isinstance(item, Token):
+        return Base(_tspan(item)) if item.type == "BASE" else _name(item)
+    return item
 
 
 def _unquote(text: str) -> str:
@@ -169,11 +185,7 @@ def _unquote(text: str) -> str:
 class _Build(Transformer[Token, Statement]):
     """Callbacks of the LALR parser: each rule reduces straight to its AST node."""
 
-    # --- statements
-    def start(self, c: list[Any]) -> Statement:
-        statement: Statement = c[0]
-        return statement
-
+    # --- statements (``?start`` reduces to the statement itself)
     @staticmethod
     def _clauses(c: Sequence[Any]) -> dict[str, _Wrapped]:
         return {x.kind: x for x in c if isinstance(x, _Wrapped)}
@@ -221,7 +233,8 @@ class _Build(Transformer[Token, Statement]):
         k = self._clauses(c)
         origin = k.get("origin")
         where = k.get("where")
-        return Nearest(c[1], origin.value if origin else None, where.value if where else None,
+        return Nearest(_name(c[1]), origin.value if origin else None,
+                       where.value if where else None,
                        self._as_of(k), _cover(c))
 
     def cypher(self, c: list[Any]) -> Cypher:
@@ -284,165 +297,53 @@ class _Build(Transformer[Token, Statement]):
         inner: _Wrapped = c[1]
         return self._cond(inner.value, _cover(c), inner.depth + 1)
 
-    def comparison(self, c: list[Any]) -> _Wrapped:
+    def comparison(self, c: list[Token]) -> _Wrapped:
         span = _cover(c)
-        return self._cond(Comparison(c[0].value, c[1].value, _value(c[2]), span), span, 0)
+        return self._cond(Comparison(_FIELDS[c[0].type], _OPS[c[1].type], _value(c[2]), span),
+                          span, 0)
 
-    def membership(self, c: list[Any]) -> _Wrapped:
+    def membership(self, c: list[Token]) -> _Wrapped:
         span = _cover(c)
         values = tuple(_value(x) for x in c[3:-1:2])
-        return self._cond(Membership(c[0].value, values, span), span, 0)
+        return self._cond(Membership(_FIELDS[c[0].type], values, span), span, 0)
 
     def distance(self, c: list[Any]) -> _Wrapped:
         span = _cover(c)
         origin: Origin | None = c[1].value if len(c) == 4 else None
-        return self._cond(Distance(origin, c[-2].value, _number(c[-1]), span), span, 0)
-
-    def field(self, c: list[Token]) -> _Wrapped:
-        return _Wrapped("field", _FIELDS[c[0].type], _tspan(c[0]))
-
-    def comparator(self, c: list[Token]) -> _Wrapped:
-        return _Wrapped("op", _OPS[c[0].type], _tspan(c[0]))
-
-    def number(self, c: list[Token]) -> _Wrapped:
-        return _Wrapped("value", _number(c[0]), _tspan(c[0]))
+        return self._cond(Distance(origin, _OPS[c[-2].type], _number(c[-1]), span), span, 0)
 
     # --- references
     def ref(self, c: list[Any]) -> Ref:
-        subject: Node = c[0]
+        subject = _node(c[0])
         level: Node | None = None
         target: Node | None = None
         for i in range(1, len(c) - 1, 2):
             if c[i].type == "IN":
-                level = c[i + 1]
+                level = _node(c[i + 1])
             else:
-                target = c[i + 1]
+                target = _node(c[i + 1])
         return Ref(subject, level, target, _cover(c))
 
-    def path(self, c: list[Any]) -> Path:
-        return Path(tuple(x for x in c if isinstance(x, Name)), _cover(c))
-
-    def base(self, c: list[Token]) -> Base:
-        return Base(_tspan(c[0]))
-
-    def name(self, c: list[Token]) -> Name:
-        tok = c[0]
-        if tok.type == "STRING":
-            text = _unquote(str(tok))
-            if not text:
-                raise InvalidQueryError("an empty quoted label names nothing", span=_tspan(tok))
-            return Name(text, True, _tspan(tok))
-        return Name(str(tok), False, _tspan(tok))
+    def path(self, c: list[Token]) -> Path:
+        return Path(tuple(_name(x) for x in c[::2]), _cover(c))
 
 
-# ----------------------------------------------------------------------------- the lexer
-_PUNCT_TYPES = {"=": "EQ", "==": "EQ", "!=": "NE", "<>": "NE", "<": "LT", "<=": "LE", ">": "GT",
-                ">=": "GE", "(": "LPAR", ")": "RPAR", ",": "COMMA", "/": "SLASH"}
-_MASTER = re.compile(
-    r"(?P<WS>[ \t\r\n\f]+)"
-    r"|(?P<NAME>[^\W\d][\w\-]*)"
-    r"|(?P<NUMBER>[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)"
-    r"|(?P<STRING>\"(?:[^\"\\\n]|\\.)*\"|'(?:[^'\\\n]|\\.)*')"
-    r"|(?P<OP><=|>=|!=|<>|==|[=<>(),/])")
-
-
-class _Token(Token):
-    """lark's Token, built without lark's generic constructor (a third of the lexer's time)."""
-
-    __slots__ = ()
-
-    def __new__(cls, type: str, value: str, start_pos: int, line: int, column: int,
-                end_line: int, end_column: int, end_pos: int) -> _Token:
-        self = str.__new__(cls, value)
-        self.type = type
-        self.value = value
-        self.start_pos = start_pos
-        self.line = line
-        self.column = column
-        self.end_line = end_line
-        self.end_column = end_column
-        self.end_pos = end_pos
-        return self
-
-
-class _Lexer(Lexer):
-    """lark's contextual lexer, specialised to this grammar: one master regex, and a word is
-    a keyword exactly where the parser's current state accepts that keyword (else a label).
-
-    Where nothing matches, the rest of the input becomes one ``CYPHER_TEXT`` token, as lark's
-    contextual lexer falls back to its root lexer (whose ``CYPHER_TEXT`` matches anything): the
-    parser then reports the unexpected token. ``tests/dsl/test_dsl_lexer.py`` checks that this
-    lexer and lark's own contextual lexer parse every input alike.
-    """
-
-    __future_interface__ = 2
-
-    def __init__(self, conf: Any) -> None:
-        self._keywords: dict[str, str] = {}
-        for term in conf.terminals:
-            pattern = term.pattern
-            if isinstance(pattern, PatternStr) and pattern.value.isalpha():
-                self._keywords[pattern.value.lower()] = term.name
-
-    def lex(self, lexer_state: Any, parser_state: Any) -> Iterator[Token]:
-        text: str = lexer_state.text.text
-        states = parser_state.parse_conf.parse_table.states
-        keywords = self._keywords
-        match = _MASTER.match
-        pos, line, line_start, end = 0, 1, 0, len(text)
-        while pos < end:
-            m = match(text, pos)
-            kind = m.lastgroup if m is not None else None
-            if kind == "WS":
-                assert m is not None
-                value = m.group()
-                newlines = value.count("\n")
-                if newlines:
-                    line += newlines
-                    line_start = pos + value.rindex("\n") + 1
-                pos = m.end()
-                continue
-            column = pos - line_start + 1
-            accepts = states[parser_state.position]
-            if m is None or "CYPHER_TEXT" in accepts:
-                value = text[pos:]
-                if value[0].isspace():  # whitespace the grammar does not ignore (\v, ...)
-                    yield _Token("UNEXPECTED", value[0], pos, line, column, line, column + 1,
-                                pos + 1)
-                    return
-                nl = value.count("\n")
-                last = value.rfind("\n")
-                yield _Token("CYPHER_TEXT", value, pos, line, column, line + nl,
-                            (len(value) - last) if nl else column + len(value), end)
-                return
-            value = m.group()
-            if kind == "NAME":
-                kw = keywords.get(value.lower())
-                if kw is not None and (kw in accepts or "NAME" not in accepts):
-                    kind = kw
-            elif kind == "OP":
-                kind = _PUNCT_TYPES[value]
-                if kind not in accepts:  # lark's root-lexer fallback: the rest, verbatim
-                    yield _Token("CYPHER_TEXT", text[pos:], pos, line, column, line,
-                                column + end - pos, end)
-                    return
-            assert kind is not None
-            stop = m.end()
-            yield _Token(kind, value, pos, line, column, line, column + len(value), stop)
-            pos = stop
-
-
+# ----------------------------------------------------------------------------- the parsers
 @functools.cache
 def _lark() -> Lark:
+    """The LALR(1) parser that builds the AST while it parses (lark's inline transformer: no
+    parse tree), with lark's contextual lexer. ``cache=True`` keeps lark's grammar analysis in
+    a file under the system's temporary directory (a warm start loads it in ~10 ms)."""
     return Lark(
         grammar_text(),
         parser="lalr",
-        lexer=_Lexer,
+        lexer="contextual",
         # spans travel from the tokens into every AST node (lark's propagate_positions only
         # annotates parse-tree nodes, which the inline transformer never builds)
         propagate_positions=False,
         maybe_placeholders=False,
         transformer=_Build(),
+        cache=True,
     )
 
 
@@ -450,140 +351,8 @@ def _lark() -> Lark:
 def _lark_tree() -> Lark:
     """The same grammar without the transformer: for the interactive parser (completion,
     highlighting), which needs the bare parse state."""
-    return Lark(grammar_text(), parser="lalr", lexer=_Lexer, propagate_positions=True)
-
-
-@functools.cache
-def _lark_reference() -> Lark:
-    """The grammar with lark's own contextual lexer (the reference the fast lexer follows)."""
-    return Lark(grammar_text(), parser="lalr", lexer="contextual", propagate_positions=True,
-                maybe_placeholders=False, transformer=_Build())
-
-
-# ----------------------------------------------------------------------------- the LALR loop
-class _Tables(NamedTuple):
-    """lark's LALR tables for :func:`_lark`, flattened for :func:`_drive`: per state, token
-    type -> (shift?, next state or rule number); per rule, (size, lhs name, callback)."""
-
-    actions: dict[int, dict[str, tuple[bool, int]]]
-    rules: list[tuple[int, str, Any, Any]]
-    start: int
-    end: int
-    lark_states: Any
-
-
-@functools.cache
-def _tables() -> _Tables:
-    from lark.parse_tree_builder import ExpandSingleChild
-    from lark.parsers.lalr_analysis import Shift
-
-    parser = _lark().parser.parser.parser
-    table = parser.parse_table
-    rule_number: dict[Any, int] = {}
-    rules: list[tuple[int, str, Any, Any]] = []
-    actions: dict[int, dict[str, tuple[bool, int]]] = {}
-    for state, row in table.states.items():
-        flat: dict[str, tuple[bool, int]] = {}
-        for key, (action, arg) in row.items():
-            symbol = str(key)  # lark's rule names are Tokens: slow to hash and compare
-            if action is Shift:
-                flat[symbol] = (True, arg)
-            else:
-                if arg not in rule_number:
-                    rule_number[arg] = len(rules)
-                    callback = parser.callbacks[arg]
-                    # a '?rule' with one child reduces to that child: no call needed
-                    inline = isinstance(callback, ExpandSingleChild)
-                    rules.append((len(arg.expansion), str(arg.origin.name),
-                                  None if inline else callback, callback))
-                flat[symbol] = (False, rule_number[arg])
-        actions[state] = flat
-    return _Tables(actions, rules, table.start_states["start"], table.end_states["start"],
-                   table.states)
-
-
-class _LexState:
-    """What :class:`_Lexer` reads of a parser state: the table and the current state (set by
-    :func:`_drive` at every shift, the only moment the lexer looks)."""
-
-    __slots__ = ("parse_conf", "position")
-
-    def __init__(self, lark_states: Any, position: int) -> None:
-        self.parse_conf = _LexConf(lark_states)
-        self.position = position
-
-
-class _LexConf:
-    __slots__ = ("parse_table",)
-
-    def __init__(self, states: Any) -> None:
-        self.parse_table = _LexTable(states)
-
-
-class _LexTable:
-    __slots__ = ("states",)
-
-    def __init__(self, states: Any) -> None:
-        self.states = states
-
-
-class _Unexpected(Exception):
-    """The fast loop met a token the table has no action for: lark reports it."""
-
-
-def _drive(text: str) -> Any:
-    """lark's LALR loop over the same tables and callbacks, without its per-token overhead
-    (Rule and Token comparisons in dictionary lookups). On a syntax error it raises
-    :class:`_Unexpected`, and :func:`parse` lets lark parse the text again to describe it."""
-    tables = _tables()
-    actions, rules, end = tables.actions, tables.rules, tables.end
-    stack = [tables.start]
-    values: list[Any] = []
-    lex_state = _LexState(tables.lark_states, tables.start)
-    lexer = _lark().parser.lexer
-    for token in itertools.chain(lexer.lex(_TextState(text), lex_state), (None,)):
-        kind = "$END" if token is None else token.type
-        while True:
-            action = actions[stack[-1]].get(kind)
-            if action is None:
-                raise _Unexpected
-            shift, arg = action
-            if shift:
-                stack.append(arg)
-                values.append(token)
-                lex_state.position = arg
-                break
-            size, origin, callback, general = rules[arg]
-            if callback is None and size == 1:  # an inlined '?rule' of one child
-                del stack[-1]
-            else:
-                if size:
-                    children = values[-size:]
-                    del stack[-size:]
-                    del values[-size:]
-                else:
-                    children = []
-                values.append((callback or general)(children))
-            stack.append(actions[stack[-1]][origin][1])
-            if token is None and stack[-1] == end:
-                return values[-1]
-    raise _Unexpected
-
-
-class _TextState:
-    """What :class:`_Lexer` reads of lark's lexer state: the text."""
-
-    __slots__ = ("text",)
-
-    def __init__(self, text: str) -> None:
-        self.text = _Text(text)
-
-
-class _Text:
-    __slots__ = ("text",)
-
-    def __init__(self, text: str) -> None:
-        self.text = text
+    return Lark(grammar_text(), parser="lalr", lexer="contextual", maybe_placeholders=False,
+                cache=True)
 
 
 # ----------------------------------------------------------------------------- errors
@@ -601,11 +370,13 @@ def terminal_description(name: str) -> str:
 
 @functools.cache
 def _keyword_terminals() -> dict[str, str]:
+    """Terminal name -> keyword text, for the grammar's keyword terminals (``/visit(?!...)/i``:
+    a word, then the look-ahead that makes it a whole word)."""
     out = {}
     for term in _lark_tree().terminals:
-        pattern = term.pattern
-        if isinstance(pattern, PatternStr) and pattern.value.isalpha():
-            out[term.name] = pattern.value
+        m = _KEYWORD.match(term.pattern.value)
+        if m is not None:
+            out[term.name] = m.group(1)
     return out
 
 
@@ -676,6 +447,9 @@ def _syntax_error(text: str, exc: UnexpectedInput) -> QuerySyntaxError:
         word = found[1:-1].lower()
         kws = [_keyword_terminals()[n] for n in expected if n in _keyword_terminals()]
         suggestions = difflib.get_close_matches(word, kws, n=3, cutoff=0.7)
+        # a keyword run into the next word ('visitcar-1'): suggest the keyword
+        glued = [k for k in kws if word.startswith(k) and k not in suggestions]
+        suggestions = sorted(glued, key=len, reverse=True)[:1] + suggestions
     message = f"syntax error: unexpected {found}"
     if names:
         message += f"; expected {_join(names)}"
@@ -715,10 +489,7 @@ def parse(text: str) -> Statement:
         raise InvalidQueryError(f"the statement is {len(text)} characters long; the most is "
                                 f"{MAX_LENGTH}")
     try:
-        try:
-            statement = cast(Statement, _drive(text))
-        except _Unexpected:
-            statement = cast(Statement, _lark().parse(text))  # raises lark's own description
+        statement = cast(Statement, _lark().parse(text))
     except UnexpectedInput as exc:
         raise _syntax_error(text, exc) from None
     except QueryError as exc:

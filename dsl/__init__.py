@@ -66,7 +66,8 @@ from ._errors import (
     UnknownNameError,
     WriteRefusedError,
 )
-from ._parser import expected_at, grammar_text, keywords, parse
+from ._grammar import grammar_text, keywords
+from ._parser import expected_at, parse
 from ._resolver import Resolver, Terminal
 from ._session import (
     PathPlanner,

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 from lsg_db import Layer, LSGError
 
-from ._parser import MAX_LENGTH, expected_at, iter_keywords, keywords, lex
+from ._grammar import iter_keywords, keywords
+from ._parser import MAX_LENGTH, expected_at, lex
 
 __all__ = ["Completion", "complete", "highlight"]
 

@@ -43,7 +43,8 @@ from ._ast import (
     Span,
 )
 from ._errors import AmbiguousReferenceError, InvalidQueryError, UnknownNameError
-from ._resolver import Resolver, _suggest
+from ._resolver import Resolver
+from ._suggest import suggest
 
 __all__ = ["ClassCatalog", "CypherQuery", "to_cypher"]
 
@@ -209,7 +210,7 @@ class _Builder:
             if folded not in _STATUSES:
                 raise UnknownNameError(f"no status {text!r} (a target is detected, inspected "
                                        f"or pruned)", span=value.span,
-                                       suggestions=_suggest(folded, _STATUSES))
+                                       suggestions=suggest(folded, _STATUSES))
             return folded
         if f is Field.CLASS and self.classes is not None:
             known = self.classes(layer)
@@ -219,7 +220,7 @@ class _Builder:
                     return folded_map[text.casefold()]
                 raise UnknownNameError(
                     f"no {layer.name.lower()} of class {text!r} in this mission",
-                    span=value.span, suggestions=_suggest(text, sorted(known)))
+                    span=value.span, suggestions=suggest(text, sorted(known)))
         return text
 
     def scope(self, layer: Layer, ref: Ref) -> list[str]:
@@ -339,7 +340,7 @@ def _class_layer(name: Name, classes: ClassCatalog | None) -> Layer:
     if not fits:
         known = sorted(classes(Layer.TARGET) | classes(Layer.FEATURE))
         raise UnknownNameError(f"no target or feature of class {name.text!r} in this mission",
-                               span=name.span, suggestions=_suggest(name.text, known))
+                               span=name.span, suggestions=suggest(name.text, known))
     if len(fits) > 1:
         raise AmbiguousReferenceError(
             f"class {name.text!r} is both a target class and a feature class",

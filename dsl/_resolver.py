@@ -2,9 +2,8 @@
 
 A reference (``front-bumper-1 in Level-0 of car-1``, ``Target-D-car-0``,
 ``car-1/Level-0/front-bumper-1``, ``base``) resolves to :class:`Terminal` nodes — target,
-level, pose, feature — the hierarchical planner is given. Resolution reads the store's in-memory
-local graphs (:meth:`lsg_db.LSGView.local_graph`), never Cypher, through small label indexes
-built lazily per scope and cached per (view time, the store's ``t_last``).
+level, pose, feature — the hierarchical planner is given. Names are looked up in the label
+indexes of :mod:`dsl._labels` (the in-memory graph, never Cypher), one index per view.
 
 Lookup rules:
 
@@ -22,14 +21,9 @@ Lookup rules:
 
 from __future__ import annotations
 
-import difflib
 import re
 from collections import OrderedDict
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
-from typing import Any
-
-import numpy as np
+from collections.abc import Sequence
 
 from lsg_db import Layer, LSGView, Status, UnknownNodeError, ValidationError
 
@@ -52,6 +46,8 @@ from ._errors import (
     StatusMismatchError,
     UnknownNameError,
 )
+from ._labels import LabelIndex, Terminal
+from ._suggest import suggest
 
 __all__ = ["Resolver", "Terminal"]
 
@@ -60,226 +56,7 @@ _MAX_CANDIDATES = 8
 _CACHE_SIZE = 8
 
 
-@dataclass(frozen=True, slots=True)
-class Terminal:
-    """The terminal nodes of a navigation query: what the hierarchical planner is given.
-
-    ``target`` is a target's id, or the agent's for ``base``; ``level``, ``pose`` and
-    ``feature`` are node ids or None when the reference stops above them.
-    """
-
-    target: str
-    level: str | None = None
-    pose: str | None = None
-    feature: str | None = None
-
-    @property
-    def node(self) -> str:
-        """Id of the most specific node named."""
-        return self.feature or self.pose or self.level or self.target
-
-    @property
-    def layer(self) -> Layer:
-        """Layer of :attr:`node` (the agent counts to the Target layer)."""
-        if self.feature:
-            return Layer.FEATURE
-        if self.pose:
-            return Layer.POSE
-        if self.level:
-            return Layer.LEVEL
-        return Layer.TARGET
-
-    def to_json(self) -> dict[str, str | None]:
-        return {"target": self.target, "level": self.level, "pose": self.pose,
-                "feature": self.feature}
-
-
-# ----------------------------------------------------------------------------- label indexes
-class _Labels:
-    """label -> values, with a lazily built case-folded twin for the forgiving lookup."""
-
-    __slots__ = ("_folded", "by_label")
-
-    def __init__(self) -> None:
-        self.by_label: dict[str, list[Any]] = {}
-        self._folded: dict[str, list[str]] | None = None
-
-    def add(self, label: str, value: Any) -> None:
-        self.by_label.setdefault(label, []).append(value)
-
-    def get(self, label: str) -> list[Any]:
-        key = self.key(label)
-        return self.by_label[key] if key is not None else []
-
-    def key(self, label: str) -> str | None:
-        """The label as indexed: itself, or the one label equal to it ignoring case."""
-        if label in self.by_label:
-            return label
-        if self._folded is None:
-            folded: dict[str, list[str]] = {}
-            for key in self.by_label:
-                folded.setdefault(key.casefold(), []).append(key)
-            self._folded = folded
-        keys = self._folded.get(label.casefold(), [])
-        return keys[0] if len(keys) == 1 else None
-
-    def labels(self) -> list[str]:
-        return list(self.by_label)
-
-
-class _RowLabels(_Labels):
-    """label -> row numbers, turned into values (Terminals) only for the labels looked up: the
-    mission-wide feature index would otherwise build one Terminal per feature up front."""
-
-    __slots__ = ("_made", "_make")
-
-    def __init__(self, make: Any) -> None:
-        super().__init__()
-        self._make = make
-        self._made: dict[str, list[Any]] = {}
-
-    def get(self, label: str) -> list[Any]:
-        key = self.key(label)
-        if key is None:
-            return []
-        made = self._made.get(key)
-        if made is None:
-            made = self._made[key] = [self._make(i) for i in self.by_label[key]]
-        return made
-
-
-@dataclass(slots=True)
-class _LevelIndex:
-    """Poses and features of one level."""
-
-    poses: _Labels = field(default_factory=_Labels)
-    features: _Labels = field(default_factory=_Labels)
-
-
-class _Index:
-    """The label indexes of one view of a mission, each built on first use."""
-
-    def __init__(self, view: LSGView) -> None:
-        self.view = view
-        graph = view.local_graph(Layer.TARGET)
-        self.agent = graph.parent
-        self.agent_label = graph.labels[0]
-        self.targets = _Labels()
-        for node_id, label in zip(graph.ids[1:], graph.labels[1:], strict=True):
-            self.targets.add(label, node_id)
-        self.target_ids: tuple[str, ...] = graph.ids[1:]
-        self.positions: dict[str, np.ndarray[Any, Any]] = {}
-        self._levels: dict[str, _Labels] = {}
-        self._level_parent: dict[str, str] = {}
-        self._contents: dict[str, _LevelIndex] = {}
-        self._all_levels: _Labels | None = None
-        self._all_contents: _LevelIndex | None = None
-        self._pruned: set[str] | None = None
-
-    # --- per scope
-    def levels_of(self, target: str) -> _Labels:
-        found = self._levels.get(target)
-        if found is None:
-            found = _Labels()
-            graph = self.view.local_graph(Layer.LEVEL, target)
-            for node_id, label in zip(graph.ids[1:], graph.labels[1:], strict=True):
-                found.add(label, node_id)
-                self._level_parent[node_id] = target
-            self._levels[target] = found
-        return found
-
-    def target_of_level(self, level: str) -> str:
-        target = self._level_parent.get(level)
-        if target is None:
-            parent = self.view.parent_of(level)
-            assert parent is not None
-            target = parent
-        return target
-
-    def contents(self, level: str) -> _LevelIndex:
-        """(pose, feature) labels of a level: values are Terminals."""
-        found = self._contents.get(level)
-        if found is None:
-            found = _LevelIndex()
-            target = self.target_of_level(level)
-            poses = self.view.local_graph(Layer.POSE, level)
-            for pose, label in zip(poses.ids[1:], poses.labels[1:], strict=True):
-                found.poses.add(label, Terminal(target, level, pose))
-                features = self.view.local_graph(Layer.FEATURE, pose)
-                for feature, flabel in zip(features.ids[1:], features.labels[1:], strict=True):
-                    found.features.add(flabel, Terminal(target, level, pose, feature))
-            self._contents[level] = found
-        return found
-
-    # --- mission-wide (built once, on the first reference that needs them)
-    def all_levels(self) -> _Labels:
-        if self._all_levels is None:
-            merged = _Labels()
-            targets = set(self.target_ids)
-            for level, label, target in zip(*self.view.nodes(Layer.LEVEL), strict=True):
-                if target in targets:
-                    merged.add(label, Terminal(target, level))
-                    self._level_parent[level] = target
-            self._all_levels = merged
-        return self._all_levels
-
-    def all_contents(self) -> _LevelIndex:
-        # one bulk read per layer: walking every local graph would build 100k+ of them
-        if self._all_contents is None:
-            merged = _LevelIndex()
-            levels: dict[str | None, str] = {
-                t.level: t.target for ts in self.all_levels().by_label.values() for t in ts}
-            pose_level: dict[str | None, str] = {}
-            for pose, label, parent in zip(*self.view.nodes(Layer.POSE), strict=True):
-                target = levels.get(parent)
-                if target is not None and parent is not None:
-                    pose_level[pose] = parent
-                    merged.poses.add(label, Terminal(target, parent, pose))
-            ids, labels, parents = self.view.nodes(Layer.FEATURE)
-
-            def make(i: int) -> Terminal:
-                level = pose_level[parents[i]]
-                return Terminal(levels[level], level, parents[i], ids[i])
-
-            features = _RowLabels(make)
-            by_label = features.by_label
-            for i, (label, parent) in enumerate(zip(labels, parents, strict=True)):
-                if parent in pose_level:
-                    by_label.setdefault(label, []).append(i)
-            merged.features = features
-            self._all_contents = merged
-        return self._all_contents
-
-    def pruned(self) -> set[str]:
-        if self._pruned is None:
-            self._pruned = set(self.view.targets(Status.PRUNED))
-        return self._pruned
-
-    # --- positions
-    def position(self, terminal: Terminal) -> list[float]:
-        node = terminal.node
-        cached = self.positions.get(node)
-        if cached is None:
-            if terminal.feature:
-                assert terminal.pose is not None
-                graph = self.view.local_graph(Layer.FEATURE, terminal.pose)
-            elif terminal.pose:
-                assert terminal.level is not None
-                graph = self.view.local_graph(Layer.POSE, terminal.level)
-            elif terminal.level:
-                graph = self.view.local_graph(Layer.LEVEL, terminal.target)
-            else:
-                graph = self.view.local_graph(Layer.TARGET)
-            cached = graph.position_of(node)
-            self.positions[node] = cached
-        return [float(x) for x in cached]
-
-
 # ----------------------------------------------------------------------------- the resolver
-def _suggest(label: str, known: Iterable[str], n: int = 3) -> list[str]:
-    return difflib.get_close_matches(label, list(dict.fromkeys(known)), n=n, cutoff=0.6)
-
-
 def _describe(t: Terminal) -> str:
     return t.node
 
@@ -310,7 +87,7 @@ class Resolver:
         self._robot = None if robot is None else [float(x) for x in robot]
         if self._robot is not None and len(self._robot) != 3:
             raise ValidationError(f"the robot's position is (x, y, z), got {robot!r}")
-        self._cache: OrderedDict[tuple[int, int, float | None], _Index] = OrderedDict()
+        self._cache: OrderedDict[tuple[int, int, float | None], LabelIndex] = OrderedDict()
 
     @property
     def view(self) -> LSGView:
@@ -329,13 +106,13 @@ class Resolver:
         view: LSGView = at(as_of)
         return view
 
-    def index(self, view: LSGView | None = None) -> _Index:
+    def index(self, view: LSGView | None = None) -> LabelIndex:
         """The (cached) label index of ``view``; rebuilt when the store has changed."""
         view = view or self._view
         key = view.cache_key
         found = self._cache.get(key)
         if found is None:
-            found = _Index(view)
+            found = LabelIndex(view)
             self._cache[key] = found
             if len(self._cache) > _CACHE_SIZE:
                 self._cache.popitem(last=False)
@@ -391,7 +168,7 @@ class Resolver:
         levels = self._levels(ref.level, target, idx) if ref.level is not None else None
         return self._subject(subject, target, levels, idx, ref)
 
-    def _target(self, node: Node, idx: _Index) -> str:
+    def _target(self, node: Node, idx: LabelIndex) -> str:
         if isinstance(node, Base):
             raise InvalidQueryError("'of' takes a target; 'base' is the agent", span=node.span)
         if isinstance(node, Path):
@@ -404,7 +181,7 @@ class Resolver:
             raise self._unknown_target(node, idx)
         return found
 
-    def _target_name(self, name: Name, idx: _Index) -> str | None:
+    def _target_name(self, name: Name, idx: LabelIndex) -> str | None:
         """A target by label or display label (status letter checked); None if no target."""
         ids = idx.targets.get(name.text)
         if ids:
@@ -434,7 +211,7 @@ class Resolver:
                 suggestions=[f"Target-{status.letter}-{label}"])
         return target
 
-    def _unknown_target(self, name: Name, idx: _Index) -> UnknownNameError:
+    def _unknown_target(self, name: Name, idx: LabelIndex) -> UnknownNameError:
         m = _DISPLAY.match(name.text)
         label = m.group(2) if m else name.text
         if label in idx.pruned():
@@ -445,9 +222,9 @@ class Resolver:
         pool = displays if m else known
         return UnknownNameError(f"no target {name.text!r} in this mission"
                                 + ("" if idx.view.t is None else f" at t={idx.view.t:g}"),
-                                span=name.span, suggestions=_suggest(name.text, pool))
+                                span=name.span, suggestions=suggest(name.text, pool))
 
-    def _levels(self, node: Node, target: str | None, idx: _Index) -> list[Terminal]:
+    def _levels(self, node: Node, target: str | None, idx: LabelIndex) -> list[Terminal]:
         if isinstance(node, Base):
             raise InvalidQueryError("'in' takes a level; 'base' is the agent", span=node.span)
         if isinstance(node, Path):
@@ -467,16 +244,16 @@ class Resolver:
                     f"no level {node.text!r} in target {target!r}"
                     + ("" if levels.by_label else f" ({target} has no levels: "
                        f"it is {idx.view.status(target).value})"),
-                    span=node.span, suggestions=_suggest(node.text, levels.labels()))
+                    span=node.span, suggestions=suggest(node.text, levels.labels()))
             return found
         every = idx.all_levels()
         found = list(every.get(node.text))
         if not found:
             raise UnknownNameError(f"no level {node.text!r} in this mission", span=node.span,
-                                   suggestions=_suggest(node.text, every.labels()))
+                                   suggestions=suggest(node.text, every.labels()))
         return found
 
-    def _path(self, path: Path, idx: _Index) -> Terminal:
+    def _path(self, path: Path, idx: LabelIndex) -> Terminal:
         parts = path.parts
         if len(parts) > 4:
             raise InvalidQueryError(
@@ -502,7 +279,7 @@ class Resolver:
             if not poses:
                 raise UnknownNameError(
                     f"no pose {third.text!r} in {level.level!r}", span=third.span,
-                    suggestions=_suggest(third.text, contents.poses.labels()))
+                    suggestions=suggest(third.text, contents.poses.labels()))
             pose: Terminal = poses[0]
             fourth = parts[3]
             features = [f for f in contents.features.get(fourth.text) if f.pose == pose.pose]
@@ -511,11 +288,11 @@ class Resolver:
                 seen = idx.view.local_graph(Layer.FEATURE, pose.pose).labels[1:]
                 raise UnknownNameError(
                     f"no feature {fourth.text!r} seen from {pose.pose!r}", span=fourth.span,
-                    suggestions=_suggest(fourth.text, seen))
+                    suggestions=suggest(fourth.text, seen))
             return self._one(features, fourth, f"{pose.pose!r}")
         return self._in_level(third, [level], idx, where=f"{level.level!r}")
 
-    def _in_level(self, name: Name, levels: Sequence[Terminal], idx: _Index, *,
+    def _in_level(self, name: Name, levels: Sequence[Terminal], idx: LabelIndex, *,
                   where: str) -> Terminal:
         """A pose or feature label within some levels (poses first)."""
         pose_hits: list[Terminal] = []
@@ -534,7 +311,7 @@ class Resolver:
         if not hits:
             raise UnknownNameError(
                 f"no feature or pose {name.text!r} in {where}", span=name.span,
-                suggestions=_suggest(name.text, feature_labels + pose_labels))
+                suggestions=suggest(name.text, feature_labels + pose_labels))
         return self._one(hits, name, where)
 
     def _one(self, hits: Sequence[Terminal], name: Name, where: str) -> Terminal:
@@ -549,7 +326,7 @@ class Resolver:
             candidates=[_describe(t) for t in hits], span=name.span)
 
     def _subject(self, name: Node, target: str | None, levels: list[Terminal] | None,
-                 idx: _Index, ref: Ref) -> Terminal:
+                 idx: LabelIndex, ref: Ref) -> Terminal:
         assert isinstance(name, Name)
         if levels is not None:
             where = (f"{name_level(ref)} of {target}" if target is not None
@@ -568,7 +345,7 @@ class Resolver:
             try:
                 return self._in_level(name, all_levels, idx, where=f"target {target!r}")
             except UnknownNameError as exc:
-                exc.suggestions = tuple(_suggest(
+                exc.suggestions = tuple(suggest(
                     name.text, [*idx.levels_of(target).labels(), *exc.suggestions]))
                 raise
         # no scope: agent and targets, then levels, then poses and features
@@ -594,7 +371,7 @@ class Resolver:
         raise UnknownNameError(
             f"no node labelled {name.text!r} in this mission"
             + ("" if idx.view.t is None else f" at t={idx.view.t:g}"),
-            span=name.span, suggestions=_suggest(name.text, pool))
+            span=name.span, suggestions=suggest(name.text, pool))
 
     # --- for completion and the console
     def labels(self, kind: str, view: LSGView | None = None,

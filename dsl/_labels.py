@@ -1,0 +1,241 @@
+"""Label indexes of a mission's LSG: which nodes carry a label, per scope.
+
+The resolver (:class:`~dsl.Resolver`) looks names up here; nothing here decides what a
+reference means. Indexes read the store's in-memory local graphs
+(:meth:`lsg_db.LSGView.local_graph`) and bulk node lists (:meth:`lsg_db.LSGView.nodes`),
+never Cypher, and are built lazily: per scope (a target's levels, a level's poses and features)
+or mission-wide on the first unscoped name. A label is found as spelt, or as the one label
+equal to it ignoring case.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from lsg_db import Layer, LSGView, Status
+
+__all__ = ["LabelIndex", "Labels", "LevelIndex", "RowLabels", "Terminal"]
+
+
+@dataclass(frozen=True, slots=True)
+class Terminal:
+    """The terminal nodes of a navigation query: what the hierarchical planner is given.
+
+    ``target`` is a target's id, or the agent's for ``base``; ``level``, ``pose`` and
+    ``feature`` are node ids or None when the reference stops above them.
+    """
+
+    target: str
+    level: str | None = None
+    pose: str | None = None
+    feature: str | None = None
+
+    @property
+    def node(self) -> str:
+        """Id of the most specific node named."""
+        return self.feature or self.pose or self.level or self.target
+
+    @property
+    def layer(self) -> Layer:
+        """Layer of :attr:`node` (the agent counts to the Target layer)."""
+        if self.feature:
+            return Layer.FEATURE
+        if self.pose:
+            return Layer.POSE
+        if self.level:
+            return Layer.LEVEL
+        return Layer.TARGET
+
+    def to_json(self) -> dict[str, str | None]:
+        return {"target": self.target, "level": self.level, "pose": self.pose,
+                "feature": self.feature}
+
+
+
+class Labels:
+    """label -> values, with a lazily built case-folded twin for the forgiving lookup."""
+
+    __slots__ = ("_folded", "by_label")
+
+    def __init__(self) -> None:
+        self.by_label: dict[str, list[Any]] = {}
+        self._folded: dict[str, list[str]] | None = None
+
+    def add(self, label: str, value: Any) -> None:
+        self.by_label.setdefault(label, []).append(value)
+
+    def get(self, label: str) -> list[Any]:
+        key = self.key(label)
+        return self.by_label[key] if key is not None else []
+
+    def key(self, label: str) -> str | None:
+        """The label as indexed: itself, or the one label equal to it ignoring case."""
+        if label in self.by_label:
+            return label
+        if self._folded is None:
+            folded: dict[str, list[str]] = {}
+            for key in self.by_label:
+                folded.setdefault(key.casefold(), []).append(key)
+            self._folded = folded
+        keys = self._folded.get(label.casefold(), [])
+        return keys[0] if len(keys) == 1 else None
+
+    def labels(self) -> list[str]:
+        return list(self.by_label)
+
+
+class RowLabels(Labels):
+    """label -> row numbers, turned into values (Terminals) only for the labels looked up: the
+    mission-wide feature index would otherwise build one Terminal per feature up front."""
+
+    __slots__ = ("_made", "_make")
+
+    def __init__(self, make: Any) -> None:
+        super().__init__()
+        self._make = make
+        self._made: dict[str, list[Any]] = {}
+
+    def get(self, label: str) -> list[Any]:
+        key = self.key(label)
+        if key is None:
+            return []
+        made = self._made.get(key)
+        if made is None:
+            made = self._made[key] = [self._make(i) for i in self.by_label[key]]
+        return made
+
+
+@dataclass(slots=True)
+class LevelIndex:
+    """Poses and features of one level."""
+
+    poses: Labels = field(default_factory=Labels)
+    features: Labels = field(default_factory=Labels)
+
+
+class LabelIndex:
+    """The label indexes of one view of a mission, each built on first use.
+
+    ``targets`` (label -> target ids) is built at once; a target's levels, a level's poses and
+    features, and the mission-wide level, pose and feature indexes are built the first time a
+    reference needs them. An index reads one view: it is valid as long as that view shows the
+    same graph.
+    """
+
+    def __init__(self, view: LSGView) -> None:
+        self.view = view
+        graph = view.local_graph(Layer.TARGET)
+        self.agent = graph.parent
+        self.agent_label = graph.labels[0]
+        self.targets = Labels()
+        for node_id, label in zip(graph.ids[1:], graph.labels[1:], strict=True):
+            self.targets.add(label, node_id)
+        self.target_ids: tuple[str, ...] = graph.ids[1:]
+        self.positions: dict[str, np.ndarray[Any, Any]] = {}
+        self._levels: dict[str, Labels] = {}
+        self._level_parent: dict[str, str] = {}
+        self._contents: dict[str, LevelIndex] = {}
+        self._all_levels: Labels | None = None
+        self._all_contents: LevelIndex | None = None
+        self._pruned: set[str] | None = None
+
+    # --- per scope
+    def levels_of(self, target: str) -> Labels:
+        found = self._levels.get(target)
+        if found is None:
+            found = Labels()
+            graph = self.view.local_graph(Layer.LEVEL, target)
+            for node_id, label in zip(graph.ids[1:], graph.labels[1:], strict=True):
+                found.add(label, node_id)
+                self._level_parent[node_id] = target
+            self._levels[target] = found
+        return found
+
+    def target_of_level(self, level: str) -> str:
+        target = self._level_parent.get(level)
+        if target is None:
+            parent = self.view.parent_of(level)
+            assert parent is not None
+            target = parent
+        return target
+
+    def contents(self, level: str) -> LevelIndex:
+        """(pose, feature) labels of a level: values are Terminals."""
+        found = self._contents.get(level)
+        if found is None:
+            found = LevelIndex()
+            target = self.target_of_level(level)
+            poses = self.view.local_graph(Layer.POSE, level)
+            for pose, label in zip(poses.ids[1:], poses.labels[1:], strict=True):
+                found.poses.add(label, Terminal(target, level, pose))
+                features = self.view.local_graph(Layer.FEATURE, pose)
+                for feature, flabel in zip(features.ids[1:], features.labels[1:], strict=True):
+                    found.features.add(flabel, Terminal(target, level, pose, feature))
+            self._contents[level] = found
+        return found
+
+    # --- mission-wide (built once, on the first reference that needs them)
+    def all_levels(self) -> Labels:
+        if self._all_levels is None:
+            merged = Labels()
+            targets = set(self.target_ids)
+            for level, label, target in zip(*self.view.nodes(Layer.LEVEL), strict=True):
+                if target in targets:
+                    merged.add(label, Terminal(target, level))
+                    self._level_parent[level] = target
+            self._all_levels = merged
+        return self._all_levels
+
+    def all_contents(self) -> LevelIndex:
+        # one bulk read per layer: walking every local graph would build 100k+ of them
+        if self._all_contents is None:
+            merged = LevelIndex()
+            levels: dict[str | None, str] = {
+                t.level: t.target for ts in self.all_levels().by_label.values() for t in ts}
+            pose_level: dict[str | None, str] = {}
+            for pose, label, parent in zip(*self.view.nodes(Layer.POSE), strict=True):
+                target = levels.get(parent)
+                if target is not None and parent is not None:
+                    pose_level[pose] = parent
+                    merged.poses.add(label, Terminal(target, parent, pose))
+            ids, labels, parents = self.view.nodes(Layer.FEATURE)
+
+            def make(i: int) -> Terminal:
+                level = pose_level[parents[i]]
+                return Terminal(levels[level], level, parents[i], ids[i])
+
+            features = RowLabels(make)
+            by_label = features.by_label
+            for i, (label, parent) in enumerate(zip(labels, parents, strict=True)):
+                if parent in pose_level:
+                    by_label.setdefault(label, []).append(i)
+            merged.features = features
+            self._all_contents = merged
+        return self._all_contents
+
+    def pruned(self) -> set[str]:
+        if self._pruned is None:
+            self._pruned = set(self.view.targets(Status.PRUNED))
+        return self._pruned
+
+    # --- positions
+    def position(self, terminal: Terminal) -> list[float]:
+        node = terminal.node
+        cached = self.positions.get(node)
+        if cached is None:
+            if terminal.feature:
+                assert terminal.pose is not None
+                graph = self.view.local_graph(Layer.FEATURE, terminal.pose)
+            elif terminal.pose:
+                assert terminal.level is not None
+                graph = self.view.local_graph(Layer.POSE, terminal.level)
+            elif terminal.level:
+                graph = self.view.local_graph(Layer.LEVEL, terminal.target)
+            else:
+                graph = self.view.local_graph(Layer.TARGET)
+            cached = graph.position_of(node)
+            self.positions[node] = cached
+        return [float(x) for x in cached]

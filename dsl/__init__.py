@@ -24,6 +24,8 @@ expected tokens), :class:`UnknownNameError` (did-you-mean), :class:`AmbiguousRef
 
 from __future__ import annotations
 
+from lsg_db import Terminal
+
 from ._ast import (
     And,
     Base,
@@ -68,11 +70,13 @@ from ._errors import (
 )
 from ._grammar import grammar_text, keywords
 from ._parser import expected_at, parse
-from ._resolver import Resolver, Terminal
+from ._resolver import Resolver
 from ._session import (
     PathPlanner,
+    PlannedRoute,
     Result,
     RouteResult,
+    RouteSegment,
     RowsResult,
     Session,
     TerminalResult,
@@ -106,6 +110,7 @@ __all__ = [
     "Path",
     "PathPlanner",
     "PathTo",
+    "PlannedRoute",
     "PlanningUnavailableError",
     "QueryError",
     "QuerySyntaxError",
@@ -116,6 +121,7 @@ __all__ = [
     "ReturnToBase",
     "Robot",
     "RouteResult",
+    "RouteSegment",
     "RowsResult",
     "Session",
     "Show",

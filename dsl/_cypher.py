@@ -227,16 +227,14 @@ class _Builder:
         """Conditions that node ``n`` of ``layer`` lies in the node ``ref`` names."""
         terminal = self.resolver.ref(ref, self.view)
         scope_layer = terminal.layer
-        agent = terminal.level is None and terminal.target == self.resolver.index(
-            self.view).agent
-        if agent and layer is not Layer.TARGET:
+        node = self.resolver.node_id(terminal, self.view)
+        if terminal.is_base and layer is not Layer.TARGET:
             raise InvalidQueryError(
                 f"{layer.name.lower()}s belong to targets; 'base' has none", span=ref.span)
         if scope_layer.depth >= layer.depth:
             raise InvalidQueryError(
                 f"{layer.name.lower()}s are listed of a node above them; "
-                f"{terminal.node!r} is a {scope_layer.name.lower()}", span=ref.span)
-        node = terminal.node
+                f"{node!r} is a {scope_layer.name.lower()}", span=ref.span)
         if scope_layer.depth == layer.depth - 1:
             return [f"n.parent = {self.param(node, 'scope')}"]
         return [f"starts_with(n.id, {self.param(node + '/', 'scope')})"]
@@ -309,13 +307,13 @@ def to_cypher(
             text += f" LIMIT {b.param(question.limit, 'limit')}"
         return CypherQuery(text, b.params, cols)
     if isinstance(question, Show):
-        terminal = resolver.ref(question.ref, view)
-        table = view.table_of(terminal.node)
+        node = resolver.node_id(resolver.ref(question.ref, view), view)
+        table = view.table_of(node)
         ret, cols = _returns(_SHOW[table], b.status_expr())
         if view.t is not None:
             b.params["t"] = float(view.t)
         return CypherQuery(
-            f"MATCH (n:{table}) WHERE n.id = {b.param(terminal.node, 'id')} RETURN {ret}",
+            f"MATCH (n:{table}) WHERE n.id = {b.param(node, 'id')} RETURN {ret}",
             b.params, cols)
     if isinstance(question, Nearest):
         layer = _class_layer(question.cls, classes)

@@ -15,44 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from lsg_db import Layer, LSGView, Status
+from lsg_db import Layer, LSGView, Status, Terminal
 
-__all__ = ["LabelIndex", "Labels", "LevelIndex", "RowLabels", "Terminal"]
-
-
-@dataclass(frozen=True, slots=True)
-class Terminal:
-    """The terminal nodes of a navigation query: what the hierarchical planner is given.
-
-    ``target`` is a target's id, or the agent's for ``base``; ``level``, ``pose`` and
-    ``feature`` are node ids or None when the reference stops above them.
-    """
-
-    target: str
-    level: str | None = None
-    pose: str | None = None
-    feature: str | None = None
-
-    @property
-    def node(self) -> str:
-        """Id of the most specific node named."""
-        return self.feature or self.pose or self.level or self.target
-
-    @property
-    def layer(self) -> Layer:
-        """Layer of :attr:`node` (the agent counts to the Target layer)."""
-        if self.feature:
-            return Layer.FEATURE
-        if self.pose:
-            return Layer.POSE
-        if self.level:
-            return Layer.LEVEL
-        return Layer.TARGET
-
-    def to_json(self) -> dict[str, str | None]:
-        return {"target": self.target, "level": self.level, "pose": self.pose,
-                "feature": self.feature}
-
+__all__ = ["LabelIndex", "Labels", "LevelIndex", "RowLabels"]
 
 
 class Labels:
@@ -221,18 +186,24 @@ class LabelIndex:
             self._pruned = set(self.view.targets(Status.PRUNED))
         return self._pruned
 
-    # --- positions
+    # --- nodes and positions
+    def node_id(self, terminal: Terminal) -> str:
+        """Id of the terminal's most specific node (the agent's for the base)."""
+        return terminal.node or self.agent
+
     def position(self, terminal: Terminal) -> list[float]:
-        node = terminal.node
+        node = self.node_id(terminal)
         cached = self.positions.get(node)
         if cached is None:
             if terminal.feature:
-                assert terminal.pose is not None
+                assert terminal.pose is not None  # a Terminal's feature comes with its pose
                 graph = self.view.local_graph(Layer.FEATURE, terminal.pose)
             elif terminal.pose:
-                assert terminal.level is not None
-                graph = self.view.local_graph(Layer.POSE, terminal.level)
+                level = terminal.level or self.view.parent_of(terminal.pose)
+                assert level is not None
+                graph = self.view.local_graph(Layer.POSE, level)
             elif terminal.level:
+                assert terminal.target is not None  # a Terminal's level comes with its target
                 graph = self.view.local_graph(Layer.LEVEL, terminal.target)
             else:
                 graph = self.view.local_graph(Layer.TARGET)

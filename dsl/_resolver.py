@@ -25,7 +25,7 @@ import re
 from collections import OrderedDict
 from collections.abc import Sequence
 
-from lsg_db import Layer, LSGView, Status, UnknownNodeError, ValidationError
+from lsg_db import Layer, LSGView, Status, Terminal, UnknownNodeError, ValidationError
 
 from ._ast import (
     Base,
@@ -46,10 +46,10 @@ from ._errors import (
     StatusMismatchError,
     UnknownNameError,
 )
-from ._labels import LabelIndex, Terminal
+from ._labels import LabelIndex
 from ._suggest import suggest
 
-__all__ = ["Resolver", "Terminal"]
+__all__ = ["Resolver"]
 
 _DISPLAY = re.compile(r"^target-([a-z])-(.+)$", re.IGNORECASE)
 _MAX_CANDIDATES = 8
@@ -58,7 +58,7 @@ _CACHE_SIZE = 8
 
 # ----------------------------------------------------------------------------- the resolver
 def _describe(t: Terminal) -> str:
-    return t.node
+    return t.node or "base"
 
 
 class Resolver:
@@ -123,23 +123,25 @@ class Resolver:
     def robot_position(self, view: LSGView | None = None) -> list[float]:
         if self._robot is not None:
             return list(self._robot)
-        idx = self.index(view)
-        return idx.position(Terminal(idx.agent))
+        return self.index(view).position(Terminal.base())
 
     def position(self, terminal: Terminal, view: LSGView | None = None) -> list[float]:
-        """World position of a terminal's most specific node, metres."""
+        """World position of a terminal's most specific node (the agent's for the base),
+        metres."""
         return self.index(view).position(terminal)
+
+    def node_id(self, terminal: Terminal, view: LSGView | None = None) -> str:
+        """Id of a terminal's most specific node (the agent's for the base)."""
+        return self.index(view).node_id(terminal)
 
     # --- statements
     def resolve(self, statement: Navigation, view: LSGView | None = None) -> Terminal:
         """The terminal nodes of a navigation statement."""
         view = view or self.view_at(statement.as_of, statement.span)
         if isinstance(statement, ReturnToBase):
-            return Terminal(self.index(view).agent)
+            return Terminal.base()
         terminal = self.ref(statement.ref, view)
-        if isinstance(statement, Inspect) and (
-            terminal.level is not None or terminal.target == self.index(view).agent
-        ):
+        if isinstance(statement, Inspect) and (terminal.level is not None or terminal.is_base):
             what = "the agent" if terminal.level is None else (
                 f"a {terminal.layer.name.lower()} ({terminal.node})")
             raise InvalidQueryError(f"inspect takes a target; {_name_of(statement.ref)!r} is "
@@ -157,7 +159,7 @@ class Resolver:
             if ref.level is not None or ref.target is not None:
                 raise InvalidQueryError("'base' stands alone; it takes no 'in' or 'of'",
                                         span=ref.span)
-            return Terminal(idx.agent)
+            return Terminal.base()
         if isinstance(subject, Path):
             if ref.level is not None or ref.target is not None:
                 raise InvalidQueryError(
@@ -263,7 +265,7 @@ class Resolver:
         target = self._target_name(first, idx)
         if target is None:
             if first.text == idx.agent_label and len(parts) == 1:
-                return Terminal(idx.agent)
+                return Terminal.base()
             raise self._unknown_target(first, idx)
         if len(parts) == 1:
             return Terminal(target)
@@ -350,7 +352,7 @@ class Resolver:
                 raise
         # no scope: agent and targets, then levels, then poses and features
         if name.text == idx.agent_label:
-            return Terminal(idx.agent)
+            return Terminal.base()
         found = self._target_name(name, idx)
         if found is not None:
             return Terminal(found)
@@ -405,7 +407,8 @@ class Resolver:
     def resolve_scope_path(self, parts: Sequence[str], view: LSGView | None = None) -> str | None:
         """The node id a (partial) path of labels names, or None (for completion)."""
         try:
-            return self._path(Path(tuple(Name(p) for p in parts)), self.index(view)).node
+            idx = self.index(view)
+            return idx.node_id(self._path(Path(tuple(Name(p) for p in parts)), idx))
         except (UnknownNameError, InvalidQueryError, AmbiguousReferenceError,
                 StatusMismatchError):
             return None

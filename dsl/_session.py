@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from lsg_db import Layer, LSGError, LSGView, MissionStore
+from lsg_db import Layer, LSGError, LSGView, MissionStore, Terminal
 
 from ._ast import (
     CountNodes,
@@ -37,11 +37,14 @@ from ._errors import (
     WriteRefusedError,
 )
 from ._parser import parse
-from ._resolver import Resolver, Terminal
+from ._resolver import Resolver
 
 __all__ = [
     "PathPlanner",
+    "PlannedRoute",
     "Result",
+    "RouteResult",
+    "RouteSegment",
     "RowsResult",
     "Session",
     "TerminalResult",
@@ -50,15 +53,41 @@ __all__ = [
 ]
 
 
+class RouteSegment(Protocol):
+    """One per-layer segment of a :class:`PlannedRoute` (:class:`planner.Segment`)."""
+
+    @property
+    def nodes(self) -> Sequence[str]: ...
+
+    def to_json(self) -> dict[str, Any]: ...
+
+
+class PlannedRoute(Protocol):
+    """The route a :class:`PathPlanner` returns: :class:`planner.Route` is one (the query
+    language sits below the planner, so it names the route by what it offers)."""
+
+    @property
+    def terminal(self) -> Terminal: ...
+
+    @property
+    def segments(self) -> Sequence[RouteSegment]: ...
+
+    @property
+    def length(self) -> float: ...
+
+    def to_json(self) -> dict[str, Any]: ...
+
+
 class PathPlanner(Protocol):
     """What answers ``path to``: plans from the robot (at ``robot``, x y z) to the terminal
-    nodes over ``view`` without moving, and returns the route as JSON: ``{"length": metres,
-    "segments": [{"layer", "parent", "nodes", "length", "time_ms", "edges", "order"}, ...],
-    "waypoints": [[x, y, z, qx, qy, qz, qw], ...]}``."""
+    nodes over ``view`` without moving, and returns the route (``route.to_json()`` is
+    ``{"length": metres, "segments": [{"layer", "parent", "nodes", "length", "time_ms",
+    "edges", "order"}, ...], "waypoints": [[x, y, z, qx, qy, qz, qw], ...], "handover",
+    "handover_length"}``)."""
 
     def __call__(
         self, view: LSGView, terminal: Terminal, robot: Sequence[float]
-    ) -> Mapping[str, Any]: ...
+    ) -> PlannedRoute: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -67,9 +96,11 @@ class TerminalResult:
 
     statement: Statement
     terminal: Terminal
+    #: The mission's agent id: how the base is written in JSON.
+    agent: str | None = None
 
     def to_json(self) -> dict[str, Any]:
-        return {"terminal": self.terminal.to_json()}
+        return {"terminal": self.terminal.to_json(agent=self.agent)}
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,17 +122,17 @@ class RouteResult:
 
     statement: Statement
     terminal: Terminal
-    route: Mapping[str, Any]
+    route: PlannedRoute
     columns: tuple[str, ...] = ("layer", "parent", "nodes", "length", "time_ms", "edges",
                                 "order")
 
     @property
     def rows(self) -> tuple[dict[str, Any], ...]:
-        return tuple({**seg, "nodes": " > ".join(seg["nodes"])}
-                     for seg in self.route.get("segments", ()))
+        return tuple({**seg.to_json(), "nodes": " > ".join(seg.nodes)}
+                     for seg in self.route.segments)
 
     def to_json(self) -> dict[str, Any]:
-        return {"route": dict(self.route)}
+        return {"route": self.route.to_json()}
 
 
 Result = TerminalResult | RowsResult | RouteResult
@@ -221,7 +252,7 @@ class Session:
     def execute(self, statement: Statement) -> Result:
         """Execute a parsed statement."""
         if isinstance(statement, (Visit, GoTo, Inspect, ReturnToBase)):
-            return TerminalResult(statement, self.resolver.resolve(statement))
+            return TerminalResult(statement, self.resolver.resolve(statement), self.store.agent)
         if isinstance(statement, PathTo):
             view = self.resolver.view_at(statement.as_of, statement.span)
             terminal = self.resolver.ref(statement.ref, view)
@@ -258,10 +289,12 @@ class Session:
     # --- the one place that plans
     def _plan(self, statement: PathTo, view: LSGView, terminal: Terminal) -> RouteResult:
         if self.planner is None:
+            named = terminal.to_json(agent=view.agent).items()
             raise PlanningUnavailableError(
-                f"planning is not available yet: 'path to' resolved to {terminal.node!r} "
-                f"({', '.join(f'{k} {v}' for k, v in terminal.to_json().items() if v)}), but "
-                "no planner is attached to this session")
+                "planning is not available yet: 'path to' resolved to "
+                f"{self.resolver.node_id(terminal, view)!r} "
+                f"({', '.join(f'{k} {v}' for k, v in named if v)}), but no planner is "
+                "attached to this session")
         route = self.planner(view, terminal, self.resolver.robot_position(view))
         return RouteResult(statement, terminal, route)
 

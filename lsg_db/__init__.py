@@ -70,6 +70,7 @@ from ._schema import Schema, default_schema
 from ._stats import LayerStats
 from ._store import LSGView, MissionStore, Transaction, migrate_mission
 from ._synthetic import synthetic_lsg
+from ._terminal import Terminal
 
 __all__ = [
     "ENGINES",
@@ -117,6 +118,7 @@ __all__ = [
     "StatusTransitionError",
     "Target",
     "TargetEdge",
+    "Terminal",
     "Transaction",
     "TransactionError",
     "TraversalEdge",

@@ -1,6 +1,9 @@
 """Planning over the LSG: hierarchical routes through the nested local graphs, and the ports
 through which the mission loop talks to robots and perception.
 
+:class:`Terminal` is :class:`lsg_db.Terminal` (and :class:`dsl.Terminal`): one type from the
+query language's resolver to the :class:`Route` the planner returns.
+
 >>> from planner import Terminal, plan_route                               # doctest: +SKIP
 >>> route = plan_route(store, robot_pose, Terminal("car-1", "car-1/Level-0",
 ...                                                 "car-1/Level-0/pose-10"))
@@ -9,8 +12,10 @@ through which the mission loop talks to robots and perception.
 
 from __future__ import annotations
 
+from lsg_db import Terminal
+
 from ._hierarchical import localise, plan_route, shortest_path
-from ._route import NoRouteError, Place, PlanningError, Route, Segment, Terminal
+from ._route import NoRouteError, Place, PlanningError, Route, Segment
 from ._volumetric import (
     FREE,
     OCCUPIED,

@@ -34,9 +34,17 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
 
-from lsg_db import Layer, LocalGraph, LSGView, Status, UnknownNodeError, ValidationError
+from lsg_db import (
+    Layer,
+    LocalGraph,
+    LSGView,
+    Status,
+    Terminal,
+    UnknownNodeError,
+    ValidationError,
+)
 
-from ._route import NoRouteError, Place, PlanningError, Route, Segment, Terminal
+from ._route import NoRouteError, Place, PlanningError, Route, Segment
 
 __all__ = ["localise", "plan_route", "shortest_path"]
 
@@ -429,9 +437,7 @@ def _nearest_inspected(view: LSGView, point: FloatArray) -> str:
 
 
 def _check_terminal(view: LSGView, terminal: Terminal) -> None:
-    if terminal.is_base:
-        if terminal.level or terminal.pose:
-            raise ValidationError("the base has no levels or poses")
+    if terminal.is_base:  # a Terminal checks itself that the base has nothing below it
         return
     assert terminal.target is not None
     if view.table_of(terminal.target) != "Target" or not view.alive(terminal.target):

@@ -1,4 +1,8 @@
-"""Routes: what the hierarchical planner returns, printable as the paper's Table I row."""
+"""Routes: what the hierarchical planner returns, printable as the paper's Table I row.
+
+A :class:`Route` ends at a :class:`lsg_db.Terminal` (the one terminal type, which the query
+language's resolver returns too) and is what ``path to`` answers in a :class:`dsl.Session`.
+"""
 
 from __future__ import annotations
 
@@ -8,9 +12,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from lsg_db import Layer, LSGError
+from lsg_db import Layer, LSGError, Terminal
 
-__all__ = ["NoRouteError", "Place", "PlanningError", "Route", "Segment", "Terminal"]
+__all__ = ["NoRouteError", "Place", "PlanningError", "Route", "Segment"]
 
 
 class PlanningError(LSGError, RuntimeError):
@@ -34,28 +38,6 @@ class NoRouteError(PlanningError):
         self.layer = layer
         self.source = source
         self.target = target
-
-
-@dataclass(frozen=True, slots=True)
-class Terminal:
-    """Where to go: a target, optionally one of its levels and one of that level's poses.
-
-    ``target=None`` means the base (the mission's start, the agent's pose). ``feature`` is kept
-    for reporting when the terminal came from a semantic query (its pose is the terminal pose).
-    """
-
-    target: str | None
-    level: str | None = None
-    pose: str | None = None
-    feature: str | None = None
-
-    @classmethod
-    def base(cls) -> Terminal:
-        return cls(None)
-
-    @property
-    def is_base(self) -> bool:
-        return self.target is None
 
 
 @dataclass(frozen=True, slots=True)

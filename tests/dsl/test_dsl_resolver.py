@@ -69,9 +69,9 @@ def test_target_d_car_0_as_of_100(mission: MissionStore) -> None:
 
 
 def test_return_to_base_is_the_agent(mission: MissionStore, resolver: Resolver) -> None:
-    assert resolve(resolver, "return to base") == Terminal(mission.agent)
-    assert resolve(resolver, "visit base") == Terminal(mission.agent)
-    assert resolve(resolver, f"go to {mission.agent}") == Terminal(mission.agent)
+    assert resolve(resolver, "return to base") == Terminal.base()
+    assert resolve(resolver, "visit base") == Terminal.base()
+    assert resolve(resolver, f"go to {mission.agent}") == Terminal.base()
     assert mission.agent == "spot"
 
 

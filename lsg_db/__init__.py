@@ -12,6 +12,18 @@ for planning, and answers questions about it at any mission time.
 
 from __future__ import annotations
 
+from ._catalogue import (
+    CORE_COLUMNS,
+    EDGE_KINDS,
+    Catalogue,
+    Column,
+    EdgeRule,
+    EdgeShape,
+    NodeTable,
+    RelTable,
+    catalogue_of,
+    default_catalogue,
+)
 from ._constructor import (
     Candidate,
     ConstructionState,
@@ -46,6 +58,7 @@ from ._errors import (
     UnknownNodeError,
     ValidationError,
 )
+from ._events import MissionEvent, Phase
 from ._example import build_two_car_example
 from ._mirror import LocalGraph
 from ._mission import Manifest
@@ -73,9 +86,13 @@ from ._synthetic import synthetic_lsg
 from ._terminal import Terminal
 
 __all__ = [
+    "CORE_COLUMNS",
+    "EDGE_KINDS",
     "ENGINES",
     "Agent",
     "Candidate",
+    "Catalogue",
+    "Column",
     "ConstructionState",
     "CypherError",
     "CypherSyntaxError",
@@ -83,6 +100,8 @@ __all__ = [
     "DuplicateLabelError",
     "Edge",
     "EdgeKind",
+    "EdgeRule",
+    "EdgeShape",
     "EngineConfig",
     "EngineError",
     "EngineMismatchError",
@@ -99,12 +118,15 @@ __all__ = [
     "LocalGraph",
     "Manifest",
     "MissingExtraError",
+    "MissionEvent",
     "MissionExistsError",
     "MissionLockedError",
     "MissionNotFoundError",
     "MissionStore",
     "Node",
+    "NodeTable",
     "PartObservation",
+    "Phase",
     "Pose",
     "PoseEdge",
     "PruneDecision",
@@ -112,6 +134,7 @@ __all__ = [
     "QueryTimeoutError",
     "ReadOnlyError",
     "Registration",
+    "RelTable",
     "Schema",
     "SchemaVersionError",
     "Status",
@@ -127,6 +150,8 @@ __all__ = [
     "ValidationError",
     "ViewPose",
     "build_two_car_example",
+    "catalogue_of",
+    "default_catalogue",
     "default_schema",
     "engine_name",
     "export_parquet",

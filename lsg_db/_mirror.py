@@ -22,8 +22,10 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from scipy import sparse
 
+from ._derived import DerivedCache, new_token
 from ._engine import Engine
 from ._errors import UnknownNodeError, ValidationError
+from ._events import EVENT_TABLE, EventLog, MissionEvent
 from ._model import AGENT_TABLE, EdgeKind, Layer, Status
 
 __all__ = ["AGENT_TABLE", "LocalGraph", "Mirror"]
@@ -232,9 +234,10 @@ class Mirror:
         self.children: dict[Layer, _Groups] = {layer: _Groups() for layer in Layer}
         self.edges = {layer: _EdgeCols() for layer in Layer}
         self.graph_edges: dict[Layer, _Groups] = {layer: _Groups() for layer in Layer}
-        self._cache: dict[tuple[Layer, str], LocalGraph] = {}
-        self._past: dict[tuple[Layer, str, float], LocalGraph] = {}  # as of a time, bounded
-        self._past_version = -1
+        self._cache: dict[tuple[Layer, str], LocalGraph] = {}  # live graphs, per-graph dropped
+        self.token = new_token()  # never reused in this process: the mirror's cache identity
+        self.derived = DerivedCache(past_limit=_PAST_GRAPHS)  # incl. local graphs as of a time
+        self.events = EventLog()
         self.t_last = 0.0
         self.version = 0  # grows with every change: a key for caches derived from the mirror
 
@@ -312,6 +315,17 @@ class Mirror:
         cols.orientation.append(orientation if orientation is not None else _NO_ORIENTATION)
         cols.times.append((t, math.nan, math.nan))
 
+    def add_event(self, node_id: str, t: float, event: MissionEvent) -> None:
+        self.events.append(node_id, t, event)
+        self.version += 1
+
+    def load_events(self, data: pa.Table) -> None:
+        """Append mission events given as Arrow columns (id, t, phase, kind, target, detail)."""
+        if data.num_rows:
+            self.events.load(data)
+            self.t_last = max(self.t_last, float(pc.max(data.column("t")).as_py()))
+            self.version += 1
+
     def add_edge(
         self, layer: Layer, u: str, v: str, *, kind: EdgeKind, weight: float | None, t: float,
         graph: str,
@@ -368,12 +382,13 @@ class Mirror:
             if cached is not None:
                 return cached
         else:  # past graphs change only when the mission does: keep recent ones
-            if self._past_version != self.version:
-                self._past.clear()
-                self._past_version = self.version
-            cached = self._past.get((layer, parent, t))
-            if cached is not None:
-                return cached
+            return self.derived.get(f"local_graph/{layer.value}/{parent}", self.version, t,
+                                    lambda: self._build_local_graph(layer, parent, t))
+        graph = self._build_local_graph(layer, parent, None)
+        self._cache[(layer, parent)] = graph
+        return graph
+
+    def _build_local_graph(self, layer: Layer, parent: str, t: float | None) -> LocalGraph:
         ptable, prow = self.locate(parent)
         if ptable != layer.parent_table:
             raise ValidationError(
@@ -431,23 +446,24 @@ class Mirror:
             t=t,
             index=index,
         )
-        if t is None:
-            self._cache[(layer, parent)] = graph
-        else:
-            if len(self._past) >= _PAST_GRAPHS:
-                self._past.pop(next(iter(self._past)))
-            self._past[(layer, parent, t)] = graph
         return graph
 
     # ----------------------------------------------------------------- bulk
     @classmethod
-    def from_engine(cls, engine: Engine) -> Mirror:
-        """Rebuild the mirror from the database in bulk (one Arrow scan per table)."""
+    def from_engine(cls, engine: Engine, *, events: bool = True) -> Mirror:
+        """Rebuild the mirror from the database in bulk (one Arrow scan per table); ``events``:
+        whether the schema has the mission event table."""
         mirror = cls()
         for table in NODE_TABLES:
             mirror._load_nodes(table, engine)
         for layer in Layer:
             mirror._load_edges(layer, engine)
+        if events:
+            mirror.load_events(engine.arrow(
+                f"MATCH (e:{EVENT_TABLE}) RETURN e.id AS id, e.t AS t, e.phase AS phase, "
+                f"e.kind AS kind, e.target AS target, e.detail AS detail",
+                context="loading mission events",
+            ))
         return mirror
 
     def _load_nodes(self, table: str, engine: Engine) -> None:

@@ -6,17 +6,18 @@ import functools
 import math
 import os
 import threading
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import pyarrow as pa
 
 from . import _images
 from ._bulk import validate_bulk
+from ._catalogue import Catalogue
 from ._engine import Engine, EngineConfig, engine_name
 from ._errors import (
     DuplicateLabelError,
@@ -30,6 +31,7 @@ from ._errors import (
     UnknownNodeError,
     ValidationError,
 )
+from ._events import EVENT_TABLE, MissionEvent, Phase, event_id, validate_events
 from ._mirror import LocalGraph, Mirror
 from ._mission import Manifest, MissionPaths, WriterLock
 from ._model import (
@@ -54,6 +56,8 @@ from ._stats import LayerStats, layer_stats, timeline
 __all__ = ["LSGView", "MissionStore", "Transaction", "migrate_mission"]
 
 _VERSION = "0.1.0"
+
+T = TypeVar("T")
 
 
 class LSGView:
@@ -97,8 +101,29 @@ class LSGView:
 
     @property
     def cache_key(self) -> tuple[int, int, float | None]:
-        """Equal for two views that show the same graph (same mission, version and time)."""
-        return (id(self._mirror), self._mirror.version, self._t)
+        """(mirror token, version, t): equal only for views of one graph at one version and
+        time. The token is never reused in the process (unlike ``id()``), so a reopened or
+        another mission never shares a key with this one."""
+        return (self._mirror.token, self._mirror.version, self._t)
+
+    def derived(self, name: str, build: Callable[[LSGView], T]) -> T:
+        """A value derived from this view's graph, built once per (name, version, t).
+
+        ``build(view)`` runs on first use; later calls with the same ``name`` on a view of the
+        same graph version and time return the same object. The value is kept on the mission's
+        mirror: the first read after a commit drops every derived value, closing the store
+        drops them all, and values for past times are kept for a bounded number of
+        (name, t) pairs. Use one ``name`` per kind of value (``"planner/pose-index"``); the
+        value must depend only on the view's graph.
+
+        Examples
+        --------
+        >>> n = store.derived("example/targets", lambda view: len(view.targets()))  # doctest: +SKIP
+        """
+        if not isinstance(name, str) or not name:
+            raise ValidationError(f"a derived value needs a non-empty name, got {name!r}")
+        return self._mirror.derived.get(name, self._mirror.version, self._t,
+                                        lambda: build(self))
 
     def nodes(self, layer: Layer) -> tuple[list[str], list[str], list[str | None]]:
         """(ids, labels, parents) of every node of a layer's own table alive at this view's
@@ -140,6 +165,11 @@ class LSGView:
     def stats(self) -> dict[Layer, LayerStats]:
         """Order (cumulative and union) and size of each layer at this view's time."""
         return layer_stats(self._mirror, self._t)
+
+    def events(self, *, phase: Phase | None = None, kind: str | None = None) -> pa.Table:
+        """The mission's events up to this view's time (of one ``phase`` and/or ``kind``), as
+        an Arrow table ordered by (t, id): columns id, t, phase, kind, target, detail (JSON)."""
+        return self._mirror.events.table(t=self._t, phase=phase, kind=kind)
 
 
 class MissionStore(LSGView):
@@ -294,7 +324,7 @@ class MissionStore(LSGView):
                         f"{stored[0][0] if stored else 'none'}, its manifest "
                         f"{manifest.schema_version}: the mission is inconsistent"
                     )
-                mirror = Mirror.from_engine(eng)
+                mirror = Mirror.from_engine(eng, events=EVENT_TABLE in schema.node_tables())
             except BaseException:
                 eng.close()
                 raise
@@ -309,6 +339,7 @@ class MissionStore(LSGView):
         if self._closed:
             return
         self._closed = True
+        self._mirror.derived.clear()
         try:
             self._engine.close()
         finally:
@@ -354,6 +385,11 @@ class MissionStore(LSGView):
     @property
     def schema(self) -> Schema:
         return self._schema
+
+    @property
+    def catalogue(self) -> Catalogue:
+        """The tables, columns and edge rules of this mission's schema."""
+        return self._schema.catalogue
 
     @property
     def t_last(self) -> float:
@@ -435,16 +471,28 @@ class MissionStore(LSGView):
         self,
         nodes: Mapping[str, pa.Table],
         edges: Mapping[Layer, Mapping[tuple[str, str], pa.Table]],
+        *,
+        events: pa.Table | None = None,
     ) -> None:
         """Load Arrow tables with COPY inside one transaction, then update the mirror.
 
         ``nodes`` maps a node table to rows with every column of the schema; ``edges`` maps a
         layer to {(from table, to table): rows with from, to, kind, weight, t_created}.
-        Everything is checked first (:func:`validate_bulk`); a bad table writes nothing.
+        ``events`` holds mission events (id, t, phase, kind, target, detail) for a mission that
+        has none yet. Everything is checked first (:func:`validate_bulk`); a bad table writes
+        nothing.
         """
         if self.read_only:
             raise ReadOnlyError(f"mission {self.path} is open read-only")
         mirror = self._mirror
+        if events is not None and events.num_rows:
+            if EVENT_TABLE not in self._schema.node_tables():
+                raise SchemaVersionError(
+                    f"schema version {self._schema.version} has no {EVENT_TABLE} table")
+            if len(mirror.events):
+                raise ValidationError("events can only be bulk-loaded into a mission without "
+                                      "events", record=EVENT_TABLE)
+            validate_events(events)
         validate_bulk(
             nodes, edges, existing=mirror.where,
             existing_parent={
@@ -466,6 +514,9 @@ class MissionStore(LSGView):
                                 f"COPY {layer.edge_table} FROM $data (from='{src}', to='{dst}')",
                                 {"data": data}, context=f"bulk loading {layer.edge_table}",
                             )
+                if events is not None and events.num_rows:
+                    eng.execute(f"COPY {EVENT_TABLE} FROM $data", {"data": events},
+                                context=f"bulk loading {EVENT_TABLE}")
             except LSGError:
                 eng.rollback_quietly()
                 raise
@@ -477,6 +528,8 @@ class MissionStore(LSGView):
                     self._mirror.load_edge_columns(
                         layer, data.rename_columns(["u", "v", *data.column_names[2:]])
                     )
+            if events is not None:
+                self._mirror.load_events(events)
 
 
 def _check_engine(paths: MissionPaths, manifest: Manifest, name: str) -> None:
@@ -539,6 +592,12 @@ def _unwind_create(table: str) -> str:
         for c in _COLUMNS[table]
     )
     return f"UNWIND $rows AS r CREATE (:{table} {{{props}}})"
+
+
+_CREATE_EVENTS = (
+    f"UNWIND $rows AS r CREATE (:{EVENT_TABLE} {{id: r.id, t: CAST(r.t AS DOUBLE), "
+    f"phase: r.phase, kind: r.kind, target: r.target, detail: r.detail}})"
+)
 
 
 @functools.cache
@@ -634,6 +693,7 @@ class Transaction:
         self._statements: list[tuple[str, dict[str, Any], str]] = []
         self._images: list[tuple[Path, Any]] = []
         self._mirror_ops: list[tuple[str, tuple[Any, ...], dict[str, Any]]] = []
+        self._event_rows: list[dict[str, Any]] = []
         self._done = False
 
     # ------------------------------------------------------------- lookups
@@ -659,8 +719,9 @@ class Transaction:
             raise TransactionError("this transaction has already been committed")
 
     # ------------------------------------------------------------- nodes
-    def add(self, record: NodeRecord | Edge) -> str:
-        """Add a node or an edge; returns the node's id (or the edge's ``u``).
+    def add(self, record: NodeRecord | Edge | MissionEvent) -> str:
+        """Add a node, an edge or a mission event; returns the node's id (the edge's ``u``,
+        the event's id). An event gets this transaction's ``t``.
 
         Raises
         ------
@@ -672,6 +733,8 @@ class Transaction:
         self._check_open()
         if isinstance(record, Edge):
             return self._add_edge(record)
+        if isinstance(record, MissionEvent):
+            return self._add_event(record)
         if isinstance(record, Agent):
             raise ValidationError("the mission's agent is created with the mission",
                                   record="Agent")
@@ -729,6 +792,24 @@ class Transaction:
             "label": label, "parent": parent, "position": position, "t": self.t,
             "cls": cls, "status": status.value if status else None,
             "orientation": orientation}))
+        return node_id
+
+    def _add_event(self, event: MissionEvent) -> str:
+        if EVENT_TABLE not in self._store.schema.node_tables():
+            raise SchemaVersionError(
+                f"schema version {self._store.schema.version} has no {EVENT_TABLE} table: "
+                f"migrate the mission (lsg migrate {self._store.path})"
+            )
+        if event.target is not None and not self._exists(event.target):
+            raise ValidationError(
+                f"target {event.target!r} is not a node of this mission", record=EVENT_TABLE,
+                field="target", suggestions=_similar(event.target, self._mirror.where),
+            )
+        node_id = event_id(self._mirror.events.next_number + len(self._event_rows))
+        self._event_rows.append({"id": node_id, "t": self.t, "phase": event.phase.value,
+                                 "kind": event.kind, "target": event.target,
+                                 "detail": event.detail_json})
+        self._mirror_ops.append(("add_event", (node_id, self.t, event), {}))
         return node_id
 
     # ------------------------------------------------------------- edges
@@ -920,6 +1001,9 @@ class Transaction:
             for key, rows in self._edge_rows.items()
         ]
         statements += self._statements
+        if self._event_rows:
+            statements.append((_CREATE_EVENTS, {"rows": self._event_rows},
+                               f"adding {len(self._event_rows)} mission event(s)"))
         if not statements:
             return
         store = self._store

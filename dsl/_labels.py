@@ -17,7 +17,10 @@ import numpy as np
 
 from lsg_db import Layer, LSGView, Status, Terminal
 
-__all__ = ["LabelIndex", "Labels", "LevelIndex", "RowLabels"]
+__all__ = ["LABEL_INDEX", "LabelIndex", "Labels", "LevelIndex", "RowLabels"]
+
+#: The label index's name among a view's derived values (:meth:`lsg_db.LSGView.derived`).
+LABEL_INDEX = "dsl/label-index"
 
 
 class Labels:

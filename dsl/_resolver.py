@@ -3,7 +3,8 @@
 A reference (``front-bumper-1 in Level-0 of car-1``, ``Target-D-car-0``,
 ``car-1/Level-0/front-bumper-1``, ``base``) resolves to :class:`Terminal` nodes — target,
 level, pose, feature — the hierarchical planner is given. Names are looked up in the label
-indexes of :mod:`dsl._labels` (the in-memory graph, never Cypher), one index per view.
+indexes of :mod:`dsl._labels` (the in-memory graph, never Cypher), one index per view, kept
+with the view's graph (:meth:`lsg_db.LSGView.derived`).
 
 Lookup rules:
 
@@ -22,7 +23,6 @@ Lookup rules:
 from __future__ import annotations
 
 import re
-from collections import OrderedDict
 from collections.abc import Sequence
 
 from lsg_db import Layer, LSGView, Status, Terminal, UnknownNodeError, ValidationError
@@ -46,14 +46,13 @@ from ._errors import (
     StatusMismatchError,
     UnknownNameError,
 )
-from ._labels import LabelIndex
+from ._labels import LABEL_INDEX, LabelIndex
 from ._suggest import suggest
 
 __all__ = ["Resolver"]
 
 _DISPLAY = re.compile(r"^target-([a-z])-(.+)$", re.IGNORECASE)
 _MAX_CANDIDATES = 8
-_CACHE_SIZE = 8
 
 
 # ----------------------------------------------------------------------------- the resolver
@@ -87,7 +86,6 @@ class Resolver:
         self._robot = None if robot is None else [float(x) for x in robot]
         if self._robot is not None and len(self._robot) != 3:
             raise ValidationError(f"the robot's position is (x, y, z), got {robot!r}")
-        self._cache: OrderedDict[tuple[int, int, float | None], LabelIndex] = OrderedDict()
 
     @property
     def view(self) -> LSGView:
@@ -107,18 +105,10 @@ class Resolver:
         return view
 
     def index(self, view: LSGView | None = None) -> LabelIndex:
-        """The (cached) label index of ``view``; rebuilt when the store has changed."""
-        view = view or self._view
-        key = view.cache_key
-        found = self._cache.get(key)
-        if found is None:
-            found = LabelIndex(view)
-            self._cache[key] = found
-            if len(self._cache) > _CACHE_SIZE:
-                self._cache.popitem(last=False)
-        else:
-            self._cache.move_to_end(key)
-        return found
+        """The label index of ``view``, owned by the view's graph
+        (:meth:`lsg_db.LSGView.derived`): rebuilt after a commit, gone with the store."""
+        index: LabelIndex = (view or self._view).derived(LABEL_INDEX, LabelIndex)
+        return index
 
     def robot_position(self, view: LSGView | None = None) -> list[float]:
         if self._robot is not None:

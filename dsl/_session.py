@@ -220,7 +220,6 @@ class Session:
         self.writable = writable
         self.planner = planner
         self.resolver = Resolver(store, robot=robot)
-        self._classes: dict[tuple[float, Layer], frozenset[str]] = {}
 
     # --- entry points
     def run(self, text: str) -> Result:
@@ -267,13 +266,14 @@ class Session:
         """The classes of ``layer``'s nodes (Target, Feature) in the mission."""
         if layer not in (Layer.TARGET, Layer.FEATURE):
             return frozenset()
-        key = (self.store.t_last, layer)
-        found = self._classes.get(key)
-        if found is None:
+
+        def build(view: LSGView) -> frozenset[str]:
             rows = self.store.query(
                 f"MATCH (n:{layer.table}) WHERE n.class IS NOT NULL RETURN DISTINCT n.class AS c")
-            found = frozenset(r["c"] for r in rows.to_pylist())
-            self._classes[key] = found
+            return frozenset(r["c"] for r in rows.to_pylist())
+
+        # kept with the store's graph: re-read after a commit, gone when the store closes
+        found: frozenset[str] = self.store.derived(f"dsl/classes/{layer.value}", build)
         return found
 
     def labels(self, kind: str, scope: str | None = None) -> list[str]:

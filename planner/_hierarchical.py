@@ -1,5 +1,5 @@
 """Hierarchical path planning over the nested local graphs (paper §"Hierarchical and Semantic
-Path Planning", DESIGN.md §4).
+Path Planning"; ``docs/architecture.md``).
 
 (a) localise the robot in the Target, Level and Pose graphs; (b) plan a landmark route through
 the Target graph; (c) choose frontier nodes for each transition; (d) plan each local route. Leaving
@@ -50,6 +50,8 @@ __all__ = ["localise", "plan_route", "shortest_path"]
 
 FloatArray = npt.NDArray[np.float64]
 HANDOVER_STANDOFF = 2.5  # metres short of a detected target's position estimate
+_POSE_INDEX = "planner/pose-index"  # names of the planner's values in LSGView.derived
+_MEMO = "planner/handover-memo"
 
 
 def shortest_path(
@@ -113,46 +115,35 @@ class _PoseIndex:
     targets: tuple[str, ...]
 
 
-_INDEXES: dict[tuple[int, int, float | None], _PoseIndex] = {}
+def _build_pose_index(view: LSGView) -> _PoseIndex | None:
+    poses: list[str] = []
+    levels: list[str] = []
+    targets: list[str] = []
+    points: list[FloatArray] = []
+    for target in view.targets(Status.INSPECTED):
+        for level in view.local_graph(Layer.LEVEL, target).children:
+            g = view.local_graph(Layer.POSE, level)
+            poses += g.children
+            levels += [level] * (g.order - 1)
+            targets += [target] * (g.order - 1)
+            points.append(g.positions[1:])
+    if not poses:
+        return None
+    return _PoseIndex(cKDTree(np.concatenate(points)), tuple(poses), tuple(levels),
+                      tuple(targets))
 
 
 def _pose_index(view: LSGView) -> _PoseIndex | None:
-    key = view.cache_key
-    index = _INDEXES.get(key)
-    if index is None:
-        poses: list[str] = []
-        levels: list[str] = []
-        targets: list[str] = []
-        points: list[FloatArray] = []
-        for target in view.targets(Status.INSPECTED):
-            for level in view.local_graph(Layer.LEVEL, target).children:
-                g = view.local_graph(Layer.POSE, level)
-                poses += g.children
-                levels += [level] * (g.order - 1)
-                targets += [target] * (g.order - 1)
-                points.append(g.positions[1:])
-        if not poses:
-            return None
-        index = _PoseIndex(cKDTree(np.concatenate(points)), tuple(poses), tuple(levels),
-                           tuple(targets))
-        if len(_INDEXES) > 8:
-            _INDEXES.clear()
-        _INDEXES[key] = index
+    """The KD-tree over the view poses of inspected targets, owned by the view's graph
+    (:meth:`lsg_db.LSGView.derived`: rebuilt after a commit, gone with the store)."""
+    index: _PoseIndex | None = view.derived(_POSE_INDEX, _build_pose_index)
     return index
 
 
-_MEMOS: dict[tuple[int, int, float | None], dict[tuple[str, ...], str]] = {}
-
-
 def _memo(view: LSGView) -> dict[tuple[str, ...], str]:
-    """Answers that depend only on the graph (a target's Level-0, hand-over poses), kept
-    while the view shows the same graph."""
-    key = view.cache_key
-    memo = _MEMOS.get(key)
-    if memo is None:
-        if len(_MEMOS) > 8:
-            _MEMOS.clear()
-        memo = _MEMOS[key] = {}
+    """Answers that depend only on the graph (a target's Level-0, hand-over poses), kept with
+    the view's graph like the pose index."""
+    memo: dict[tuple[str, ...], str] = view.derived(_MEMO, lambda _view: {})
     return memo
 
 

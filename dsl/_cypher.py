@@ -1,11 +1,11 @@
 """Translating questions of the query language into Cypher.
 
 Every question (``list``, ``count``, ``show``, ``nearest``) is a parameterised Cypher query over
-the schema's public names (``schema/lsg.cypher``, DESIGN.md §10): user input only ever travels
-as parameters, never inside the text. References in a question are resolved first (against the
-in-memory graph, :class:`~dsl.Resolver`) to node ids and positions, which the query takes as
-parameters too. The console's ``.cypher`` shows the result; ``store.query(q.text, q.params)``
-runs it.
+the schema's public names (tables and columns from the catalogue, :mod:`dsl._columns`): user
+input only ever travels as parameters, never inside the text. References in a question are
+resolved first (against the in-memory graph, :class:`~dsl.Resolver`) to node ids and positions,
+which the query takes as parameters too. The console's ``.cypher`` shows the result;
+``store.query(q.text, q.params)`` runs it.
 
 Time travel (``as of t``) is ``t_created <= $t AND (t_removed IS NULL OR t_removed > $t)``; a
 target's status as of ``t`` is computed from its ``t_inspected`` and ``t_removed``. Pruned
@@ -42,6 +42,7 @@ from ._ast import (
     Show,
     Span,
 )
+from ._columns import STATUS, catalogue_for, list_columns, show_columns, table_name
 from ._errors import AmbiguousReferenceError, InvalidQueryError, UnknownNameError
 from ._resolver import Resolver
 from ._suggest import suggest
@@ -52,52 +53,9 @@ __all__ = ["ClassCatalog", "CypherQuery", "to_cypher"]
 #: and for choosing the layer of ``nearest <class>``.
 ClassCatalog = Callable[[Layer], frozenset[str]]
 
-_TABLE = {Layer.TARGET: "Target", Layer.LEVEL: "Level", Layer.POSE: "Pose",
-          Layer.FEATURE: "Feature"}
-_STATUSES = ("detected", "inspected", "pruned")
-_COLUMNS: dict[Layer, tuple[tuple[str, str], ...]] = {
-    Layer.TARGET: (("id", "n.id"), ("label", "n.label"), ("class", "n.class"),
-                   ("status", "{status}"), ("confidence", "n.confidence"),
-                   ("area", "n.mask_area"), ("utility", "n.utility")),
-    Layer.LEVEL: (("id", "n.id"), ("label", "n.label"), ("index", "n.level_index"),
-                  ("target", "n.parent")),
-    Layer.POSE: (("id", "n.id"), ("label", "n.label"), ("index", "n.pose_index"),
-                 ("level", "n.parent")),
-    Layer.FEATURE: (("id", "n.id"), ("label", "n.label"), ("class", "n.class"),
-                    ("confidence", "n.confidence"), ("area", "n.mask_area"),
-                    ("pose", "n.parent")),
-}
-_SHOW: dict[str, tuple[tuple[str, str], ...]] = {
-    "Agent": (("id", "n.id"), ("label", "n.label"), ("position", "n.position"),
-              ("pose", "n.pose"), ("t_created", "n.t_created")),
-    "Target": (("id", "n.id"), ("label", "n.label"), ("class", "n.class"),
-               ("status", "{status}"), ("confidence", "n.confidence"),
-               ("area", "n.mask_area"), ("image_width", "n.image_width"),
-               ("image_height", "n.image_height"), ("utility", "n.utility"),
-               ("position", "n.position"), ("t_created", "n.t_created"),
-               ("t_inspected", "n.t_inspected"), ("t_removed", "n.t_removed"),
-               ("image", "n.image")),
-    "Level": (("id", "n.id"), ("label", "n.label"), ("target", "n.parent"),
-              ("index", "n.level_index"), ("position", "n.position"),
-              ("t_created", "n.t_created")),
-    "Pose": (("id", "n.id"), ("label", "n.label"), ("level", "n.parent"),
-             ("index", "n.pose_index"), ("pose", "n.pose"), ("t_created", "n.t_created"),
-             ("image", "n.image")),
-    "Feature": (("id", "n.id"), ("label", "n.label"), ("pose", "n.parent"),
-                ("class", "n.class"), ("confidence", "n.confidence"),
-                ("area", "n.mask_area"), ("position", "n.position"),
-                ("t_created", "n.t_created")),
-}
-_FIELD_LAYERS: dict[Field, tuple[Layer, ...]] = {
-    Field.CLASS: (Layer.TARGET, Layer.FEATURE),
-    Field.STATUS: (Layer.TARGET,),
-    Field.CONFIDENCE: (Layer.TARGET, Layer.FEATURE),
-    Field.AREA: (Layer.TARGET, Layer.FEATURE),
-    Field.LABEL: (Layer.TARGET, Layer.LEVEL, Layer.POSE, Layer.FEATURE),
-    Field.UTILITY: (Layer.TARGET,),
-}
-_PROPERTY = {Field.CLASS: "n.class", Field.STATUS: "{status}", Field.CONFIDENCE: "n.confidence",
-             Field.AREA: "n.mask_area", Field.LABEL: "n.label", Field.UTILITY: "n.utility"}
+#: The schema column each filter field reads (``status`` reads the status at the view's time).
+_COLUMN_OF = {Field.CLASS: "class", Field.STATUS: "status", Field.CONFIDENCE: "confidence",
+              Field.AREA: "mask_area", Field.LABEL: "label", Field.UTILITY: "utility"}
 _NUMERIC = {Field.CONFIDENCE, Field.AREA, Field.UTILITY}
 _OP = {Comparator.EQ: "=", Comparator.NE: "<>", Comparator.LT: "<", Comparator.LE: "<=",
        Comparator.GT: ">", Comparator.GE: ">="}
@@ -126,6 +84,7 @@ class _Builder:
         self.resolver = resolver
         self.view = view
         self.classes = classes
+        self.catalogue = catalogue_for(view)
         self.params: dict[str, Any] = {}
         self._n = 0
 
@@ -185,12 +144,13 @@ class _Builder:
         return f"{prop} IN {self.param(values)}"
 
     def prop(self, f: Field, layer: Layer, span: Span) -> str:
-        if layer not in _FIELD_LAYERS[f]:
-            have = [g.value for g, layers in _FIELD_LAYERS.items() if layer in layers]
+        table = self.catalogue.table(layer)
+        if not table.has(_COLUMN_OF[f]):
+            have = [g.value for g in Field if table.has(_COLUMN_OF[g])]
             raise InvalidQueryError(
                 f"{layer.name.lower()}s have no {f.value}; filter them on "
                 f"{', '.join(have)} or distance", span=span)
-        return _PROPERTY[f].format(status=self.status_expr())
+        return self.status_expr() if f is Field.STATUS else f"n.{_COLUMN_OF[f]}"
 
     def value(self, f: Field, value: float | Name, layer: Layer, span: Span, *,
               ordered: bool = False) -> Any:
@@ -207,10 +167,11 @@ class _Builder:
         text = value.text
         if f is Field.STATUS:
             folded = text.casefold()
-            if folded not in _STATUSES:
-                raise UnknownNameError(f"no status {text!r} (a target is detected, inspected "
-                                       f"or pruned)", span=value.span,
-                                       suggestions=suggest(folded, _STATUSES))
+            statuses = sorted(s.value for s in self.catalogue.statuses)
+            if folded not in statuses:
+                raise UnknownNameError(f"no status {text!r} (a target is "
+                                       f"{', '.join(statuses[:-1])} or {statuses[-1]})",
+                                       span=value.span, suggestions=suggest(folded, statuses))
             return folded
         if f is Field.CLASS and self.classes is not None:
             known = self.classes(layer)
@@ -257,7 +218,7 @@ def _mentions_status(cond: Condition | None) -> bool:
 
 
 def _returns(columns: tuple[tuple[str, str], ...], status: str) -> tuple[str, tuple[str, ...]]:
-    parts = [f"{expr.format(status=status)} AS `{name}`" for name, expr in columns]
+    parts = [f"{status if expr == STATUS else expr} AS `{name}`" for name, expr in columns]
     return ", ".join(parts), tuple(name for name, _ in columns)
 
 
@@ -298,10 +259,10 @@ def to_cypher(
     if isinstance(question, (ListNodes, CountNodes)):
         layer = question.layer
         conds = _nodes(b, layer, question.scope, question.where)
-        match = f"MATCH (n:{_TABLE[layer]}){_where(conds)}"
+        match = f"MATCH (n:{table_name(b.catalogue, layer)}){_where(conds)}"
         if isinstance(question, CountNodes):
             return CypherQuery(f"{match} RETURN count(*) AS `count`", b.params, ("count",))
-        ret, cols = _returns(_COLUMNS[layer], b.status_expr())
+        ret, cols = _returns(list_columns(b.catalogue, layer), b.status_expr())
         text = f"{match} RETURN {ret} ORDER BY `id`"
         if question.limit is not None:
             text += f" LIMIT {b.param(question.limit, 'limit')}"
@@ -309,7 +270,7 @@ def to_cypher(
     if isinstance(question, Show):
         node = resolver.node_id(resolver.ref(question.ref, view), view)
         table = view.table_of(node)
-        ret, cols = _returns(_SHOW[table], b.status_expr())
+        ret, cols = _returns(show_columns(b.catalogue, table), b.status_expr())
         if view.t is not None:
             b.params["t"] = float(view.t)
         return CypherQuery(
@@ -320,8 +281,8 @@ def to_cypher(
         conds = _nodes(b, layer, None, question.where)
         conds.append(f"n.class = {b.param(_class_name(question.cls, layer, classes), 'class')}")
         origin = b.origin(question.origin)
-        ret, cols = _returns(_COLUMNS[layer], b.status_expr())
-        text = (f"MATCH (n:{_TABLE[layer]}){_where(conds)} RETURN {ret}, "
+        ret, cols = _returns(list_columns(b.catalogue, layer), b.status_expr())
+        text = (f"MATCH (n:{table_name(b.catalogue, layer)}){_where(conds)} RETURN {ret}, "
                 f"array_distance(n.position, {origin}) AS `distance` "
                 f"ORDER BY `distance`, `id` LIMIT 1")
         return CypherQuery(text, b.params, (*cols, "distance"))

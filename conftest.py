@@ -20,11 +20,7 @@ from lsg_db import MissionStore, build_two_car_example
 
 #: Docstring examples that fail today in files other branches own: node id -> reason. Strict
 #: xfails, so the fix turns them into a failure that says to drop the entry.
-KNOWN_BROKEN: dict[str, str] = {
-    "planner/__init__.py::planner": "planner/__init__.py: the plan_route example uses an "
-                                    "undefined robot_pose; only two of its three lines carry "
-                                    "+SKIP (i9-dsl: make it run against `store`)",
-}
+KNOWN_BROKEN: dict[str, str] = {}
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -7,14 +7,12 @@ grammar file ``grammars/lsg.lark``) into a typed AST; navigation statements reso
 translate to parameterised Cypher (:func:`to_cypher`) and run through the store. A
 :class:`Session` does all of it for one mission.
 
->>> from lsg_db import MissionStore                                   # doctest: +SKIP
->>> from dsl import Session                                           # doctest: +SKIP
->>> s = Session(MissionStore.open("missions/two-car", read_only=True))  # doctest: +SKIP
->>> s.run("visit front-bumper-1 in Level-0 of car-1").terminal        # doctest: +SKIP
-Terminal(target='car-1', level='car-1/Level-0', pose='car-1/Level-0/pose-10',
-         feature='car-1/Level-0/pose-10/front-bumper-1')
->>> s.run("list targets where confidence > 0.8").rows                 # doctest: +SKIP
-({'id': 'car-1', 'label': 'car-1', 'class': 'car', 'status': 'inspected', ...},)
+>>> from dsl import Session
+>>> s = Session(store)  # a mission, e.g. MissionStore.open("missions/two-car", read_only=True)
+>>> s.run("visit front-bumper-1 in Level-0 of car-1").terminal.feature
+'car-1/Level-0/pose-10/front-bumper-1'
+>>> [row["id"] for row in s.run("list targets where confidence > 0.8").rows]
+['car-1']
 
 Every error is an :class:`lsg_db.LSGError`: :class:`QuerySyntaxError` (line, column, caret,
 expected tokens), :class:`UnknownNameError` (did-you-mean), :class:`AmbiguousReferenceError`

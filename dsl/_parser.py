@@ -141,6 +141,7 @@ def parse(text: str) -> Statement:
 
     Examples
     --------
+    >>> from dsl import Name, Ref, Visit
     >>> parse("Visit front-bumper-1 in Level-0 of car-1") == Visit(Ref(
     ...     Name("front-bumper-1"), Name("Level-0"), Name("car-1")))
     True

@@ -75,10 +75,10 @@ class Resolver:
 
     Examples
     --------
-    >>> Resolver(store).resolve(parse("Visit front-bumper-1 in Level-0 of car-1"))
-    ...                                                                  # doctest: +SKIP
-    Terminal(target='car-1', level='car-1/Level-0', pose='car-1/Level-0/pose-10',
-             feature='car-1/Level-0/pose-10/front-bumper-1')
+    >>> from dsl import parse
+    >>> terminal = Resolver(store).resolve(parse("Visit front-bumper-1 in Level-0 of car-1"))
+    >>> terminal.target, terminal.level, terminal.pose
+    ('car-1', 'car-1/Level-0', 'car-1/Level-0/pose-10')
     """
 
     def __init__(self, view: LSGView, *, robot: Sequence[float] | None = None) -> None:

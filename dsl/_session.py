@@ -203,8 +203,8 @@ class Session:
 
     Examples
     --------
-    >>> session = Session(MissionStore.open("missions/two-car", read_only=True))  # doctest: +SKIP
-    >>> session.run("visit front-bumper-1 in Level-0 of car-1").terminal.pose       # doctest: +SKIP
+    >>> session = Session(store)  # e.g. MissionStore.open("missions/two-car", read_only=True)
+    >>> session.run("visit front-bumper-1 in Level-0 of car-1").terminal.pose
     'car-1/Level-0/pose-10'
     """
 

@@ -4,10 +4,15 @@ through which the mission loop talks to robots and perception.
 :class:`Terminal` is :class:`lsg_db.Terminal` (and :class:`dsl.Terminal`): one type from the
 query language's resolver to the :class:`Route` the planner returns.
 
->>> from planner import Terminal, plan_route                               # doctest: +SKIP
+>>> from lsg_db import Layer
+>>> from planner import Terminal, plan_route
+>>> robot_pose = store.local_graph(Layer.POSE, "car-0/Level-0").poses[-1]  # car-0's last pose
 >>> route = plan_route(store, robot_pose, Terminal("car-1", "car-1/Level-0",
 ...                                                 "car-1/Level-0/pose-10"))
->>> print(route.table_row("Visit front-bumper-1 in Level-0 of car-1"))     # doctest: +SKIP
+>>> [(s.layer.value, s.parent) for s in route.segments]
+[('pose', 'car-0/Level-0'), ('target', 'spot'), ('pose', 'car-1/Level-0')]
+>>> route.landmarks, round(route.length, 3)
+(('car-0', 'car-1'), 32.134)
 """
 
 from __future__ import annotations

@@ -227,8 +227,6 @@ FILES = sorted({str(p.relative_to(ROOT)) for p in module_names(ROOT, PACKAGES).v
 
 #: Violations in files other branches own, expected to be fixed there: file -> reason.
 KNOWN_PRIVATE: Mapping[str, str] = {
-    "dsl/_cypher.py": "dsl/_cypher.py imports _suggest from dsl/_resolver.py (i9-dsl splits "
-                      "the label index out of the resolver, issue 9 point 2)",
     "lsg_db/_constructor.py": "lsg_db/_constructor.py imports _count, _image, _label, _number, "
                               "_unit_interval, _vector from lsg_db/_model.py (i9-construction "
                               "moves it into lsg_db/construction/, validators in one place)",

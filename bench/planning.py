@@ -241,16 +241,14 @@ def synthetic(root: Path, n: int, n_queries: int, slow_queries: int, engine: str
         hp_ms, hp_plan_ms, hp_lazy_ms, segments, per_segment = [], [], [], [], []
         for text, (start, _, _), route in zip(texts, queries, warm, strict=True):
             t0 = time.perf_counter_ns()
-            found = resolver.resolve(dsl.parse(text))  # type: ignore[arg-type]
-            goal = Terminal(found.target, found.level, found.pose, found.feature)
-            route = plan_route(store, start, goal)
+            goal = resolver.resolve(dsl.parse(text))  # type: ignore[arg-type]
+            route = plan_route(store, start, goal)  # the resolver's Terminal is the planner's
             hp_ms.append((time.perf_counter_ns() - t0) / 1e6)
             t0 = time.perf_counter_ns()
             plan_route(store, start, goal)
             hp_plan_ms.append((time.perf_counter_ns() - t0) / 1e6)
             t0 = time.perf_counter_ns()
-            found = resolver.resolve(dsl.parse(text))  # type: ignore[arg-type]
-            plan_route(store, start, Terminal(found.target, found.level, found.pose),
+            plan_route(store, start, resolver.resolve(dsl.parse(text)),  # type: ignore[arg-type]
                        expand_landmarks=False)
             hp_lazy_ms.append((time.perf_counter_ns() - t0) / 1e6)
             segments.append(len(route.segments))

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import platform
 import statistics
 import sys
@@ -56,16 +57,30 @@ PARSE = {
 def _percentiles(work: Callable[[], Any], n: int) -> dict[str, float]:
     for _ in range(min(50, n)):
         work()
-    times = []
-    clock = time.perf_counter_ns
+    times, cpu = [], []
+    clock, cpu_clock = time.perf_counter_ns, time.thread_time_ns
     for _ in range(n):
-        t = clock()
+        t, c = clock(), cpu_clock()
         work()
+        cpu.append(cpu_clock() - c)
         times.append(clock() - t)
     times.sort()
+    cpu.sort()
     return {"p50_us": times[len(times) // 2] / 1e3,
             "p99_us": times[min(len(times) - 1, int(len(times) * 0.99))] / 1e3,
-            "mean_us": statistics.fmean(times) / 1e3}
+            "mean_us": statistics.fmean(times) / 1e3,
+            # this thread's CPU time: what the call costs when the machine is shared (the
+            # wall-clock figures include time the scheduler gave to other processes)
+            "cpu_p50_us": cpu[len(cpu) // 2] / 1e3}
+
+
+def _load() -> str:
+    """The 1/5/15-minute load average (where the system has one): timings on a shared machine
+    are read against it."""
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except (AttributeError, OSError):
+        return "n/a"
 
 
 def _resolve_work(resolver: dsl.Resolver, text: str) -> Callable[[], Any]:
@@ -104,7 +119,7 @@ def run(n: int = 2000, n_targets: int = 1000, cache: Path | None = None) -> dict
         "python": platform.python_version(), "machine": platform.machine(),
         "lark": lark.__version__,
         "parser": "lark public API: lalr, contextual lexer, inline transformer, cache=True",
-        "n": n, "parse": {}, "resolve": {},
+        "n": n, "load_average": _load(), "parse": {}, "resolve": {},
     }
     for name, text in PARSE.items():
         results["parse"][name] = {"statement": text, **_percentiles(lambda t=text: dsl.parse(t), n)}
@@ -159,13 +174,16 @@ def run(n: int = 2000, n_targets: int = 1000, cache: Path | None = None) -> dict
 
 
 def table(results: dict[str, Any]) -> str:
-    lines = [f"{'what':<52} {'p50 µs':>9} {'p99 µs':>9}"]
+    lines = [f"load average {results['load_average']}",
+             f"{'what':<52} {'p50 µs':>9} {'p99 µs':>9} {'cpu p50':>9}"]
     for name, row in results["parse"].items():
-        lines.append(f"{'parse  ' + name:<52} {row['p50_us']:>9.1f} {row['p99_us']:>9.1f}")
+        lines.append(f"{'parse  ' + name:<52} {row['p50_us']:>9.1f} {row['p99_us']:>9.1f} "
+                     f"{row['cpu_p50_us']:>9.1f}")
     for mission, rows in results["resolve"].items():
         for name, row in rows.items():
             label = f"resolve {mission}: {name}"
-            lines.append(f"{label:<52} {row['p50_us']:>9.1f} {row['p99_us']:>9.1f}")
+            lines.append(f"{label:<52} {row['p50_us']:>9.1f} {row['p99_us']:>9.1f} "
+                         f"{row['cpu_p50_us']:>9.1f}")
     target = results["parse_target"]
     lines.append(f"parse target p50 <= {target['p50_us_at_most']:.0f} µs for every form: "
                  f"{'met' if target['met'] else 'NOT met'} (worst {target['worst_p50_us']:.1f})")

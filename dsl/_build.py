@@ -11,8 +11,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from lark import Token, Transformer
 
@@ -91,9 +90,9 @@ def _cover(children: Sequence[Any]) -> Span:
     return Span(start, max(first_end, last_end), line, column)
 
 
-@dataclass(frozen=True, slots=True)
-class _Wrapped:
-    """A clause (or a condition being built) on its way into a statement."""
+class _Wrapped(NamedTuple):
+    """A clause (or a condition being built) on its way into a statement (transient, never
+    in the AST: a tuple, which builds in a quarter of a frozen dataclass's time)."""
 
     kind: str
     value: Any

@@ -174,7 +174,7 @@ def print_result(result: dsl.Result, out: IO[str] | None = None, *, as_json: boo
         table = Table(title="terminal nodes", show_header=True, title_justify="left")
         table.add_column("layer")
         table.add_column("node")
-        for layer, node in result.terminal.to_json().items():
+        for layer, node in result.to_json()["terminal"].items():  # the base as the agent
             table.add_row(layer, node or "–")
         console.print(table)
         return

@@ -68,6 +68,7 @@ from ._schema import Schema, default_schema
 from ._stats import LayerStats
 from ._store import MissionStore, migrate_mission
 from ._synthetic import synthetic_lsg
+from ._terminal import Terminal
 from ._transaction import Transaction
 from ._validate import as_pose
 from ._view import LSGView
@@ -142,6 +143,7 @@ __all__ = [
     "StatusTransitionError",
     "Target",
     "TargetEdge",
+    "Terminal",
     "Transaction",
     "TransactionError",
     "TraversalEdge",

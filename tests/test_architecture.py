@@ -237,18 +237,10 @@ EDGES = import_edges(ROOT, PACKAGES)
 FILES = sorted({str(p.relative_to(ROOT)) for p in module_names(ROOT, PACKAGES).values()})
 
 #: Violations in files other branches own, expected to be fixed there: file -> reason.
-KNOWN_PRIVATE: Mapping[str, str] = {
-    "lsg_db/_constructor.py": "lsg_db/_constructor.py imports _count, _image, _label, _number, "
-                              "_unit_interval, _vector from lsg_db/_model.py (i9-construction "
-                              "moves it into lsg_db/construction/, validators in one place)",
-}
+KNOWN_PRIVATE: Mapping[str, str] = {}
 KNOWN_LAYER: Mapping[str, str] = {}
 #: Known circles (their modules) in files other branches own -> reason.
-KNOWN_CYCLES: Mapping[frozenset[str], str] = {
-    frozenset({"lsg_db._catalogue", "lsg_db._schema"}):
-        "lsg_db/_schema.py imports lsg_db/_catalogue.py (Schema.catalogue, and under "
-        "TYPE_CHECKING) while _catalogue imports Schema from _schema (i9-store)",
-}
+KNOWN_CYCLES: Mapping[frozenset[str], str] = {}
 
 
 def _per_file(known: Mapping[str, str]) -> list[object]:

@@ -4,10 +4,9 @@ The store keeps a mission's LSG (layers Target > Level > Pose > Feature, each lo
 nested in a node of the layer above) in an embedded Kùzu-family database, mirrors it in memory
 for planning, and answers questions about it at any mission time.
 
->>> from lsg_db import MissionStore, Layer                          # doctest: +SKIP
->>> store = MissionStore.open("missions/two-car", read_only=True)   # doctest: +SKIP
->>> store.local_graph(Layer.TARGET).labels                          # doctest: +SKIP
-('agent', 'car-0', 'car-1')
+>>> from lsg_db import Layer
+>>> store.local_graph(Layer.TARGET).labels  # the two-car mission, open read-only
+('spot', 'car-0', 'car-1')
 """
 
 from __future__ import annotations
@@ -23,20 +22,6 @@ from ._catalogue import (
     RelTable,
     catalogue_of,
     default_catalogue,
-)
-from ._constructor import (
-    Candidate,
-    ConstructionState,
-    Detection,
-    Inspection,
-    LSGConstructor,
-    PartObservation,
-    PruneDecision,
-    PruneRule,
-    Registration,
-    TraversalEdge,
-    UtilityWeights,
-    ViewPose,
 )
 from ._engine import ENGINES, EngineConfig, engine_name
 from ._errors import (
@@ -83,9 +68,24 @@ from ._schema import Schema, default_schema
 from ._stats import LayerStats
 from ._store import MissionStore, migrate_mission
 from ._synthetic import synthetic_lsg
+from ._terminal import Terminal
 from ._transaction import Transaction
 from ._validate import as_pose
 from ._view import LSGView
+from .construction import (
+    Candidate,
+    ConstructionState,
+    Detection,
+    Inspection,
+    LSGConstructor,
+    PartObservation,
+    PruneDecision,
+    PruneRule,
+    Registration,
+    TraversalEdge,
+    UtilityWeights,
+    ViewPose,
+)
 
 __all__ = [
     "CORE_COLUMNS",
@@ -143,6 +143,7 @@ __all__ = [
     "StatusTransitionError",
     "Target",
     "TargetEdge",
+    "Terminal",
     "Transaction",
     "TransactionError",
     "TraversalEdge",

@@ -1,7 +1,7 @@
 """The in-memory mirror of a mission's graph, and the local graphs served from it.
 
 Planning over the engine with Cypher per hop costs milliseconds; over this mirror it costs
-microseconds (DESIGN.md §8). The mirror holds, per node table, the columns planning and time
+microseconds. The mirror holds, per node table, the columns planning and time
 travel need (id, label, parent, position, lifetime, class, status) in growable numpy buffers, and
 per layer the edges of each local graph. It is rebuilt in bulk from Arrow on open and updated by
 every commit. :class:`LocalGraph` objects are built on demand and cached until their graph changes.
@@ -129,9 +129,10 @@ class LocalGraph:
 
     Examples
     --------
-    >>> g = store.local_graph(Layer.POSE, "car-1/Level-0")          # doctest: +SKIP
-    >>> g.parent, g.order, g.size                                   # doctest: +SKIP
-    ('car-1/Level-0', 24, 24)
+    >>> from lsg_db import Layer
+    >>> g = store.local_graph(Layer.POSE, "car-1/Level-0")
+    >>> g.parent, g.order, g.size
+    ('car-1/Level-0', 23, 23)
     """
 
     layer: Layer

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from . import _images
-from ._catalogue import EdgeShape
+from ._catalogue import EdgeShape, catalogue_of
 from ._engine import Engine
 from ._errors import (
     DuplicateLabelError,
@@ -94,7 +94,7 @@ class Transaction:
         self._edge_keys: set[tuple[str, str]] = set()
         # creations are batched per table (one UNWIND statement each: a statement costs far
         # more to compile than to run); other changes run in order after them
-        self._catalogue = schema.catalogue
+        self._catalogue = catalogue_of(schema)
         self._node_rows: dict[tuple[str, tuple[str, ...]], list[dict[str, Any]]] = {}
         self._edge_rows: dict[tuple[Layer, str, str, tuple[str, ...]], list[dict[str, Any]]] = {}
         self._statements: list[tuple[str, dict[str, Any], str]] = []
@@ -155,7 +155,7 @@ class Transaction:
             raise ValidationError(f"not an LSG record: {record!r}")
         return self._add_node(record)
 
-    def add_all(self, records: Iterable[NodeRecord | Edge]) -> list[str]:
+    def add_all(self, records: Iterable[NodeRecord | Edge | MissionEvent]) -> list[str]:
         """Add several records in order; see :meth:`add`."""
         return [self.add(r) for r in records]
 
@@ -335,7 +335,7 @@ class Transaction:
         self._mirror_ops.append(("set_inspected", (target_id, self.t), {}))
 
     def set_utility(self, target_id: str, utility: float) -> None:
-        """Record a target's latest utility (the ranking of DESIGN.md §3)."""
+        """Record a target's latest utility (the candidate ranking of the construction rules)."""
         self._check_open()
         info = self._info(target_id) if self._exists(target_id) else None
         if info is None or info.table != Layer.TARGET.table:

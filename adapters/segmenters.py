@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Collection
+import zlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,7 +86,8 @@ class GroundTruthSegmenter:
     noise
         The noise model.
     seed
-        Seed of the noise; the same seed on the same frames gives the same output.
+        Seed of the noise; the same seed on the same frame (time and camera pose) gives the
+        same output, whatever was segmented before it.
     min_area_px
         Instances smaller than this (after noise) are not reported.
     always_miss
@@ -105,7 +107,7 @@ class GroundTruthSegmenter:
         self.noise = noise if noise is not None else NoiseModel()
         self.min_area_px = min_area_px
         self.always_miss = frozenset(always_miss)
-        self._rng = np.random.default_rng(seed)
+        self.seed = int(seed)
 
     def segment(self, frame: Frame, classes: Collection[str]) -> list[Instance]:
         """Instances of ``classes`` in a :class:`SimFrame`.
@@ -128,8 +130,9 @@ class GroundTruthSegmenter:
                 f"{', '.join(TARGET_CLASSES)}; part classes: {', '.join(PART_CLASSES)}"
             )
         out: list[Instance] = []
+        rng = self._frame_rng(frame, wanted)
         for cls, mask, part in self._truth(frame, wanted):
-            inst = self._degrade(cls, mask, part)
+            inst = self._degrade(rng, cls, mask, part)
             if inst is not None:
                 out.append(inst)
         return out
@@ -157,11 +160,17 @@ class GroundTruthSegmenter:
                     found.append((ref.cls.value, on_body & (link == li), ref.part))
         return found
 
+    def _frame_rng(self, frame: Frame, wanted: set[str]) -> np.random.Generator:
+        """The noise of one frame: seeded by (seed, frame time, camera pose, classes asked), so
+        the same frame segmented again, in any process, errs the same way."""
+        key = (np.asarray(frame.camera_pose, dtype=np.float64).tobytes()
+               + np.float64(frame.time).tobytes() + ",".join(sorted(wanted)).encode())
+        return np.random.default_rng((self.seed, zlib.crc32(key)))
+
     def _degrade(
-        self, cls: str, mask: NDArray[np.bool_], part: str | None
+        self, rng: np.random.Generator, cls: str, mask: NDArray[np.bool_], part: str | None
     ) -> Instance | None:
         n = self.noise
-        rng = self._rng
         if n.miss_probability > 0 and rng.random() < n.miss_probability:
             return None
         conf = 1.0

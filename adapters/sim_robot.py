@@ -133,6 +133,14 @@ class SimRobot:
         """Simulated mission seconds."""
         return self._time
 
+    def restore(self, pose: ArrayLike, *, clock: float) -> None:
+        """Put the robot at ``pose`` (no collision check) and set the mission clock.
+
+        For resuming an interrupted mission where its last committed step left the robot.
+        """
+        self.robot.teleport(pose)
+        self._time = float(clock)
+
     # ------------------------------------------------------------------------ lifecycle
     def close(self) -> None:
         """Close the world if this robot owns it."""

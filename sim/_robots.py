@@ -263,6 +263,16 @@ class KinematicRobot:
         return self.world.first_contact(self._shape, centre, bodies,
                                         clearance=self.spec.clearance)
 
+    def teleport(self, pose: ArrayLike) -> None:
+        """Put the robot at ``pose`` without moving there (no collision check).
+
+        Raises
+        ------
+        InvalidPoseError
+            If ``pose`` is not a finite pose.
+        """
+        self._pose = self._conform(as_pose7(pose, what="pose"))
+
     # ---------------------------------------------------------------------------- moving
     def move_to(self, goal: ArrayLike) -> MoveOutcome:
         """Move in a straight line to ``goal`` (7-vector or x, y, z, yaw).

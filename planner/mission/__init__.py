@@ -1,0 +1,41 @@
+"""The FLIE mission loop over the ``Robot`` and ``Segmenter`` ports.
+
+>>> loop = MissionLoop(store, robot, segmenter, config=MissionConfig())   # doctest: +SKIP
+>>> loop.run()                                                            # doctest: +SKIP
+True
+"""
+
+from __future__ import annotations
+
+from ._config import MissionConfig
+from ._inspect import Surface, ViewGoal, level_heights, next_view_pose, surface_near
+from ._localise import Localisation, backproject, localise, localise_instance
+from ._loop import CHECKPOINT_FILE, COSTS, MissionLoop, Restorable
+from ._phases import LoopState, Phase
+from ._scans import ScanLog, VolumetricLeg, plan_leg
+from ._summary import MissionSummary, TargetSummary, summarise
+
+__all__ = [
+    "CHECKPOINT_FILE",
+    "COSTS",
+    "Localisation",
+    "LoopState",
+    "MissionConfig",
+    "MissionLoop",
+    "MissionSummary",
+    "Phase",
+    "Restorable",
+    "ScanLog",
+    "Surface",
+    "TargetSummary",
+    "ViewGoal",
+    "VolumetricLeg",
+    "backproject",
+    "level_heights",
+    "localise",
+    "localise_instance",
+    "next_view_pose",
+    "plan_leg",
+    "summarise",
+    "surface_near",
+]

@@ -1,0 +1,78 @@
+"""What a mission produced, read from its store and the loop's state."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from lsg_db import Layer, MissionStore, Status
+
+from ._phases import LoopState
+
+__all__ = ["MissionSummary", "TargetSummary", "summarise"]
+
+
+@dataclass(frozen=True)
+class TargetSummary:
+    """One target of the Target graph (pruned ones included)."""
+
+    id: str
+    label: str
+    cls: str
+    status: Status
+    position: tuple[float, float, float]
+    levels: int
+    poses: int
+    features: int
+    reason: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        return {"id": self.id, "label": self.label, "class": self.cls,
+                "status": self.status.value, "position": list(self.position),
+                "levels": self.levels, "poses": self.poses, "features": self.features,
+                "reason": self.reason}
+
+
+@dataclass(frozen=True)
+class MissionSummary:
+    """Targets with their levels, poses and features; travels and operator queries."""
+
+    targets: tuple[TargetSummary, ...]
+    mission_s: float
+    frames: int
+    scans: int
+    travels: tuple[dict[str, Any], ...]
+    queries: tuple[dict[str, Any], ...]
+    given_up: tuple[dict[str, Any], ...]
+    notes: tuple[dict[str, Any], ...]
+
+    @property
+    def inspected(self) -> tuple[TargetSummary, ...]:
+        return tuple(t for t in self.targets if t.status is Status.INSPECTED)
+
+
+def summarise(store: MissionStore, state: LoopState, *, mission_s: float) -> MissionSummary:
+    """Read the summary off the store (every target, alive or pruned) and the loop state."""
+    ids = store.targets() + store.targets(Status.PRUNED)
+    rows = []
+    for tid in sorted(ids, key=lambda i: store.node(i).t_created):
+        node = store.node(tid)
+        status = store.status(tid)
+        levels = poses = features = 0
+        if status is Status.INSPECTED:
+            lv = store.local_graph(Layer.LEVEL, tid).children
+            levels = len(lv)
+            for level in lv:
+                pg = store.local_graph(Layer.POSE, level)
+                poses += len(pg.children)
+                features += sum(len(store.local_graph(Layer.FEATURE, p).children)
+                                for p in pg.children)
+        raw = node.properties.get("position") or (0.0, 0.0, 0.0)
+        pos = (float(raw[0]), float(raw[1]), float(raw[2]))
+        reason = node.properties.get("removed_reason") if status is Status.PRUNED else None
+        rows.append(TargetSummary(tid, node.label, str(node.properties.get("class", "")),
+                                  status, pos, levels, poses, features,
+                                  None if reason is None else str(reason)))
+    return MissionSummary(tuple(rows), mission_s, state.frames, state.scans,
+                          tuple(state.travels), tuple(state.queries), tuple(state.given_up),
+                          tuple(state.notes))

@@ -1,5 +1,6 @@
 # Two commands do everything on a fresh Debian machine:
-#   make mission   set up, then run the main job (writes missions/two-car and prints its LSG)
+#   make mission   set up, then run the main job: the FLIE mission in small-city end to end
+#                  (writes missions/small-city and prints its summary)
 #   make test      set up, then lint, type checks and the tests (ladybug; store, DSL and
 #                  planner tests again on kuzu)
 PY ?= python3
@@ -19,7 +20,9 @@ $(STAMP): pyproject.toml scripts/setup-system.sh
 setup: $(STAMP)
 
 mission: setup
-	$(BIN)/lsg example two-car missions/two-car --force
+	rm -rf missions/small-city
+	$(BIN)/lsg mission run small-city --out missions/small-city \
+		--then "visit front-bumper-1 in Level-0 of car-0" --then "return to base"
 
 lint: setup
 	$(BIN)/ruff check .

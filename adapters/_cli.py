@@ -49,6 +49,7 @@ COMMANDS: tuple[str, ...] = (
     "query",
     "console",
     "sim",
+    "mission",
 )
 
 #: The storage engines ``--engine`` accepts.

@@ -15,6 +15,7 @@ from scipy import sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
+
 def _pack(keys: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
     """One int64 per voxel key (each axis within +-2**20 voxels)."""
     k = keys + (1 << 20)

@@ -67,7 +67,7 @@ def _wrap(a: float) -> float:
     return math.remainder(a, 2.0 * math.pi)
 
 
-def _yaw(pose: Sequence[float]) -> float:
+def _yaw(pose: Sequence[float] | FloatArray) -> float:
     _, _, _, qx, qy, qz, qw = (float(v) for v in pose)
     return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
@@ -246,7 +246,8 @@ class MissionLoop:
         self.state.scans += 1
         return points
 
-    def _move(self, xy: Sequence[float], yaw: float, z: float | None = None) -> bool:
+    def _move(self, xy: Sequence[float] | FloatArray, yaw: float, z: float | None = None
+              ) -> bool:
         here = self.robot.pose()
         zz = float(here[2]) if z is None else z
         with self._cost("motion"):
@@ -275,7 +276,7 @@ class MissionLoop:
                 centre = loc.centre.copy()
                 if norm > 1e-6:
                     centre[:2] += ray / norm * cfg.surface_offset
-                out.append(Detection(inst.cls, tuple(float(v) for v in centre),
+                out.append(Detection(inst.cls, (float(centre[0]), float(centre[1]), float(centre[2])),
                                      float(inst.confidence), inst.area,
                                      (frame.intrinsics.width, frame.intrinsics.height),
                                      image=np.asarray(frame.rgb)))
@@ -298,7 +299,8 @@ class MissionLoop:
                 if math.dist(loc.centre[:2], st.centre[:2]) > st.centre[2] + 1.0 or \
                         loc.centre[2] > reach:
                     continue
-                out.append(PartObservation(inst.cls, tuple(float(v) for v in loc.centre),
+                c3 = loc.centre
+                out.append(PartObservation(inst.cls, (float(c3[0]), float(c3[1]), float(c3[2])),
                                            float(inst.confidence), inst.area))
         return out
 
@@ -393,11 +395,18 @@ class MissionLoop:
                          decision=True)
 
     # ------------------------------------------------------------------ travel
-    def _drive(self, waypoints: FloatArray) -> bool:
+    def _drive(self, waypoints: FloatArray, record: dict[str, Any] | None = None) -> bool:
+        """Drive through waypoints; a blocked leg is re-planned with VP when ``record``."""
         flying = self.config.flying
         for wp in waypoints:
             z = float(wp[2]) if flying else None
-            if not self._move(wp[:2], _yaw(wp), z):
+            if self._move(wp[:2], _yaw(wp), z):
+                continue
+            if record is None:
+                return False
+            self._scan()
+            if not self._vp_to([np.asarray(wp[:3], dtype=np.float64)], record) or \
+                    not self._move(wp[:2], _yaw(wp), z):
                 return False
         return True
 
@@ -415,7 +424,7 @@ class MissionLoop:
                 return False
             record.setdefault("vp", []).append({"time_ms": leg.time_ms, "length": leg.length})
             pts = leg.points[1:] if len(leg.points) > 1 else leg.points
-            keep = list(range(1, len(pts), 2)) + [len(pts) - 1]
+            keep = [*list(range(1, len(pts), 2)), len(pts) - 1]
             ok = True
             prev = start
             for i in sorted(set(keep)):
@@ -447,7 +456,7 @@ class MissionLoop:
         record: dict[str, Any] = {"to": target, "phase": Phase.TRAVEL.value, "hp": None,
                                   "vp": []}
         ok = True
-        place = localise(self.store, self.robot.pose()[:3])
+        place = localise(self.store, self.robot.pose()[:3].tolist())
         if place.target is not None:
             with self._cost("planning"):
                 route = plan_route(self.store, place, Terminal(target))
@@ -711,7 +720,7 @@ class MissionLoop:
         ok = True
         if any(self.store.status(t) is Status.INSPECTED for t in self.store.targets()):
             with self._cost("planning"):
-                route = plan_route(self.store, self.robot.pose()[:3], Terminal.base())
+                route = plan_route(self.store, self.robot.pose()[:3].tolist(), Terminal.base())
             record["hp"] = {"time_ms": route.time_ms, "length": route.length,
                             "handover_length": route.handover_length,
                             "layers": {k.value: v for k, v in route.by_layer().items()}}
@@ -762,8 +771,9 @@ class MissionLoop:
         else:
             goal = Terminal(term.target, term.level, term.pose, term.feature)
         with self._cost("planning"):
-            route = plan_route(self.store, here[:3], goal)
-        ok = self._drive(route.waypoints)
+            route = plan_route(self.store, here[:3].tolist(), goal)
+        legs: dict[str, Any] = {"vp": []}
+        ok = self._drive(route.waypoints, legs)
         if goal.is_base:
             end = self.store.local_graph(Layer.TARGET).pose_of(self.store.agent)
         elif goal.pose is not None:
@@ -783,6 +793,7 @@ class MissionLoop:
             "time_ms": route.time_ms,
             "table_row": route.table_row(text),
             "layers": {k.value: v for k, v in route.by_layer().items()},
+            "vp": legs["vp"],
         }
 
 
@@ -794,7 +805,7 @@ def _last_write(store: MissionStore) -> float:
         times = store.timeline().column("t").to_pylist()
     except LSGError:
         times = []
-    return max([t, *times])
+    return float(max([t, *times]))
 
 
 def checkpoint_path(root: Path) -> Path:

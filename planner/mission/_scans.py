@@ -11,7 +11,16 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from .. import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, PlanningError, occupancy_from_scans, plan_volumetric
+from .. import (
+    FREE,
+    OCCUPIED,
+    UNKNOWN,
+    OccupancyGrid,
+    PlanningError,
+    occupancy_from_scans,
+    plan_volumetric,
+)
+
 
 def _pack(keys: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
     """One int64 per voxel key (each axis within +-2**20 voxels)."""

@@ -1,0 +1,334 @@
+"""``lsg mission run``, ``lsg mission resume`` and ``lsg sim truth``: the FLIE mission end to end
+in the simulator, and the scenario's ground truth to score it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import signal
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+__all__ = ["ROBOTS", "MissionRun", "register", "score", "validate_statements"]
+
+#: ``--robot`` choices: the ground robot (Spot-sized, one level) and a multirotor.
+ROBOTS: tuple[str, ...] = ("spot", "uav")
+SEGMENTERS: tuple[str, ...] = ("gt", "learned")
+NOISES: tuple[str, ...] = ("default", "none")
+_CAMERA = (320, 240)
+_LIDAR_RES_DEG = 1.0
+_LIDAR_RANGE = 40.0
+
+
+def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
+             groups: Mapping[str, argparse._SubParsersAction[argparse.ArgumentParser]]) -> None:
+    """Add ``lsg mission run|resume`` and ``lsg sim truth``."""
+    mission = commands.add_parser(
+        "mission", help="run the FLIE inspection mission in the simulator, or resume one",
+        description="Explore an unknown scenario, find and inspect its targets, build the LSG, "
+                    "return to base and drive the operator's statements.")
+    sub = mission.add_subparsers(title="commands", dest="mission_command", metavar="COMMAND")
+    mission.set_defaults(handler=lambda args: _usage(mission))
+    run = sub.add_parser("run", help="run a mission from the start",
+                         description="Run a mission in SCENARIO, writing it to --out.")
+    run.add_argument("scenario", metavar="SCENARIO",
+                     help="small-city, campus-two-cars, random[:SEED[:N[:EXTENT]]] or "
+                          "showroom[:car|truck|house]")
+    run.add_argument("--out", required=True, type=Path, metavar="DIR",
+                     help="mission directory to create (must not hold a mission)")
+    run.add_argument("--seed", type=int, default=0, help="scenario and noise seed (default 0)")
+    run.add_argument("--robot", choices=ROBOTS, default="spot",
+                     help="spot: ground robot, one level; uav: multirotor, climbs levels")
+    run.add_argument("--segmenter", choices=SEGMENTERS, default="gt",
+                     help="gt: the renderer's segmentation with a noise model; learned: the "
+                          "trained model (vision extra)")
+    run.add_argument("--noise", choices=NOISES, default="default",
+                     help="noise of the gt segmenter: default (10%% misses, YOLO-like "
+                          "confidences) or none")
+    run.add_argument("--then", action="append", default=[], metavar="STATEMENT",
+                     help="operator statement to drive after the return to base (repeatable), "
+                          "e.g. 'visit front-bumper-1 in Level-0 of car-1'")
+    run.add_argument("--json", action="store_true",
+                     help="print one JSON summary object as the last line of stdout")
+    run.set_defaults(handler=_run)
+    resume = sub.add_parser("resume", help="finish an interrupted mission",
+                            description="Continue a mission interrupted at any point (kill, "
+                                        "Ctrl-C, power loss) from its store and finish it.")
+    resume.add_argument("dir", type=Path, metavar="DIR", help="the mission directory")
+    resume.add_argument("--json", action="store_true",
+                        help="print one JSON summary object as the last line of stdout")
+    resume.set_defaults(handler=_resume)
+    truth = groups["sim"].add_parser(
+        "truth", help="print a scenario's ground truth (targets, parts, positions)",
+        description="The scenario's targets and their parts, to score a mission.")
+    truth.add_argument("scenario", metavar="SCENARIO", help="scenario name (see lsg mission run)")
+    truth.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
+    truth.add_argument("--json", action="store_true", help="print JSON (the only format)")
+    truth.set_defaults(handler=_truth)
+
+
+def _usage(parser: argparse.ArgumentParser) -> int:
+    parser.print_help(sys.stderr)
+    return 2
+
+
+# ----------------------------------------------------------------------------- validation
+_TARGET_NAME = re.compile(r"^(?:target-[a-z]-)?([a-z]+)-\d+$", re.IGNORECASE)
+_PART_NAME = re.compile(r"^([a-z]+(?:-[a-z]+)*)-\d+$", re.IGNORECASE)
+
+
+def validate_statements(statements: Sequence[str], *, target_classes: Sequence[str],
+                        part_classes: Sequence[str]) -> None:
+    """Check operator statements before the robot moves: each must parse, be a navigation
+    statement, and name only what a mission of these classes can hold.
+
+    Raises
+    ------
+    dsl.QueryError
+        A statement does not parse.
+    lsg_db.ValidationError
+        A statement is a question, or names a class no target or part has.
+    """
+    import dsl
+    from lsg_db import ValidationError
+
+    for text in statements:
+        statement = dsl.parse(text)
+        if not isinstance(statement, (dsl.Visit, dsl.GoTo, dsl.Inspect, dsl.ReturnToBase)):
+            raise ValidationError(f"--then {text!r} is not a navigation statement (visit, go "
+                                  "to, inspect, return to base)")
+        ref = getattr(statement, "ref", None)
+        if ref is None:
+            continue
+        for node, role in ((ref.subject, "subject"), (ref.level, "level"),
+                           (ref.target, "target")):
+            names = [node] if isinstance(node, dsl.Name) else (
+                list(node.parts) if isinstance(node, dsl.Path) else [])
+            for name in names:
+                word = name.text
+                if re.fullmatch(r"level-\d+|pose-\d+|base|agent", word, re.IGNORECASE):
+                    continue
+                m = _TARGET_NAME.match(word)
+                if m and m.group(1).lower() in target_classes:
+                    continue
+                m = _PART_NAME.match(word)
+                if m and m.group(1).lower() in part_classes and role == "subject":
+                    continue
+                raise ValidationError(
+                    f"--then {text!r} names {word!r}, which no mission can hold: targets are "
+                    f"{'/'.join(target_classes)}-<k>, levels Level-<k>, features "
+                    "<part>-<k> with a part class such as front-bumper")
+
+
+# ----------------------------------------------------------------------------- running
+class MissionRun:
+    """A mission in the simulator: the robot, the segmenter, the store and the loop."""
+
+    def __init__(self, params: Mapping[str, Any], store: Any, *, resume: bool) -> None:
+        from adapters.segmenters import PART_CLASSES, GroundTruthSegmenter, NoiseModel
+        from adapters.sim_robot import SimRobot
+        from lsg_db import MissingExtraError
+        from planner.mission import MissionConfig, MissionLoop
+        from sim import CameraModel, LidarModel, RobotKind
+
+        self.params = dict(params)
+        if params["segmenter"] == "learned":
+            raise MissingExtraError(
+                "--segmenter learned needs the trained vision model, which is not wired into "
+                "this build yet: pip install 'lsg-db[vision]' and `lsg perception train` (or "
+                "use --segmenter gt)")
+        kind = RobotKind.GROUND if params["robot"] == "spot" else RobotKind.MULTIROTOR
+        self.robot = SimRobot.launch(
+            params["scenario"], kind=kind, seed=int(params["seed"]),
+            camera=CameraModel.d455(*_CAMERA),
+            lidar=LidarModel(horizontal_resolution_deg=_LIDAR_RES_DEG, max_range=_LIDAR_RANGE))
+        noise = NoiseModel.typical() if params["noise"] == "default" else NoiseModel()
+        segmenter = GroundTruthSegmenter(self.robot.world, noise=noise, seed=int(params["seed"]))
+        config = MissionConfig(part_classes=PART_CLASSES, flying=kind is RobotKind.MULTIROTOR,
+                               robot_radius=self.robot.spec.radius)
+        self.store = store
+        statements = tuple(params.get("then", ()))
+        if resume:
+            self.loop = MissionLoop.resume(store, self.robot, segmenter, config=config,
+                                           statements=statements)
+        else:
+            self.loop = MissionLoop(store, self.robot, segmenter, config=config,
+                                    statements=statements)
+
+    def close(self) -> None:
+        self.robot.close()
+        self.store.close()
+
+
+def _open_run(args: argparse.Namespace) -> tuple[MissionRun, float]:
+    from adapters.segmenters import PART_CLASSES
+    from lsg_db import MissionExistsError, MissionStore
+    from sim import scenario
+
+    scenario(args.scenario, seed=args.seed)  # unknown scenario: an error before anything
+    validate_statements(args.then, target_classes=("car", "truck", "house"),
+                        part_classes=PART_CLASSES)
+    if args.segmenter == "learned":
+        from lsg_db import MissingExtraError
+
+        raise MissingExtraError(
+            "--segmenter learned needs the trained vision model, which is not wired into this "
+            "build yet: pip install 'lsg-db[vision]' and `lsg perception train` (or use "
+            "--segmenter gt)")
+    out: Path = args.out
+    if (out / "mission.json").exists():
+        raise MissionExistsError(f"{out} already holds a mission; choose another --out or "
+                                 f"`lsg mission resume {out}`")
+    params = {"scenario": args.scenario, "seed": args.seed, "robot": args.robot,
+              "segmenter": args.segmenter, "noise": args.noise, "then": list(args.then),
+              "camera": list(_CAMERA), "lidar_deg": _LIDAR_RES_DEG}
+    store = MissionStore.create(out, scenario=args.scenario, params={"mission": params},
+                                engine=getattr(args, "engine", None))
+    try:
+        return MissionRun(params, store, resume=False), time.perf_counter()
+    except BaseException:
+        store.close()
+        raise
+
+
+def _run(args: argparse.Namespace) -> int:
+    run, start = _open_run(args)
+    return _drive(run, start, args, Path(args.out))
+
+
+def _resume(args: argparse.Namespace) -> int:
+    from lsg_db import MissionStore, ValidationError
+
+    store = MissionStore.open(args.dir, engine=getattr(args, "engine", None))
+    try:
+        params = store.manifest.params.get("mission")
+        if not isinstance(params, dict):
+            raise ValidationError(f"{args.dir} is not a mission written by `lsg mission run` "
+                                  "(its manifest has no mission parameters)")
+        run = MissionRun(params, store, resume=True)
+    except BaseException:
+        store.close()
+        raise
+    return _drive(run, time.perf_counter(), args, Path(args.dir))
+
+
+def _drive(run: MissionRun, start: float, args: argparse.Namespace, out: Path) -> int:
+    from adapters._progress import Progress
+
+    stop = {"flag": False}
+
+    def on_sigint(signum: int, frame: FrameType | None) -> None:
+        stop["flag"] = True
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    progress = Progress(run.store, stream=sys.stderr)
+    try:
+        finished = run.loop.run(should_stop=lambda: stop["flag"], on_step=progress.update)
+        progress.close()
+        if not finished:
+            print(f"lsg: stopped between frames; continue with: lsg mission resume {out}",
+                  file=sys.stderr)
+            return 130
+        report = summary_json(run, wall_s=time.perf_counter() - start)
+        if args.json:
+            print(json.dumps(report))
+        else:
+            print(format_summary(report))
+        return 0
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        progress.close()
+        run.close()
+
+
+# ----------------------------------------------------------------------------- reports
+def score(truth: Sequence[Any], targets: Sequence[Mapping[str, Any]], *, match_m: float = 3.0
+          ) -> list[dict[str, Any]]:
+    """Match ground-truth targets to inspected ones (nearest estimate within ``match_m``);
+    for each truth target the match, its error, or why it was missed."""
+    inspected = [t for t in targets if t["status"] == "inspected"]
+    out = []
+    for tt in truth:
+        xy = (float(tt.position[0]), float(tt.position[1]))
+        best = min(inspected, key=lambda t: math.dist(xy, t["position"][:2]), default=None)
+        err = math.dist(xy, best["position"][:2]) if best is not None else math.inf
+        row: dict[str, Any] = {"truth": tt.label, "class": tt.cls.value}
+        if best is not None and err <= match_m:
+            row.update(inspected=best["id"], error_m=err)
+        else:
+            seen = [t for t in targets if math.dist(xy, t["position"][:2]) <= 5.0]
+            if not seen:
+                why = "never detected (no detection registered within 5 m of it)"
+            else:
+                reasons = sorted({t.get("reason") or t["status"] for t in seen})
+                why = f"detected as {', '.join(t['id'] for t in seen)} but not inspected: " \
+                      + "; ".join(str(r) for r in reasons)
+            row.update(inspected=None, missed=why)
+        out.append(row)
+    return out
+
+
+def summary_json(run: MissionRun, *, wall_s: float) -> dict[str, Any]:
+    """The ``--json`` object of a finished mission."""
+    from planner.mission import summarise
+
+    loop = run.loop
+    summary = summarise(run.store, loop.state, mission_s=loop.mission_time)
+    targets = [t.to_json() for t in summary.targets]
+    return {
+        "mission": run.store.mission_id,
+        "scenario": run.params["scenario"],
+        "seed": run.params["seed"],
+        "robot": run.params["robot"],
+        "wall_s": wall_s,
+        "mission_s": summary.mission_s,
+        "frames": summary.frames,
+        "targets": targets,
+        "queries": [{k: q[k] for k in ("statement", "terminal", "length", "reached",
+                                       "table_row")} for q in summary.queries],
+        "travels": list(summary.travels),
+        "score": score(run.robot.world.truth, targets),
+        "phases_s": dict(loop.timer.phases),
+        "costs_s": dict(loop.timer.costs),
+    }
+
+
+def format_summary(report: Mapping[str, Any]) -> str:
+    """The human summary of a finished mission."""
+    lines = [f"mission {report['mission']}  {report['scenario']} seed {report['seed']}  "
+             f"robot {report['robot']}  wall {report['wall_s']:.1f} s  mission "
+             f"{report['mission_s']:.1f} s  frames {report['frames']}"]
+    inspected = [t for t in report["targets"] if t["status"] == "inspected"]
+    lines.append(f"inspected {len(inspected)} target(s):")
+    for t in inspected:
+        x, y, z = t["position"]
+        lines.append(f"  Target-I-{t['id']:<10} {t['class']:<6} at ({x:7.2f}, {y:7.2f}, "
+                     f"{z:5.2f})  {t['levels']} level(s), {t['poses']} poses, "
+                     f"{t['features']} features")
+    for row in report["score"]:
+        if row["inspected"] is None:
+            lines.append(f"  missed {row['truth']}: {row['missed']}")
+        else:
+            lines.append(f"  {row['truth']} -> {row['inspected']} ({row['error_m']:.2f} m)")
+    for q in report["queries"]:
+        lines.append(f"  {q['table_row']}  reached={q['reached']}")
+    return "\n".join(lines)
+
+
+def _truth(args: argparse.Namespace) -> int:
+    from sim import scenario
+
+    sc = scenario(args.scenario, seed=args.seed)
+    data = {"scenario": sc.name, "seed": args.seed, "targets": [
+        {"label": t.label, "class": t.cls.value, "position": list(t.position), "yaw": t.yaw,
+         "parts": [{"name": p.name, "class": p.cls.value, "position": list(p.centre)}
+                   for p in t.parts]}
+        for t in sc.ground_truth()]}
+    print(json.dumps(data))
+    return 0

@@ -1,0 +1,181 @@
+"""``lsg mission run|resume`` and ``lsg sim truth`` end to end on campus-two-cars."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from adapters._cli import main
+from lsg_db import Layer, MissionStore, Status
+
+SCENARIO = "campus-two-cars"
+THEN = ["visit front-bumper-1 in Level-0 of car-1", "return to base"]
+
+
+def _lsg(*args: str) -> list[str]:
+    return [sys.executable, "-c", "import sys; from adapters._cli import main; "
+            "sys.exit(main(sys.argv[1:]))", *args]
+
+
+def _last_json(text: str) -> dict[str, Any]:
+    out: dict[str, Any] = json.loads(text.strip().splitlines()[-1])
+    return out
+
+
+def _lsg_shape(path: Path) -> dict[str, Any]:
+    """What must match between two runs: labels, statuses, counts, levels/poses/features."""
+    with MissionStore.open(path, read_only=True) as store:
+        shape: dict[str, Any] = {
+            "stats": {layer.value: (s.order, s.size) for layer, s in store.stats().items()}}
+        targets = {}
+        for tid in store.targets() + store.targets(Status.PRUNED):
+            node = store.node(tid)
+            entry: dict[str, Any] = {"status": store.status(tid).value,
+                                     "position": list(node.properties["position"])}
+            if store.status(tid) is Status.INSPECTED:
+                levels = store.local_graph(Layer.LEVEL, tid).children
+                entry["levels"] = len(levels)
+                entry["poses"] = [
+                    [store.local_graph(Layer.POSE, lv).pose_of(p).tolist()
+                     for p in store.local_graph(Layer.POSE, lv).children] for lv in levels]
+                entry["features"] = sorted(
+                    f for lv in levels for p in store.local_graph(Layer.POSE, lv).children
+                    for f in store.local_graph(Layer.FEATURE, p).children)
+            targets[tid] = entry
+        shape["targets"] = targets
+    return shape
+
+
+def _assert_same(a: dict[str, Any], b: dict[str, Any]) -> None:
+    assert a["stats"] == b["stats"]
+    assert set(a["targets"]) == set(b["targets"])
+    for tid, ta in a["targets"].items():
+        tb = b["targets"][tid]
+        assert ta["status"] == tb["status"], tid
+        assert ta["position"] == pytest.approx(tb["position"], abs=1e-6), tid
+        assert ta.get("levels") == tb.get("levels"), tid
+        assert ta.get("features") == tb.get("features"), tid
+        for la, lb in zip(ta.get("poses", []), tb.get("poses", []), strict=True):
+            assert la == pytest.approx(lb, abs=1e-6), tid
+
+
+@pytest.fixture(scope="module")
+def campus(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    out = tmp_path_factory.mktemp("campus") / "m"
+    cmd = _lsg("mission", "run", SCENARIO, "--out", str(out), "--json",
+               *[a for s in THEN for a in ("--then", s)])
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stderr
+    return out, _last_json(done.stdout)
+
+
+@pytest.mark.slow
+def test_campus_inspects_both_cars_the_second_found_around_the_first(
+        campus: tuple[Path, dict[str, Any]]) -> None:
+    out, report = campus
+    assert set(report) >= {"mission", "scenario", "seed", "robot", "wall_s", "mission_s",
+                           "targets", "queries"}
+    inspected = [t for t in report["targets"] if t["status"] == "inspected"]
+    assert len(inspected) == 2
+    truth = json.loads(subprocess.run(_lsg("sim", "truth", SCENARIO, "--json"),
+                                      capture_output=True, text=True, check=True).stdout)
+    for tt in truth["targets"]:
+        err = min(math.dist(tt["position"][:2], t["position"][:2]) for t in inspected)
+        assert err < 2.0, (tt["label"], err)
+    for t in inspected:
+        assert t["levels"] == 1 and t["poses"] >= 8 and t["features"] > 0
+    with MissionStore.open(out, read_only=True) as store:
+        first, second = sorted(inspected, key=lambda t: store.node(t["id"]).t_created)
+        t_first_done = store.node(first["id"]).properties["t_inspected"]
+        # the second car was registered only after the first was inspected (local exploration)
+        assert store.node(second["id"]).t_created > t_first_done
+        hidden = next(tt for tt in truth["targets"] if tt["label"] == "car-1")
+        assert math.dist(hidden["position"][:2], second["position"][:2]) < 2.0
+        live = [store.local_graph(Layer.TARGET).position_of(t) for t in store.targets()]
+        for i in range(len(live)):
+            for j in range(i + 1, len(live)):
+                assert math.dist(live[i], live[j]) > 5.0
+
+
+@pytest.mark.slow
+def test_operator_statements_drive_to_the_terminal_pose(
+        campus: tuple[Path, dict[str, Any]]) -> None:
+    _out, report = campus
+    queries = report["queries"]
+    assert [q["statement"] for q in queries] == THEN
+    visit = queries[0]
+    assert visit["terminal"]["feature"].endswith("/front-bumper-1")
+    assert visit["terminal"]["pose"] == visit["terminal"]["feature"].rsplit("/", 1)[0]
+    assert visit["reached"] is True and visit["length"] > 0
+    assert queries[1]["reached"] is True
+
+
+@pytest.mark.slow
+def test_sigkill_at_random_points_then_resume_gives_the_same_lsg(
+        campus: tuple[Path, dict[str, Any]], tmp_path: Path) -> None:
+    reference, _ = campus
+    out = tmp_path / "killed"
+    rng = random.Random(7)
+    cmd = _lsg("mission", "run", SCENARIO, "--out", str(out), "--json",
+               *[a for s in THEN for a in ("--then", s)])
+    kills = 0
+    while kills < 5:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                text=True)
+        time.sleep(rng.uniform(2.0, 6.0))
+        if proc.poll() is not None:
+            break
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        kills += 1
+        cmd = _lsg("mission", "resume", str(out), "--json")
+    assert kills >= 5
+    done = subprocess.run(_lsg("mission", "resume", str(out), "--json"), capture_output=True,
+                          text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stderr
+    _assert_same(_lsg_shape(reference), _lsg_shape(out))
+
+
+def test_bad_input_is_refused_before_the_robot_moves(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "m"
+    assert main(["mission", "run", "atlantis", "--out", str(out)]) == 1
+    assert "unknown scenario" in capsys.readouterr().err
+    assert main(["mission", "run", SCENARIO, "--out", str(out), "--then", "visit (("]) == 1
+    assert "syntax error" in capsys.readouterr().err
+    assert main(["mission", "run", SCENARIO, "--out", str(out), "--then",
+                 "visit spoiler-1 of car-1"]) == 1
+    assert "spoiler-1" in capsys.readouterr().err
+    assert main(["mission", "run", SCENARIO, "--out", str(out), "--segmenter", "learned"]) == 1
+    assert "pip install" in capsys.readouterr().err
+    assert not out.exists()
+    with pytest.raises(SystemExit):
+        from adapters._cli import build_parser
+        build_parser().parse_args(["mission", "run", SCENARIO, "--out", str(out),
+                                   "--robot", "tank"])
+    held = tmp_path / "held"
+    MissionStore.create(held).close()
+    before = sorted(p.name for p in held.iterdir())
+    assert main(["mission", "run", SCENARIO, "--out", str(held), "--json"]) == 1
+    err = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert err["error"]["type"] == "MissionExistsError"
+    assert sorted(p.name for p in held.iterdir()) == before
+
+
+def test_sim_truth_prints_targets_and_parts(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sim", "truth", "small-city", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert len(data["targets"]) == 7
+    car = data["targets"][0]
+    assert set(car) == {"label", "class", "position", "yaw", "parts"}
+    assert {"name", "class", "position"} <= set(car["parts"][0])

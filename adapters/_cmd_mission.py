@@ -266,9 +266,12 @@ def score(truth: Sequence[Any], targets: Sequence[Mapping[str, Any]], *, match_m
             if not seen:
                 why = "never detected (no detection registered within 5 m of it)"
             else:
-                reasons = sorted({t.get("reason") or t["status"] for t in seen})
-                why = f"detected as {', '.join(t['id'] for t in seen)} but not inspected: " \
-                      + "; ".join(str(r) for r in reasons)
+                # the reason of the detections that were not mere duplicates of another
+                own = [t for t in seen if not str(t.get("reason") or "").startswith("within")]
+                picked = own or seen
+                reasons = sorted({str(t.get("reason") or t["status"]) for t in picked})
+                why = (f"detected ({len(seen)} detection(s), e.g. {picked[0]['id']}) but not "
+                       f"inspected: {'; '.join(reasons)}")
             row.update(inspected=None, missed=why)
         out.append(row)
     return out

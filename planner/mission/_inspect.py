@@ -84,8 +84,8 @@ def surface_near(
     """Split a scan into the target's surface near ``centre`` and the obstacles around it.
 
     Points in ``z_band`` within ``search_radius`` of ``centre`` (x, y) are clustered by
-    single linkage (``gap`` metres); the cluster holding the point nearest to ``centre`` is the
-    target, when that point lies within ``seed_radius``. Returns None when no point does.
+    single linkage (``gap`` metres); the cluster of at least 5 points nearest to ``centre`` is
+    the target, when it comes within ``seed_radius``. Returns None when none does.
     """
     pts = np.asarray(scan, dtype=np.float64).reshape(-1, 3)
     c = np.asarray(centre, dtype=np.float64)
@@ -95,18 +95,18 @@ def surface_near(
     if len(cand) < 5:
         return None
     d = np.linalg.norm(cand[:, :2] - c, axis=1)
-    seed = int(np.argmin(d))
-    if d[seed] > seed_radius:
-        return None
     tree = cKDTree(cand[:, :2])
     pairs = tree.query_pairs(gap, output_type="ndarray")
     n = len(cand)
     graph = sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, labels = csgraph.connected_components(graph, directed=False)
-    mine = labels == labels[seed]
-    target = cand[mine]
-    if len(target) < 5:
+    sizes = np.bincount(labels)
+    # the nearest cluster of at least 5 points (a stray return is no surface)
+    ok = (sizes[labels] >= 5) & (d <= seed_radius)
+    if not np.any(ok):
         return None
+    seed = int(np.flatnonzero(ok)[np.argmin(d[ok])])
+    target = cand[labels == labels[seed]]
     obstacle_pts = pts[(pts[:, 2] >= obstacle_band[0]) & (pts[:, 2] <= obstacle_band[1])]
     if len(obstacle_pts):
         # drop the target's own points from the obstacles (anything within gap of its hull)

@@ -9,12 +9,13 @@ an interrupted mission resumes from its last commit (:meth:`MissionLoop.resume`)
 
 from __future__ import annotations
 
+import inspect
 import json
 import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -27,11 +28,13 @@ from lsg_db import (
     Layer,
     LSGConstructor,
     LSGError,
+    MissionEvent,
     MissionStore,
     PartObservation,
     Status,
     ValidationError,
 )
+from lsg_db import Phase as EventPhase
 
 from .. import PlanningError, Terminal, localise, plan_route
 from ..ports import Frame, Robot, Segmenter
@@ -117,6 +120,7 @@ class MissionLoop:
         self.state = state
         self._committed = state.copy()
         self.timer = _Timer({p.value: 0.0 for p in Phase}, dict.fromkeys(COSTS, 0.0))
+        self._pending_now: list[dict[str, Any]] = []
         self.wall_start = time.perf_counter()
 
     # ------------------------------------------------------------------ resume
@@ -207,9 +211,61 @@ class MissionLoop:
         finally:
             self.timer.costs[name] += time.perf_counter() - t0
 
+    def _event(self, kind: str, *, target: str | None = None, phase: Phase | None = None,
+               **detail: Any) -> None:
+        """Queue a mission event; it is written with the next commit."""
+        self.state.pending.append({"phase": (phase or self.state.phase).value, "kind": kind,
+                                   "target": target, "detail": _plain(detail)})
+
+    def _phase(self, phase: Phase, sub: str = "", *, state: LoopState | None = None) -> None:
+        st = state or self.state
+        if st.phase is not phase:
+            st.pending.append({"phase": _event_phase(phase).value, "kind": "phase",
+                               "target": st.target, "detail": {"from": st.phase.value,
+                                                               "to": phase.value}})
+        st.phase, st.sub = phase, sub
+
+    def _records(self, pending: list[dict[str, Any]]) -> list[MissionEvent]:
+        return [MissionEvent(_event_phase(Phase(e["phase"])), e["kind"], target=e["target"],
+                             detail=e["detail"]) for e in pending]
+
+    def _call(self, method: Callable[..., Any], t: float, call: Callable[..., Any],
+              events: Callable[[Any], list[MissionEvent]] | None = None) -> Any:
+        """``call(**kw)`` runs a constructor ``method`` at ``t``; its transaction also writes
+        the pending events and ``events(result)`` (when the constructor takes ``events``;
+        else they follow in a transaction of their own at the same ``t``)."""
+        pending = self._records(self._pending_now)
+        self._pending_now = []
+
+        def source(result: Any) -> list[MissionEvent]:
+            return pending + (events(result) if events is not None else [])
+
+        if _takes_events(method):
+            return call(events=source)
+        result = call()
+        records = source(result)
+        if records:
+            with self.store.transaction(t=t) as tx:
+                for record in records:
+                    tx.add(record)
+        return result
+
+    def _write_events(self, t: float, extra: list[MissionEvent] | None = None) -> None:
+        records = self._records(self._pending_now) + (extra or [])
+        self._pending_now = []
+        if records:
+            with self.store.transaction(t=t) as tx:
+                for record in records:
+                    tx.add(record)
+
     def _commit(self, after: LoopState, write: Callable[[float], Any], *,
                 decision: bool = False) -> Any:
-        """Checkpoint (before, after) and run ``write(t)``, the step's one transaction."""
+        """Checkpoint (before, after) and run ``write(t)``, the step's one transaction.
+
+        The pending events move from the state to ``self._pending_now`` for ``write`` to
+        commit (through :meth:`_call` or :meth:`_write_events`)."""
+        self._pending_now = list(after.pending)
+        after.pending = []
         if decision:
             after.idle += self.config.decision_s
         now = float(self.robot.clock()) + after.idle
@@ -276,7 +332,8 @@ class MissionLoop:
                 centre = loc.centre.copy()
                 if norm > 1e-6:
                     centre[:2] += ray / norm * cfg.surface_offset
-                out.append(Detection(inst.cls, (float(centre[0]), float(centre[1]), float(centre[2])),
+                xyz = (float(centre[0]), float(centre[1]), float(centre[2]))
+                out.append(Detection(inst.cls, xyz,
                                      float(inst.confidence), inst.area,
                                      (frame.intrinsics.width, frame.intrinsics.height),
                                      image=np.asarray(frame.rgb)))
@@ -351,9 +408,34 @@ class MissionLoop:
         dets = self._detections(frame)
         st.heading += 1
         if st.heading >= cfg.explore_headings:
-            st.phase, st.sub, st.heading = Phase.PRUNE_AND_RANK, "prune", 0
+            self._phase(Phase.PRUNE_AND_RANK, "prune")
+            st.heading = 0
         if dets:
-            self._commit(st.copy(), lambda t: self.constructor.register_detections(t, dets))
+            self._register(st.copy(), dets, None)
+
+    def _register(self, after: LoopState, dets: list[Detection], around: str | None) -> None:
+        c = self.constructor
+        phase = _event_phase(self.state.phase)
+
+        def events(reg: Any) -> list[MissionEvent]:
+            out = []
+            for det, label, holder in zip(dets, reg.targets, reg.duplicate_of, strict=True):
+                where = [round(float(v), 6) for v in det.position]
+                if label is not None:
+                    out.append(MissionEvent(phase, "register", target=label, detail={
+                        "class": det.cls, "confidence": det.confidence, "position": where,
+                        "mask_area": det.mask_area}))
+                elif holder is not None:
+                    out.append(MissionEvent(phase, "reobserved", target=holder,
+                                            detail={"position": where}))
+            for edge in reg.traversal_edges:
+                out.append(MissionEvent(phase, "traversal_edge", target=edge.u,
+                                        detail={"to": edge.v, "weight": edge.weight}))
+            return out
+
+        self._commit(after, lambda t: self._call(
+            c.register_detections, t,
+            lambda **kw: c.register_detections(t, dets, around=around, **kw), events))
 
     # ------------------------------------------------------------------ prune_and_rank
     def _prune_and_rank(self) -> None:
@@ -361,8 +443,17 @@ class MissionLoop:
         if st.sub == "prune":
             after = st.copy()
             after.sub = "rank"
+            c = self.constructor
+
+            def pruned(decisions: Any) -> list[MissionEvent]:
+                return [MissionEvent(EventPhase.PRUNE_AND_RANK, "prune", target=d.target,
+                                     detail={"rule": d.rule.name.lower(), "by": d.by,
+                                             "distance": d.distance, "reason": d.reason})
+                        for d in decisions]
+
             with self._cost("planning"):
-                self._commit(after, self.constructor.prune, decision=True)
+                self._commit(after, lambda t: self._call(
+                    c.prune, t, lambda **kw: c.prune(t, **kw), pruned), decision=True)
             return
         with self._cost("planning"):
             ranked = self.constructor.rank(self.robot.pose()[:3])
@@ -383,16 +474,29 @@ class MissionLoop:
             best = cand.target
             break
         if best is None:
-            st.phase, st.sub, st.target = Phase.RETURN_TO_BASE, "", None
-            self._note("no_candidate", left=[c.target for c in ranked])
+            left = [c.target for c in ranked]
+            self._note("no_candidate", left=left)
+            self._event("no_candidate", left=left)
+            self._phase(Phase.RETURN_TO_BASE)
+            st.target = None
             return
         after = st.copy()
-        after.phase, after.sub, after.target = Phase.TRAVEL, "", best
+        self._phase(Phase.TRAVEL, state=after)
+        after.target = best
         pos = targets.position_of(best)
         after.centre = [float(pos[0]), float(pos[1]), 0.0]
+        c = self.constructor
+        robot = self.robot.pose()[:3]
+        top = ranked[[x.target for x in ranked].index(best)]
+
+        def events(_: Any) -> list[MissionEvent]:
+            return [MissionEvent(EventPhase.PRUNE_AND_RANK, "select", target=best, detail={
+                "utility": top.utility, "proximity": top.proximity, "area": top.area,
+                "centrality": top.centrality, "candidates": [x.target for x in ranked]})]
+
         with self._cost("planning"):
-            self._commit(after, lambda t: self.constructor.rank(self.robot.pose()[:3], t=t),
-                         decision=True)
+            self._commit(after, lambda t: self._call(
+                c.rank, t, lambda **kw: c.rank(robot, t=t, **kw), events), decision=True)
 
     # ------------------------------------------------------------------ travel
     def _drive(self, waypoints: FloatArray, record: dict[str, Any] | None = None) -> bool:
@@ -483,7 +587,20 @@ class MissionLoop:
             here = self.robot.pose()
             self._move(here[:2], _yaw(here), cfg.lowest_level)
         st.travels.append(record)
-        st.phase, st.sub = Phase.INSPECT, "open"
+        self._plan_events(record)
+        self._phase(Phase.INSPECT, "open")
+
+    def _plan_events(self, record: dict[str, Any]) -> None:
+        """One ``plan`` event per planning call of a travel (planner, time, length)."""
+        to = record["to"] if record["to"] != "base" else None
+        if record.get("hp"):
+            hp = record["hp"]
+            self._event("plan", target=to, planner="hp", time_ms=hp["time_ms"],
+                        length=hp["length"], handover_length=hp["handover_length"])
+        if "straight" in record:
+            self._event("plan", target=to, planner="straight", reached=record["straight"])
+        for leg in record.get("vp", []):
+            self._event("plan", target=to, planner="vp", **leg)
 
     def _give_up(self, target: str, reason: str, record: dict[str, Any] | None = None) -> None:
         st = self.state
@@ -493,11 +610,19 @@ class MissionLoop:
                                "reason": reason})
         if record is not None:
             after.travels.append(record)
-        after.phase, after.sub, after.target = Phase.PRUNE_AND_RANK, "rank", None
+        self._phase(Phase.PRUNE_AND_RANK, "rank", state=after)
+        after.target = None
+
+        phase = _event_phase(st.phase)
 
         def write(t: float) -> None:
+            records = self._records(self._pending_now)
+            self._pending_now = []
             with self.store.transaction(t=t) as tx:
                 tx.prune(target, reason=reason)
+                for record in records:
+                    tx.add(record)
+                tx.add(MissionEvent(phase, "give_up", target=target, detail={"reason": reason}))
 
         self._commit(after, write, decision=True)
 
@@ -541,9 +666,14 @@ class MissionLoop:
         after.first_xy, after.swept = None, 0.0
         after.heights = [height]
 
+        c = self.constructor
+
         def write(t: float) -> str:
-            self.constructor.start_inspection(t, target)
-            return self.constructor.open_level(t, height)
+            c.start_inspection(t, target)
+            return str(self._call(c.open_level, t, lambda **kw: c.open_level(t, height, **kw),
+                                  lambda level: [MissionEvent(EventPhase.INSPECT, "level_open",
+                                                              target=level,
+                                                              detail={"height": height})]))
 
         self._commit(after, write)
 
@@ -557,8 +687,10 @@ class MissionLoop:
         after.level_poses += 1
         if after.first_xy is None:
             after.first_xy = [pose[0], pose[1], _yaw(pose)]
-        self._commit(after, lambda t: self.constructor.add_view_pose(
-            t, pose, image=np.asarray(frame.rgb), observations=parts))
+        c = self.constructor
+        image = np.asarray(frame.rgb)
+        self._commit(after, lambda t: self._call(c.add_view_pose, t, lambda **kw: c.add_view_pose(
+            t, pose, image=image, observations=parts, **kw)))
 
     def _advance(self) -> None:
         st = self.state
@@ -632,12 +764,34 @@ class MissionLoop:
                 after.sub, after.level = "capture", st.level + 1
                 after.level_poses, after.first_xy, after.swept = 0, None, 0.0
                 after.heights = [*st.heights, height]
-                self._commit(after, lambda t: self.constructor.open_level(t, height))
+                c = self.constructor
+                done = {"poses": st.level_poses, "closed": True}
+                level = c.current_level
+
+                def opened(new: Any) -> list[MissionEvent]:
+                    return [MissionEvent(EventPhase.INSPECT, "level_complete", target=level,
+                                         detail=done),
+                            MissionEvent(EventPhase.INSPECT, "level_open", target=new,
+                                         detail={"height": height})]
+
+                self._commit(after, lambda t: self._call(
+                    c.open_level, t, lambda **kw: c.open_level(t, height, **kw), opened))
                 return
             self._note("climb_blocked", target=st.target, height=height)
         after = st.copy()
-        after.phase, after.sub = Phase.EXPLORE_LOCAL, "start"
-        self._commit(after, self.constructor.finish_inspection)
+        self._phase(Phase.EXPLORE_LOCAL, "start", state=after)
+        c = self.constructor
+        level = c.current_level
+        target = st.target
+        done = {"poses": st.level_poses, "closed": closed}
+
+        def finished(ins: Any) -> list[MissionEvent]:
+            return [MissionEvent(EventPhase.INSPECT, "level_complete", target=level, detail=done),
+                    MissionEvent(EventPhase.INSPECT, "inspected", target=target,
+                                 detail={"levels": ins.levels, "poses": ins.poses})]
+
+        self._commit(after, lambda t: self._call(
+            c.finish_inspection, t, lambda **kw: c.finish_inspection(t, **kw), finished))
 
     # ------------------------------------------------------------------ explore_local
     def _explore_local(self) -> None:
@@ -686,9 +840,7 @@ class MissionLoop:
                 st.station += 1
                 st.sub = "station"
             if dets:
-                around = st.target
-                self._commit(st.copy(), lambda t: self.constructor.register_detections(
-                    t, dets, around=around))
+                self._register(st.copy(), dets, st.target)
             return
         # back: to the nearest Level-0 view pose, so travel can start on the pose graph
         target = st.target
@@ -709,7 +861,8 @@ class MissionLoop:
             if math.dist(self.robot.pose()[:2], goal[:2]) < 0.3:
                 self._move(goal[:2], _yaw(goal), z)
             st.travels.append(record)
-        st.phase, st.sub = Phase.PRUNE_AND_RANK, "prune"
+            self._plan_events(record)
+        self._phase(Phase.PRUNE_AND_RANK, "prune")
 
     # ------------------------------------------------------------------ return_to_base
     def _return_to_base(self) -> None:
@@ -734,20 +887,31 @@ class MissionLoop:
                 self._move(base[:2], _yaw(base), float(base[2]) if self.config.flying else None)
         record["reached"] = reached
         st.travels.append(record)
-        st.phase = Phase.OPERATOR if self.statements else Phase.DONE
-        st.operator_index = 0
+        self._plan_events(record)
+        self._event("arrived" if reached else "base_unreached")
+        after = st.copy()
+        self._phase(Phase.OPERATOR if self.statements else Phase.DONE, state=after)
+        after.operator_index = 0
+        self._commit(after, self._write_events, decision=True)
 
     # ------------------------------------------------------------------ operator
     def _operator(self) -> None:
         st = self.state
-        if st.operator_index >= len(self.statements):
-            st.phase = Phase.DONE
-            return
-        text = self.statements[st.operator_index]
-        st.queries.append(self.drive_statement(text))
-        st.operator_index += 1
-        if st.operator_index >= len(self.statements):
-            st.phase = Phase.DONE
+        after = st.copy()
+        if st.operator_index < len(self.statements):
+            text = self.statements[st.operator_index]
+            query = self.drive_statement(text)
+            after = self.state.copy()
+            after.queries.append(query)
+            after.operator_index += 1
+            after.pending.append({"phase": EventPhase.OPERATOR.value, "kind": "query",
+                                  "target": query["terminal"]["target"],
+                                  "detail": _plain({k: query[k] for k in (
+                                      "statement", "terminal", "length", "reached",
+                                      "time_ms", "layers", "vp")})})
+        if after.operator_index >= len(self.statements):
+            self._phase(Phase.DONE, state=after)
+        self._commit(after, self._write_events, decision=True)
 
     def drive_statement(self, text: str) -> dict[str, Any]:
         """Resolve a navigation statement, plan it with HP and drive there; the route record.
@@ -797,6 +961,32 @@ class MissionLoop:
         }
 
 
+def _event_phase(phase: Phase) -> EventPhase:
+    return EventPhase.OPERATOR if phase is Phase.DONE else EventPhase(phase.value)
+
+
+def _takes_events(method: Callable[..., Any]) -> bool:
+    try:
+        return "events" in inspect.signature(method).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def _plain(value: Any) -> Any:
+    """JSON-plain values (numpy scalars and arrays, tuples) for event details."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def _last_write(store: MissionStore) -> float:
     """Latest time of any committed node or edge change (edges count: a registration may add
     only traversal edges)."""
@@ -805,6 +995,8 @@ def _last_write(store: MissionStore) -> float:
         times = store.timeline().column("t").to_pylist()
     except LSGError:
         times = []
+    with suppress(LSGError):
+        times += store.events().column("t").to_pylist()
     return float(max([t, *times]))
 
 

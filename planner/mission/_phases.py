@@ -28,6 +28,9 @@ class Phase(StrEnum):
 class LoopState:
     """Where the loop is: everything besides the store that the next step depends on.
 
+    ``pending`` holds the mission events of steps that wrote nothing (a phase change, a
+    travel's planning calls); they are written with the next commit.
+
     Each step of the loop is a deterministic function of this state, the store's committed
     graph and the scenario; a checkpoint of it is written before every commit.
     """
@@ -60,6 +63,7 @@ class LoopState:
     travels: list[dict[str, Any]] = field(default_factory=list)
     queries: list[dict[str, Any]] = field(default_factory=list)
     notes: list[dict[str, Any]] = field(default_factory=list)
+    pending: list[dict[str, Any]] = field(default_factory=list)
 
     def copy(self) -> LoopState:
         """A deep copy."""

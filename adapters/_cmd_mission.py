@@ -22,7 +22,7 @@ ROBOTS: tuple[str, ...] = ("spot", "uav")
 SEGMENTERS: tuple[str, ...] = ("gt", "learned")
 NOISES: tuple[str, ...] = ("default", "none")
 _CAMERA = (320, 240)
-_LIDAR_RES_DEG = 1.0
+_LIDAR_RES_DEG = 2.0
 _LIDAR_RANGE = 40.0
 
 

@@ -91,7 +91,7 @@ def surface_near(
     c = np.asarray(centre, dtype=np.float64)
     band = (pts[:, 2] >= z_band[0]) & (pts[:, 2] <= z_band[1])
     near = band & (np.linalg.norm(pts[:, :2] - c, axis=1) <= search_radius)
-    cand = _voxel_down(pts[near], 0.1)
+    cand = _voxel_down(pts[near], 0.25)
     if len(cand) < 5:
         return None
     d = np.linalg.norm(cand[:, :2] - c, axis=1)

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from adapters._cli import main
@@ -66,7 +67,7 @@ def _assert_same(a: dict[str, Any], b: dict[str, Any]) -> None:
         assert ta.get("levels") == tb.get("levels"), tid
         assert ta.get("features") == tb.get("features"), tid
         for la, lb in zip(ta.get("poses", []), tb.get("poses", []), strict=True):
-            assert la == pytest.approx(lb, abs=1e-6), tid
+            np.testing.assert_allclose(np.array(la), np.array(lb), atol=1e-6, err_msg=tid)
 
 
 @pytest.fixture(scope="module")

@@ -540,6 +540,8 @@ class MissionLoop:
                 prev = p
             if ok:
                 return True
+            if len(goals) > 1:  # that goal could not be reached: try the others next
+                goals = goals[:leg.goal] + goals[leg.goal + 1:]
             self._scan()
         return False
 
@@ -579,6 +581,10 @@ class MissionLoop:
         if not reached:
             self._scan()
             reached = self._vp_to(goals, record)
+        if not reached:
+            near = math.dist(self.robot.pose()[:2], st.centre[:2])
+            reached = near <= cfg.safety_distance + 2.0
+            record["near"] = near
         record["reached"] = reached
         if not reached:
             self._give_up(target, "unreachable: no collision-free way found to it", record)
@@ -897,21 +903,37 @@ class MissionLoop:
     # ------------------------------------------------------------------ operator
     def _operator(self) -> None:
         st = self.state
-        after = st.copy()
         if st.operator_index < len(self.statements):
-            text = self.statements[st.operator_index]
-            query = self.drive_statement(text)
-            after = self.state.copy()
-            after.queries.append(query)
-            after.operator_index += 1
-            after.pending.append({"phase": EventPhase.OPERATOR.value, "kind": "query",
-                                  "target": query["terminal"]["target"],
-                                  "detail": _plain({k: query[k] for k in (
-                                      "statement", "terminal", "length", "reached",
-                                      "time_ms", "layers", "vp")})})
-        if after.operator_index >= len(self.statements):
-            self._phase(Phase.DONE, state=after)
+            self.operator(self.statements[st.operator_index], advance=True)
+            return
+        after = st.copy()
+        self._phase(Phase.DONE, state=after)
         self._commit(after, self._write_events, decision=True)
+
+    def operator(self, text: str, *, advance: bool = False) -> dict[str, Any]:
+        """Run one operator statement: drive there and record the route (a ``query`` event
+        in the store, and :attr:`LoopState.queries`). A statement that names nothing of this
+        mission is recorded as not reached, with the error.
+        """
+        try:
+            query = self.drive_statement(text)
+        except LSGError as exc:
+            query = {"statement": text, "terminal": None, "length": 0.0, "reached": False,
+                     "distance": None, "time_ms": 0.0, "table_row": f"{text}: {exc}",
+                     "layers": {}, "vp": [], "error": str(exc)}
+        after = self.state.copy()
+        after.queries.append(query)
+        if advance:
+            after.operator_index += 1
+            if after.operator_index >= len(self.statements):
+                self._phase(Phase.DONE, state=after)
+        target = query["terminal"]["target"] if query["terminal"] else None
+        after.pending.append({"phase": EventPhase.OPERATOR.value, "kind": "query",
+                              "target": target, "detail": _plain({k: query.get(k) for k in (
+                                  "statement", "terminal", "length", "reached", "time_ms",
+                                  "layers", "vp", "error")})})
+        self._commit(after, self._write_events, decision=True)
+        return query
 
     def drive_statement(self, text: str) -> dict[str, Any]:
         """Resolve a navigation statement, plan it with HP and drive there; the route record.

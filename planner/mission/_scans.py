@@ -81,6 +81,7 @@ class VolumetricLeg:
     points: FloatArray
     length: float
     time_ms: float
+    goal: int = 0
 
 
 def _band(scans: list[tuple[FloatArray, FloatArray]], lo: float, hi: float
@@ -136,7 +137,7 @@ def plan_leg(
         state[here] = FREE
         grid = OccupancyGrid(grid.origin, grid.voxel, state, grid.build_s)
     last: Exception | None = None
-    for g in goals:
+    for k, g in enumerate(goals):
         goal = np.array([g[0], g[1], z if not flying else float(g[2])])
         try:
             idx = grid.index_of(goal)
@@ -148,6 +149,6 @@ def plan_leg(
             continue
         pts = path.points.copy()
         pts[-1] = goal
-        return VolumetricLeg(pts, path.length, (time.perf_counter() - t0) * 1e3)
+        return VolumetricLeg(pts, path.length, (time.perf_counter() - t0) * 1e3, k)
     raise PlanningError(f"no volumetric path to any of {len(goals)} goal(s)"
                         + (f": {last}" if last else " (none lies in mapped free space)"))

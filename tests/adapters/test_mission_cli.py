@@ -180,3 +180,40 @@ def test_sim_truth_prints_targets_and_parts(capsys: pytest.CaptureFixture[str]) 
     car = data["targets"][0]
     assert set(car) == {"label", "class", "position", "yaw", "parts"}
     assert {"name", "class", "position"} <= set(car["parts"][0])
+
+
+@pytest.mark.slow
+def test_table_one_statements_with_this_missions_labels(
+        campus: tuple[Path, dict[str, Any]], tmp_path: Path) -> None:
+    import shutil
+
+    from adapters._cmd_mission import MissionRun
+
+    src, report = campus
+    out = tmp_path / "copy"
+    shutil.copytree(src, out)
+    inspected = [t["id"] for t in report["targets"] if t["status"] == "inspected"]
+    store = MissionStore.open(out)
+    run = MissionRun(store.manifest.params["mission"], store, resume=True)
+    try:
+        before = store.events(kind="query").num_rows
+        for target in inspected:
+            level0 = f"{target}/Level-0"
+            poses = store.local_graph(Layer.POSE, level0).children
+            labels = {store.node(f).label for p in poses
+                      for f in store.local_graph(Layer.FEATURE, p).children}
+            part = "front-bumper-1" if "front-bumper-1" in labels else sorted(labels)[0]
+            query = run.loop.operator(f"visit {part} in Level-0 of {target}")
+            terminal = query["terminal"]
+            assert query["reached"] is True, query
+            goal = store.local_graph(Layer.POSE, level0).pose_of(terminal["pose"])
+            assert np.allclose(run.robot.pose()[:2], goal[:2], atol=0.3)
+            assert store.node(terminal["feature"]).label == part
+            assert "|" in query["table_row"]
+        back = run.loop.operator("return to base")
+        assert back["reached"] is True
+        assert store.events(kind="query").num_rows == before + len(inspected) + 1
+        missing = run.loop.operator("visit front-bumper-1 in Level-0 of car-99")
+        assert missing["reached"] is False and "car-99" in missing["error"]
+    finally:
+        run.close()

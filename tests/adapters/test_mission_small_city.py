@@ -1,0 +1,120 @@
+"""The acceptance runs: small-city with the ground robot (no noise: all 7 targets; the default
+noise: at least 6), a multirotor's levels on a truck, and reading a mission while it is written.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from lsg_db import Layer, MissionStore
+
+pytestmark = pytest.mark.slow
+
+
+def _lsg(*args: str) -> list[str]:
+    return [sys.executable, "-c", "import sys; from adapters._cli import main; "
+            "sys.exit(main(sys.argv[1:]))", *args]
+
+
+def _run(out: Path, *args: str) -> dict[str, Any]:
+    done = subprocess.run(_lsg("mission", "run", *args, "--out", str(out), "--json"),
+                          capture_output=True, text=True, timeout=900, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    report: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    return report
+
+
+@pytest.fixture(scope="module")
+def truth() -> dict[str, Any]:
+    done = subprocess.run(_lsg("sim", "truth", "small-city", "--json"), capture_output=True,
+                          text=True, check=True)
+    data: dict[str, Any] = json.loads(done.stdout)
+    return data
+
+
+@pytest.fixture(scope="module")
+def noiseless(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    out = tmp_path_factory.mktemp("sc") / "none"
+    return out, _run(out, "small-city", "--noise", "none")
+
+
+@pytest.fixture(scope="module")
+def noisy(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    out = tmp_path_factory.mktemp("sc") / "default"
+    return out, _run(out, "small-city")
+
+
+def _check(out: Path, report: dict[str, Any], truth: dict[str, Any], *, at_least: int) -> None:
+    inspected = [t for t in report["targets"] if t["status"] == "inspected"]
+    matched = [row for row in report["score"] if row["inspected"] is not None]
+    assert len(matched) >= at_least, report["score"]
+    assert len(inspected) == len(matched)  # no target inspected twice, none spurious
+    for row in report["score"]:
+        if row["inspected"] is None:
+            assert row["missed"]  # the run says why it missed it
+        else:
+            assert row["error_m"] < 2.0, row
+    for t in inspected:
+        assert t["levels"] == 1 and t["poses"] >= 8 and t["features"] > 0, t
+    with MissionStore.open(out, read_only=True) as store:
+        graph = store.local_graph(Layer.TARGET)
+        live = [graph.position_of(t) for t in store.targets()]
+        for i in range(len(live)):
+            for j in range(i + 1, len(live)):
+                assert math.dist(live[i], live[j]) > 5.0
+        kinds = set(store.events().column("kind").to_pylist())
+        assert {"phase", "register", "prune", "select", "level_complete", "inspected",
+                "plan"} <= kinds
+    assert len(truth["targets"]) == 7
+
+
+def test_small_city_without_noise_inspects_all_seven(
+        noiseless: tuple[Path, dict[str, Any]], truth: dict[str, Any]) -> None:
+    _check(*noiseless, truth, at_least=7)
+
+
+def test_small_city_with_default_noise_inspects_at_least_six(
+        noisy: tuple[Path, dict[str, Any]], truth: dict[str, Any]) -> None:
+    _check(*noisy, truth, at_least=6)
+
+
+def test_uav_flies_more_than_one_level_around_a_truck(tmp_path: Path) -> None:
+    report = _run(tmp_path / "uav", "showroom:truck", "--robot", "uav", "--noise", "none")
+    trucks = [t for t in report["targets"] if t["status"] == "inspected"]
+    assert len(trucks) == 1 and trucks[0]["levels"] >= 2
+    with MissionStore.open(tmp_path / "uav", read_only=True) as store:
+        levels = store.local_graph(Layer.LEVEL, trucks[0]["id"])
+        heights = sorted(levels.position_of(lv)[2] for lv in levels.children)
+        assert heights[-1] > heights[0] + 1.0
+
+
+def test_query_reads_a_mission_while_it_is_written(tmp_path: Path) -> None:
+    out = tmp_path / "live"
+    proc = subprocess.Popen(_lsg("mission", "run", "campus-two-cars", "--out", str(out)),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        rows: list[Any] = []
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(1.0)
+            if not (out / "mission.json").exists():
+                continue
+            q = subprocess.run(_lsg("query", str(out), "count targets", "--json"),
+                               capture_output=True, text=True, timeout=60, check=False)
+            if q.returncode == 0 and q.stdout.strip():
+                rows.append(json.loads(q.stdout.strip().splitlines()[-1]))
+                if len(rows) >= 2:
+                    break
+        assert proc.poll() is None, "the mission ended before it could be read live"
+        assert len(rows) >= 2, "no read succeeded while the mission ran"
+    finally:
+        proc.kill()
+        proc.wait()

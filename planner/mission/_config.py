@@ -53,6 +53,12 @@ class MissionConfig:
         Local exploration: stations on a circle ``local_offset`` beyond the stand-off contour.
     min_detection_area, min_part_area
         Smallest mask (pixels) registered as a target / kept as a feature.
+    max_detection_spread
+        A detection whose inlier points spread (RMS) more than this is not registered: its mask
+        straddles the target and the background, metres.
+    max_target_extent
+        A surface at a candidate's estimate larger than this across is no target (a building
+        behind a misplaced estimate): the candidate is given up, metres.
     surface_offset
         A detection's estimate is the centre of the target's visible surface, which lies on its
         near faces; the estimate is moved this far on along the (horizontal) viewing ray,
@@ -91,6 +97,8 @@ class MissionConfig:
     min_part_area: int = 30
     detection_range: float = 40.0
     surface_offset: float = 1.0
+    max_detection_spread: float = 2.5
+    max_target_extent: float = 12.0
     max_travel_attempts: int = 4
     vp_voxel: float = 0.8
     vp_risk: int = 2
@@ -101,7 +109,8 @@ class MissionConfig:
     def __post_init__(self) -> None:
         positive = ("d_valid", "safety_distance", "min_safety_distance", "step", "level_spacing",
                     "robot_radius", "surface_gap", "search_radius", "local_offset",
-                    "detection_range", "vp_voxel", "vp_max_range", "decision_s")
+                    "detection_range", "max_detection_spread", "max_target_extent",
+                    "vp_voxel", "vp_max_range", "decision_s")
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):

@@ -326,6 +326,8 @@ class MissionLoop:
                 loc = localise_instance(inst, frame)
                 if loc is None or np.linalg.norm(loc.centre - origin) > cfg.detection_range:
                     continue
+                if loc.spread > cfg.max_detection_spread:
+                    continue  # the mask straddles the target and what lies behind it
                 # the points seen lie on the near faces: the centre is beyond them
                 ray = loc.centre[:2] - origin[:2]
                 norm = float(np.linalg.norm(ray))
@@ -655,6 +657,11 @@ class MissionLoop:
         if surface is None:
             self._give_up(target, "no target surface in the range data near its estimate")
             return
+        extent = _extent(surface)
+        if extent > cfg.max_target_extent:
+            self._give_up(target, f"the surface at its estimate is {extent:.1f} m across, "
+                          f"more than a target (max_target_extent={cfg.max_target_extent:g} m)")
+            return
         self._set_surface(surface)
         here = self.robot.pose()
         with self._cost("planning"):
@@ -662,7 +669,18 @@ class MissionLoop:
                                   standoff=cfg.safety_distance,
                                   min_standoff=cfg.min_safety_distance, step=0.0,
                                   keep=self._keep())
-        if goal is None or not self._move(goal.xy, goal.yaw):
+        reached = goal is not None and self._move(goal.xy, goal.yaw)
+        for skip in range(8):  # the nearest contour point is taken or unreachable: go along
+            if reached:
+                break
+            here = self.robot.pose()
+            with self._cost("planning"):
+                goal = next_view_pose(surface, (float(here[0]), float(here[1])),
+                                      standoff=cfg.safety_distance,
+                                      min_standoff=cfg.min_safety_distance, step=cfg.step,
+                                      keep=self._keep(), skip=skip)
+            reached = goal is not None and self._move(goal.xy, goal.yaw)
+        if not reached:
             self._give_up(target, "no collision-free view pose around it")
             return
         z = float(self.robot.pose()[2])
@@ -981,6 +999,12 @@ class MissionLoop:
             "layers": {k.value: v for k, v in route.by_layer().items()},
             "vp": legs["vp"],
         }
+
+
+def _extent(surface: Surface) -> float:
+    """Largest distance across the surface's hull, metres."""
+    lo, hi = np.min(surface.points[:, :2], axis=0), np.max(surface.points[:, :2], axis=0)
+    return float(np.linalg.norm(hi - lo))
 
 
 def _event_phase(phase: Phase) -> EventPhase:

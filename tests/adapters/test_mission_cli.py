@@ -217,3 +217,22 @@ def test_table_one_statements_with_this_missions_labels(
         assert missing["reached"] is False and "car-99" in missing["error"]
     finally:
         run.close()
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_between_frames_and_says_how_to_resume(tmp_path: Path) -> None:
+    out = tmp_path / "interrupted"
+    proc = subprocess.Popen(_lsg("mission", "run", SCENARIO, "--out", str(out)),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "loop.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)  # the loop runs (it has committed a step): Ctrl-C it
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert f"lsg mission resume {out}" in err
+    done = subprocess.run(_lsg("mission", "resume", str(out), "--json"), capture_output=True,
+                          text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stderr
+    report = _last_json(done.stdout)
+    assert sum(t["status"] == "inspected" for t in report["targets"]) == 2

@@ -8,9 +8,10 @@ True
 from __future__ import annotations
 
 from ._config import MissionConfig
+from ._core import CHECKPOINT_FILE, COSTS, Restorable
 from ._inspect import Surface, ViewGoal, level_heights, next_view_pose, surface_near
 from ._localise import Localisation, backproject, localise, localise_instance
-from ._loop import CHECKPOINT_FILE, COSTS, MissionLoop, Restorable
+from ._loop import MissionLoop
 from ._phases import LoopState, Phase
 from ._scans import ScanLog, VolumetricLeg, plan_leg
 from ._summary import MissionSummary, TargetSummary, summarise

@@ -5,7 +5,9 @@ The same loop runs in the simulator and on a Spot; each side implements these pr
 
 Conventions
 -----------
-* Poses are 7-vectors ``x, y, z, qx, qy, qz, qw`` in the world frame, metres.
+* Poses are 7-vectors ``x, y, z, qx, qy, qz, qw`` in the world frame, metres, checked by the
+  store's one validator :func:`lsg_db.as_pose` (re-exported here; a bad pose raises
+  :class:`lsg_db.ValidationError`).
 * A camera pose is its optical frame: x right, y down, z forward (OpenCV, ROS ``*_optical``).
 * Intrinsics follow OpenCV: pixel centres at integer coordinates.
 * Depth is metric along the optical axis (z), float32; 0 means no return.
@@ -20,6 +22,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from lsg_db import as_pose
 
 __all__ = [
     "Frame",
@@ -37,25 +41,6 @@ def _frozen(a: NDArray[np.generic]) -> NDArray[np.generic]:
         a = a.copy()
         a.setflags(write=False)
     return a
-
-
-def as_pose(pose: ArrayLike, *, what: str = "pose") -> NDArray[np.float64]:
-    """A read-only float64 7-vector with a unit quaternion.
-
-    Raises
-    ------
-    ValueError
-        If ``pose`` is not 7 finite numbers with a non-zero quaternion.
-    """
-    arr = np.array(pose, dtype=np.float64).reshape(-1)
-    if arr.shape != (7,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{what} must be 7 finite numbers x,y,z,qx,qy,qz,qw, got {pose!r}")
-    n = float(np.linalg.norm(arr[3:]))
-    if n < 1e-9:
-        raise ValueError(f"{what} has a zero quaternion")
-    arr[3:] /= n
-    arr.setflags(write=False)
-    return arr
 
 
 @dataclass(frozen=True)

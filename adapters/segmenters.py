@@ -161,10 +161,11 @@ class GroundTruthSegmenter:
         return found
 
     def _frame_rng(self, frame: Frame, wanted: set[str]) -> np.random.Generator:
-        """The noise of one frame: seeded by (seed, frame time, camera pose, classes asked), so
-        the same frame segmented again, in any process, errs the same way."""
-        key = (np.asarray(frame.camera_pose, dtype=np.float64).tobytes()
-               + np.float64(frame.time).tobytes() + ",".join(sorted(wanted)).encode())
+        """The noise of one frame: seeded by (seed, frame time, camera pose, classes asked; to
+        1e-6), so the same frame segmented again, in any process, errs the same way."""
+        pose = np.round(np.asarray(frame.camera_pose, dtype=np.float64), 6)
+        key = (pose.tobytes() + np.float64(round(frame.time, 6)).tobytes()
+               + ",".join(sorted(wanted)).encode())
         return np.random.default_rng((self.seed, zlib.crc32(key)))
 
     def _degrade(

@@ -271,7 +271,14 @@ class KinematicRobot:
         InvalidPoseError
             If ``pose`` is not a finite pose.
         """
-        self._pose = self._conform(as_pose7(pose, what="pose"))
+        raw = as_pose7(pose, what="pose")
+        given = np.asarray(pose, dtype=np.float64).reshape(-1)
+        if given.shape == (7,) and abs(float(np.linalg.norm(given[3:])) - 1.0) < 1e-12:
+            raw = given.copy()  # a unit pose is kept exactly, not renormalised
+        if self.spec.kind is RobotKind.GROUND and (abs(raw[2]) > 1e-9 or abs(raw[3]) > 1e-9
+                                                   or abs(raw[4]) > 1e-9):
+            raw = self._conform(raw)  # only a pose off the ground is conformed: an exact
+        self._pose = raw              # pose given back stays bit for bit what it was
 
     # ---------------------------------------------------------------------------- moving
     def move_to(self, goal: ArrayLike) -> MoveOutcome:

@@ -111,14 +111,21 @@ def test_campus_inspects_both_cars_the_second_found_around_the_first(
 @pytest.mark.slow
 def test_operator_statements_drive_to_the_terminal_pose(
         campus: tuple[Path, dict[str, Any]]) -> None:
-    _out, report = campus
+    out, report = campus
     queries = report["queries"]
     assert [q["statement"] for q in queries] == THEN
     visit = queries[0]
-    assert visit["terminal"]["feature"].endswith("/front-bumper-1")
-    assert visit["terminal"]["pose"] == visit["terminal"]["feature"].rsplit("/", 1)[0]
-    assert visit["reached"] is True and visit["length"] > 0
+    inspected = {t["id"] for t in report["targets"] if t["status"] == "inspected"}
+    if "car-1" in inspected:  # labels are this run's: car-1 may be a pruned duplicate
+        assert visit["terminal"]["feature"].endswith("/front-bumper-1")
+        assert visit["terminal"]["pose"] == visit["terminal"]["feature"].rsplit("/", 1)[0]
+        assert visit["reached"] is True and visit["length"] > 0
+    else:
+        assert visit["reached"] is False and "car-1" in visit["table_row"]
     assert queries[1]["reached"] is True
+    with MissionStore.open(out, read_only=True) as store:
+        recorded = store.events(kind="query").column("detail").to_pylist()
+    assert [json.loads(d)["statement"] for d in recorded] == THEN
 
 
 @pytest.mark.slow

@@ -50,6 +50,7 @@ COMMANDS: tuple[str, ...] = (
     "console",
     "sim",
     "spot",
+    "mission",
 )
 
 #: The storage engines ``--engine`` accepts.

@@ -10,16 +10,24 @@ STAMP := $(VENV)/.installed-stamp
 
 .PHONY: setup mission test lint typecheck pytest bench clean
 
+# The main job installs only what it runs (the simulator); the tests install the dev extra.
+$(VENV)/.mission-stamp: pyproject.toml scripts/setup-system.sh
+	PY=$(PY) scripts/setup-system.sh
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[sim]'
+	touch $@
+
 $(STAMP): pyproject.toml scripts/setup-system.sh
 	PY=$(PY) scripts/setup-system.sh
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev]'
-	touch $(STAMP)
+	touch $@ $(VENV)/.mission-stamp
 
 setup: $(STAMP)
 
-mission: setup
+mission: $(VENV)/.mission-stamp
 	rm -rf missions/small-city
 	$(BIN)/lsg mission run small-city --out missions/small-city \
 		--then "visit front-bumper-1 in Level-0 of car-0" --then "return to base"

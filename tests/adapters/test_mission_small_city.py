@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 import time
@@ -46,10 +47,26 @@ def noiseless(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str,
     return out, _run(out, "small-city", "--noise", "none")
 
 
+#: The operator statements of the README's main job (`make mission`), run on the same mission.
+MAKE_MISSION_STATEMENTS = re.findall(
+    r'--then "([^"]+)"', (Path(__file__).parents[2] / "Makefile").read_text(encoding="utf-8"))
+
+
 @pytest.fixture(scope="module")
 def noisy(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
     out = tmp_path_factory.mktemp("sc") / "default"
-    return out, _run(out, "small-city")
+    then = [arg for statement in MAKE_MISSION_STATEMENTS for arg in ("--then", statement)]
+    return out, _run(out, "small-city", "--seed", "0", *then)
+
+
+def test_make_mission_statements_reach_their_terminals(
+        noisy: tuple[Path, dict[str, Any]]) -> None:
+    """`make mission` runs this mission (small-city, seed 0, default noise) with these
+    statements: each names nodes of it and drives the robot there."""
+    _, report = noisy
+    assert len(MAKE_MISSION_STATEMENTS) >= 2
+    assert [q["statement"] for q in report["queries"]] == MAKE_MISSION_STATEMENTS
+    assert all(q["reached"] for q in report["queries"]), report["queries"]
 
 
 def _check(out: Path, report: dict[str, Any], truth: dict[str, Any], *, at_least: int) -> None:

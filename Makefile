@@ -18,8 +18,9 @@ $(VENV)/.mission-stamp: pyproject.toml scripts/setup-system.sh
 	$(BIN)/python -m pip install -q -e '.[sim]'
 	touch $@
 
-$(STAMP): pyproject.toml scripts/setup-system.sh
+$(STAMP): pyproject.toml scripts/setup-system.sh scripts/setup-analysis.sh
 	PY=$(PY) scripts/setup-system.sh
+	scripts/setup-analysis.sh
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev]'

@@ -152,3 +152,26 @@ def test_spark_gives_duckdbs_numbers(fleet: tuple[Path, list[str]]) -> None:
         spark.stop()
     assert [{k: (str(v) if k == "mission_id" else int(v)) for k, v in r.items()}
             for r in rows] == fleet_query(dataset, INSPECTED_RATIO).to_pylist()
+
+
+def test_lsg_export_appends_missions_and_refuses_a_second_copy(
+        tmp_path: Path, two_car_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`lsg export` is the fleet's writer: each mission becomes its own partition, an export of
+    a mission already there is refused (the dataset untouched) unless --replace."""
+    dataset = tmp_path / "fleet"
+    with build_two_car_example(tmp_path / "second", seed=3, images=False) as store:
+        second = store.mission_id
+    assert main(["export", str(two_car_path), "--parquet", str(dataset)]) == 0
+    assert main(["export", str(tmp_path / "second"), "--parquet", str(dataset)]) == 0
+    with MissionStore.open(two_car_path, read_only=True) as store:
+        first = store.mission_id
+    assert dataset_missions(dataset) == sorted([first, second])
+    before = sorted(str(p.relative_to(dataset)) for p in dataset.rglob("*"))
+    capsys.readouterr()
+    assert main(["export", str(two_car_path), "--parquet", str(dataset)]) == 1
+    assert "--replace" in capsys.readouterr().err
+    assert sorted(str(p.relative_to(dataset)) for p in dataset.rglob("*")) == before
+    assert main(["export", str(two_car_path), "--parquet", str(dataset), "--replace"]) == 0
+    assert dataset_missions(dataset) == sorted([first, second])
+    counts = fleet_query(dataset, "SELECT count(DISTINCT mission_id) AS n FROM target")
+    assert counts.column("n").to_pylist() == [2]

@@ -1,5 +1,6 @@
 # Two commands do everything on a fresh Debian machine:
-#   make mission   set up, then run the main job (writes missions/two-car and prints its LSG)
+#   make mission   set up, then run the main job: the FLIE mission in small-city end to end
+#                  (writes missions/small-city and prints its summary)
 #   make test      set up, then lint, type checks and the tests (ladybug; store, DSL and
 #                  planner tests again on kuzu)
 PY ?= python3
@@ -9,17 +10,30 @@ STAMP := $(VENV)/.installed-stamp
 
 .PHONY: setup mission test lint typecheck pytest bench clean
 
-$(STAMP): pyproject.toml scripts/setup-system.sh
+# The main job installs only what it runs (the simulator); the tests install the dev extra.
+$(VENV)/.mission-stamp: pyproject.toml scripts/setup-system.sh
 	PY=$(PY) scripts/setup-system.sh
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[sim]'
+	touch $@
+
+$(STAMP): pyproject.toml scripts/setup-system.sh scripts/setup-analysis.sh
+	PY=$(PY) scripts/setup-system.sh
+	scripts/setup-analysis.sh
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev]'
-	touch $(STAMP)
+	touch $@ $(VENV)/.mission-stamp
 
 setup: $(STAMP)
 
-mission: setup
-	$(BIN)/lsg example two-car missions/two-car --force
+mission: $(VENV)/.mission-stamp
+	rm -rf missions/small-city
+	$(BIN)/lsg mission run small-city --seed 0 --out missions/small-city \
+		--then "visit front-bumper-1 in Level-0 of car-6" \
+		--then "visit tailgate-1 of truck-5" \
+		--then "return to base"
 
 lint: setup
 	$(BIN)/ruff check .

@@ -51,6 +51,10 @@ COMMANDS: tuple[str, ...] = (
     "sim",
     "spot",
     "perception",
+    "mission",
+    "report",
+    "viz",
+    "fleet",
 )
 
 #: The storage engines ``--engine`` accepts.

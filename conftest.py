@@ -26,6 +26,9 @@ EXTRA_ONLY: dict[str, tuple[str, ...]] = {
     "pybullet": ("sim", "adapters/sim_robot.py", "adapters/segmenters.py"),
     "bosdyn": ("adapters/spot",),
     "grpc": ("adapters/spot",),
+    "torch": ("adapters/vision",),
+    "cv2": ("adapters/vision",),
+    "open3d": ("adapters/vision",),
 }
 collect_ignore = sorted({path for module, paths in EXTRA_ONLY.items()
                          if importlib.util.find_spec(module) is None for path in paths})

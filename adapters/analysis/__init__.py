@@ -4,9 +4,8 @@ Plain functions over a mission's store (its timeline, statistics, events, local 
 Cypher) returning records and Arrow tables; plotting lives in the notebooks under
 ``notebooks/``, which :func:`run_notebook` executes headless.
 
->>> from adapters.analysis import open_mission, table_one         # doctest: +SKIP
->>> store = open_mission("missions/two-car")                       # doctest: +SKIP
->>> [p.query for p in table_one(store)][:2]                        # doctest: +SKIP
+>>> from adapters.analysis import table_one
+>>> [p.query for p in table_one(store)][:2]   # the two-car example's Table I
 ['Return to Base', 'Visit front-bumper-1 in Level-0 of car-1']
 """
 

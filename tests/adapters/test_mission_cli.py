@@ -133,14 +133,24 @@ def test_sigkill_at_random_points_then_resume_gives_the_same_lsg(
         campus: tuple[Path, dict[str, Any]], tmp_path: Path) -> None:
     reference, _ = campus
     out = tmp_path / "killed"
+    # Kill points are tied to progress, not to wall time (a quiet machine would finish the
+    # mission between two timed kills): the n-th kill comes once the mission has saved a
+    # randomly chosen number of its range scans, drawn over the whole uninterrupted run.
+    total = len(list((reference / "scans").iterdir()))
     rng = random.Random(7)
+    thresholds = sorted(rng.sample(range(2, total - 1), 5))
     cmd = _lsg("mission", "run", SCENARIO, "--out", str(out), "--json",
                *[a for s in THEN for a in ("--then", s)])
     kills = 0
-    while kills < 5:
+    for threshold in thresholds:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                                 text=True)
-        time.sleep(rng.uniform(2.0, 6.0))
+        deadline = time.monotonic() + 300
+        while proc.poll() is None and time.monotonic() < deadline:
+            scans = out / "scans"
+            if scans.is_dir() and len(list(scans.iterdir())) >= threshold:
+                break
+            time.sleep(0.01)
         if proc.poll() is not None:
             break
         os.kill(proc.pid, signal.SIGKILL)

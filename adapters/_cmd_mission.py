@@ -1,5 +1,5 @@
 """``lsg mission run``, ``lsg mission resume`` and ``lsg sim truth``: the FLIE mission end to end
-in the simulator, and the scenario's ground truth to score it."""
+in the simulator or over the Spot SDK (``--spot``), and the scenario's ground truth to score it."""
 
 from __future__ import annotations
 
@@ -36,10 +36,12 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
     sub = mission.add_subparsers(title="commands", dest="mission_command", metavar="COMMAND")
     mission.set_defaults(handler=lambda args: _usage(mission))
     run = sub.add_parser("run", help="run a mission from the start",
-                         description="Run a mission in SCENARIO, writing it to --out.")
-    run.add_argument("scenario", metavar="SCENARIO",
+                         description="Run a mission in SCENARIO (the simulator), or on the "
+                                     "Spot at --spot through the Spot SDK, writing it to --out.")
+    run.add_argument("scenario", metavar="SCENARIO", nargs="?", default=None,
                      help="small-city, campus-two-cars, random[:SEED[:N[:EXTENT]]] or "
-                          "showroom[:car|truck|house]")
+                          "showroom[:car|truck|house]; with --spot: leave out (the scenario "
+                          "is whatever the robot is in)")
     run.add_argument("--out", required=True, type=Path, metavar="DIR",
                      help="mission directory to create (must not hold a mission)")
     run.add_argument("--seed", type=int, default=0, help="scenario and noise seed (default 0)")
@@ -54,6 +56,7 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
     run.add_argument("--then", action="append", default=[], metavar="STATEMENT",
                      help="operator statement to drive after the return to base (repeatable), "
                           "e.g. 'visit front-bumper-1 in Level-0 of car-1'")
+    _spot_arguments(run)
     run.add_argument("--json", action="store_true",
                      help="print one JSON summary object as the last line of stdout")
     run.set_defaults(handler=_run)
@@ -61,6 +64,10 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
                             description="Continue a mission interrupted at any point (kill, "
                                         "Ctrl-C, power loss) from its store and finish it.")
     resume.add_argument("dir", type=Path, metavar="DIR", help="the mission directory")
+    resume.add_argument("--spot", default=None, metavar="HOST:PORT",
+                        help="a mission run over Spot: the robot's address if it changed")
+    resume.add_argument("--spot-ca", default=None, type=Path, metavar="CA.pem",
+                        help="a mission run over Spot: its CA certificate if it changed")
     resume.add_argument("--json", action="store_true",
                         help="print one JSON summary object as the last line of stdout")
     resume.set_defaults(handler=_resume)
@@ -71,6 +78,15 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
     truth.add_argument("--seed", type=int, default=0, help="scenario seed (default 0)")
     truth.add_argument("--json", action="store_true", help="print JSON (the only format)")
     truth.set_defaults(handler=_truth)
+
+
+def _spot_arguments(run: argparse.ArgumentParser) -> None:
+    run.add_argument("--spot", default=None, metavar="HOST:PORT",
+                     help="run on this Spot through the Spot SDK (spot extra); log-in from "
+                          "BOSDYN_CLIENT_USERNAME / BOSDYN_CLIENT_PASSWORD")
+    run.add_argument("--spot-ca", default=None, type=Path, metavar="CA.pem",
+                     help="CA certificate of --spot (`lsg sim spot-server` prints it; default: "
+                          "the SDK's Boston Dynamics robot CA)")
 
 
 def _usage(parser: argparse.ArgumentParser) -> int:
@@ -130,7 +146,8 @@ def validate_statements(statements: Sequence[str], *, target_classes: Sequence[s
 class MissionRun:
     """A mission in the simulator: the robot, the segmenter, the store and the loop."""
 
-    def __init__(self, params: Mapping[str, Any], store: Any, *, resume: bool) -> None:
+    def __init__(self, params: Mapping[str, Any], store: Any, *, resume: bool,
+                 opened: tuple[Any, Any] | None = None) -> None:
         from adapters.segmenters import PART_CLASSES, GroundTruthSegmenter, NoiseModel
         from adapters.sim_robot import SimRobot
         from lsg_db import MissingExtraError
@@ -144,14 +161,28 @@ class MissionRun:
                 "this build yet: pip install 'lsg-db[vision]' and `lsg perception train` (or "
                 "use --segmenter gt)")
         kind = RobotKind.GROUND if params["robot"] == "spot" else RobotKind.MULTIROTOR
-        self.robot = SimRobot.launch(
-            params["scenario"], kind=kind, seed=int(params["seed"]),
-            camera=CameraModel.d455(*_CAMERA),
-            lidar=LidarModel(horizontal_resolution_deg=_LIDAR_RES_DEG, max_range=_LIDAR_RANGE))
+        self.robot: Any
+        if params.get("spot") is not None:
+            config = spot_config()
+            if opened is None:
+                expect = (params["scenario"], params["seed"])
+                self.robot, self.world, _ = open_spot(params, store.path, config,
+                                                      expect=expect)
+            else:
+                self.robot, self.world = opened
+        else:
+            self.robot = SimRobot.launch(
+                params["scenario"], kind=kind, seed=int(params["seed"]),
+                camera=CameraModel.d455(*_CAMERA),
+                lidar=LidarModel(horizontal_resolution_deg=_LIDAR_RES_DEG,
+                                 max_range=_LIDAR_RANGE))
+            self.world = self.robot.world
+            config = MissionConfig(part_classes=PART_CLASSES,
+                                   flying=kind is RobotKind.MULTIROTOR,
+                                   robot_radius=self.robot.spec.radius)
         noise = NoiseModel.typical() if params["noise"] == "default" else NoiseModel()
-        segmenter = GroundTruthSegmenter(self.robot.world, noise=noise, seed=int(params["seed"]))
-        config = MissionConfig(part_classes=PART_CLASSES, flying=kind is RobotKind.MULTIROTOR,
-                               robot_radius=self.robot.spec.radius)
+        seed = int(params["seed"]) if params.get("seed") is not None else 0
+        segmenter = GroundTruthSegmenter(self.world, noise=noise, seed=seed)
         self.store = store
         statements = tuple(params.get("then", ()))
         if resume:
@@ -162,8 +193,66 @@ class MissionRun:
                                     statements=statements)
 
     def close(self) -> None:
-        self.robot.close()
-        self.store.close()
+        try:
+            self.robot.close()
+            if self.world is not getattr(self.robot, "world", None):
+                self.world.close()
+        finally:
+            self.store.close()
+
+
+def spot_config() -> Any:
+    """The mission's settings on a Spot (a ground robot of Spot's radius)."""
+    from adapters.segmenters import PART_CLASSES
+    from planner.mission import MissionConfig
+    from sim import RobotSpec
+
+    return MissionConfig(part_classes=PART_CLASSES, flying=False,
+                         robot_radius=RobotSpec.spot().radius)
+
+
+def open_spot(params: Mapping[str, Any], root: Path, config: Any, *,
+              expect: tuple[str, int | None] | None = None
+              ) -> tuple[Any, Any, tuple[str, int | None]]:
+    """Connect to the Spot of ``params`` (log in, lease, stand) and build its scenario's world,
+    not rendered, for the gt segmenter's id -> part tables.
+
+    A simulated Spot names its scenario and seed in its ``RobotId`` nickname; the client
+    builds the same scenario, so its pybullet ids are the server's (the segmentation source
+    sends ids, not parts). Returns the mission robot, the world and (scenario, seed).
+    """
+    from adapters.spot import (
+        LIDAR_SOURCE,
+        SEGMENTATION_SOURCE,
+        MissionSpot,
+        SpotRobot,
+        parse_nickname,
+    )
+    from lsg_db import ValidationError
+    from planner.mission import ScanLog
+    from sim import World, scenario
+
+    spot = SpotRobot.connect(str(params["spot"]), ca=params.get("spot_ca"),
+                             segmentation_source=SEGMENTATION_SOURCE,
+                             point_cloud_source=LIDAR_SOURCE)
+    try:
+        nick = parse_nickname(str(spot.robot_id.nickname))
+        if nick is None:
+            raise ValidationError(
+                f"--spot {params['spot']}: {spot.robot_id.nickname!r} is not a simulated Spot; "
+                "--segmenter gt needs the simulator's segmentation (the learned segmenter "
+                "for a real Spot is not wired into this build yet)")
+        if expect is not None and nick != tuple(expect):
+            raise ValidationError(
+                f"--spot {params['spot']} plays {nick[0]} seed {nick[1]}, but this mission ran "
+                f"in {expect[0]} seed {expect[1]}")
+        world = World(scenario(nick[0], seed=nick[1]))
+    except BaseException:
+        spot.close()
+        raise
+    robot = MissionSpot(spot, scans=ScanLog(root, max_range=config.vp_max_range),
+                        voxel=config.vp_voxel, risk=config.vp_risk)
+    return robot, world, nick
 
 
 def _open_run(args: argparse.Namespace) -> tuple[MissionRun, float]:
@@ -171,6 +260,13 @@ def _open_run(args: argparse.Namespace) -> tuple[MissionRun, float]:
     from lsg_db import MissionExistsError, MissionStore
     from sim import scenario
 
+    if args.spot is not None:
+        return _open_spot_run(args)
+    if args.scenario is None:
+        from lsg_db import ValidationError
+
+        raise ValidationError("lsg mission run: give a SCENARIO (the simulator) or --spot "
+                              "HOST:PORT (a Spot)")
     scenario(args.scenario, seed=args.seed)  # unknown scenario: an error before anything
     validate_statements(args.then, target_classes=("car", "truck", "house"),
                         part_classes=PART_CLASSES)
@@ -197,6 +293,53 @@ def _open_run(args: argparse.Namespace) -> tuple[MissionRun, float]:
         raise
 
 
+def _open_spot_run(args: argparse.Namespace) -> tuple[MissionRun, float]:
+    """``lsg mission run --spot``: connect (log-in, lease, stand) before creating the store,
+    so that a refused connection writes nothing."""
+    from adapters.segmenters import PART_CLASSES
+    from adapters.spot import parse_address
+    from lsg_db import MissingExtraError, MissionExistsError, MissionStore, ValidationError
+
+    if args.scenario is not None:
+        raise ValidationError(f"lsg mission run --spot: leave out SCENARIO "
+                              f"({args.scenario!r}); the scenario is whatever the robot is in")
+    if args.robot != "spot":
+        raise ValidationError(f"--robot {args.robot} cannot run over --spot (a ground robot)")
+    if args.segmenter == "learned":
+        raise MissingExtraError(
+            "--segmenter learned needs the trained vision model, which is not wired into this "
+            "build yet: pip install 'lsg-db[vision]' and `lsg perception train` (or use "
+            "--segmenter gt)")
+    parse_address(args.spot)
+    validate_statements(args.then, target_classes=("car", "truck", "house"),
+                        part_classes=PART_CLASSES)
+    out: Path = args.out
+    if (out / "mission.json").exists():
+        raise MissionExistsError(f"{out} already holds a mission; choose another --out or "
+                                 f"`lsg mission resume {out}`")
+    ca = str(Path(args.spot_ca).resolve()) if args.spot_ca is not None else None
+    params: dict[str, Any] = {
+        "scenario": None, "seed": None, "robot": "spot", "segmenter": args.segmenter,
+        "noise": args.noise, "then": list(args.then), "spot": args.spot, "spot_ca": ca}
+    robot, world, (params["scenario"], params["seed"]) = open_spot(params, out, spot_config())
+    try:
+        store = MissionStore.create(out, scenario=params["scenario"],
+                                    params={"mission": params},
+                                    engine=getattr(args, "engine", None))
+    except BaseException:
+        robot.close()
+        world.close()
+        raise
+    try:
+        return MissionRun(params, store, resume=False, opened=(robot, world)), \
+            time.perf_counter()
+    except BaseException:
+        robot.close()
+        world.close()
+        store.close()
+        raise
+
+
 def _run(args: argparse.Namespace) -> int:
     run, start = _open_run(args)
     return _drive(run, start, args, Path(args.out))
@@ -211,6 +354,15 @@ def _resume(args: argparse.Namespace) -> int:
         if not isinstance(params, dict):
             raise ValidationError(f"{args.dir} is not a mission written by `lsg mission run` "
                                   "(its manifest has no mission parameters)")
+        if getattr(args, "spot", None) is not None or getattr(args, "spot_ca", None) is not None:
+            if params.get("spot") is None:
+                raise ValidationError(f"{args.dir} was not run over --spot; resume it without "
+                                      "--spot / --spot-ca")
+            params = dict(params)
+            if args.spot is not None:
+                params["spot"] = args.spot
+            if args.spot_ca is not None:
+                params["spot_ca"] = str(Path(args.spot_ca).resolve())
         run = MissionRun(params, store, resume=True)
     except BaseException:
         store.close()
@@ -229,7 +381,7 @@ def _drive(run: MissionRun, start: float, args: argparse.Namespace, out: Path) -
     previous = signal.signal(signal.SIGINT, on_sigint)
     progress = Progress(run.store, stream=sys.stderr)
     try:
-        finished = run.loop.run(should_stop=lambda: stop["flag"], on_step=progress.update)
+        finished = _run_loop(run, lambda: stop["flag"], progress, out)
         progress.close()
         if not finished:
             print(f"lsg: stopped between frames; continue with: lsg mission resume {out}",
@@ -245,6 +397,30 @@ def _drive(run: MissionRun, start: float, args: argparse.Namespace, out: Path) -
         signal.signal(signal.SIGINT, previous)
         progress.close()
         run.close()
+
+
+def _run_loop(run: MissionRun, should_stop: Any, progress: Any, out: Path) -> bool:
+    """Run the loop; a Spot that went away or E-Stopped stops the mission between frames
+    (a step commits at its end, so the store holds every step before it)."""
+    if run.params.get("spot") is None:
+        return bool(run.loop.run(should_stop=should_stop, on_step=progress.update))
+    from adapters.spot import (
+        SpotConnectionError,
+        SpotEstopError,
+        SpotLeaseError,
+        SpotPowerError,
+        SpotTimeoutError,
+    )
+
+    try:
+        return bool(run.loop.run(should_stop=should_stop, on_step=progress.update))
+    except (SpotConnectionError, SpotTimeoutError) as exc:
+        raise type(exc)(f"{exc}; the mission stopped between frames with every committed "
+                        f"step in {out}; once the robot is back: lsg mission resume {out}"
+                        ) from exc
+    except (SpotEstopError, SpotPowerError, SpotLeaseError) as exc:
+        raise type(exc)(f"{exc}; the mission stopped with every committed step in {out}; "
+                        f"once that is cleared: lsg mission resume {out}") from exc
 
 
 # ----------------------------------------------------------------------------- reports
@@ -296,7 +472,7 @@ def summary_json(run: MissionRun, *, wall_s: float) -> dict[str, Any]:
         "queries": [{k: q[k] for k in ("statement", "terminal", "length", "reached",
                                        "table_row")} for q in summary.queries],
         "travels": list(summary.travels),
-        "score": score(run.robot.world.truth, targets),
+        "score": score(run.world.truth, targets),
         "phases_s": dict(loop.timer.phases),
         "costs_s": dict(loop.timer.costs),
     }

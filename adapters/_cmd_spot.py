@@ -41,6 +41,9 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
                         "(default: the password is 'password')")
     p.add_argument("--time-scale", type=float, default=1.0, metavar="X",
                    help="walk X times faster than Spot does (default 1)")
+    p.add_argument("--camera", default=None, metavar="WxH",
+                   help="body camera size in pixels (default 640x480; `lsg mission run` "
+                        "renders 320x240)")
     p.set_defaults(handler=serve)
 
 
@@ -57,6 +60,14 @@ def serve(args: argparse.Namespace) -> int:
         raise ValidationError(f"--port must be in 0..65535, got {args.port}")
     if not args.time_scale > 0:
         raise ValidationError(f"--time-scale must be positive, got {args.time_scale}")
+    camera = None
+    if args.camera is not None:
+        from sim import CameraModel
+
+        w, sep, h = str(args.camera).partition("x")
+        if not (sep and w.isdigit() and h.isdigit() and int(w) > 0 and int(h) > 0):
+            raise ValidationError(f"--camera {args.camera!r}: expected WIDTHxHEIGHT, e.g. 320x240")
+        camera = CameraModel.d455(int(w), int(h))
     password = "password"
     if args.password_env is not None:
         value = os.environ.get(args.password_env)
@@ -66,7 +77,7 @@ def serve(args: argparse.Namespace) -> int:
         password = value
     try:
         spot = SimSpot(args.scenario, seed=args.seed, username=args.username,
-                       password=password, time_scale=args.time_scale)
+                       password=password, time_scale=args.time_scale, camera=camera)
     except SimError as exc:  # sim has its own error root; name the argument at fault
         raise ValidationError(f"SCENARIO {args.scenario!r}: {exc}") from exc
     try:

@@ -42,6 +42,7 @@ try:
     from bosdyn.client.image import ImageClient, build_image_request
     from bosdyn.client.lease import Error as LeaseWalletError
     from bosdyn.client.lease import LeaseClient, LeaseKeepAlive
+    from bosdyn.client.point_cloud import PointCloudClient, build_pc_request
     from bosdyn.client.power import EstoppedError as PowerEstoppedError
     from bosdyn.client.power import PowerClient, power_off_motors, power_on_motors
     from bosdyn.client.robot_command import (
@@ -116,6 +117,10 @@ class SpotRobot:
     segmentation_source
         Ground-truth segmentation source of a simulated Spot; when set, :meth:`capture`
         returns :class:`adapters.SimFrame` (needs the ``sim`` extra).
+    point_cloud_source
+        A source of the robot's point-cloud service (a LiDAR payload; a simulated Spot's
+        ``LIDAR_SOURCE``); when set, :meth:`scan` returns its cloud instead of the depth
+        image back-projected.
     rpc_timeout
         Seconds before any single call gives up.
     move_timeout
@@ -140,6 +145,7 @@ class SpotRobot:
         rgb_source: str = "frontleft_fisheye_image",
         depth_source: str = "frontleft_depth_in_visual_frame",
         segmentation_source: str | None = None,
+        point_cloud_source: str | None = None,
         rpc_timeout: float = 5.0,
         move_timeout: float = 10.0,
         min_speed: float = 0.5,
@@ -150,11 +156,13 @@ class SpotRobot:
         self.host, self.port = host, port
         self.rgb_source, self.depth_source = rgb_source, depth_source
         self.segmentation_source = segmentation_source
+        self.point_cloud_source = point_cloud_source
         self.rpc_timeout = rpc_timeout
         self.move_timeout = move_timeout
         self.min_speed = min_speed
         self.feedback_interval = feedback_interval
         self._keepalive: LeaseKeepAlive | None = None
+        self._cloud: Any = None
         self._keepalive_error: Exception | None = None
         self._lock = threading.RLock()
         self._closed = False
@@ -193,6 +201,16 @@ class SpotRobot:
             self._power = self.robot.ensure_client(PowerClient.default_service_name)
             self._command = self.robot.ensure_client(RobotCommandClient.default_service_name)
             self._image = self.robot.ensure_client(ImageClient.default_service_name)
+            if point_cloud_source is not None:
+                with self._sdk("listing point-cloud sources"):
+                    self._cloud = self.robot.ensure_client(
+                        PointCloudClient.default_service_name)
+                    names = [s.name for s in self._cloud.list_point_cloud_sources(
+                        timeout=rpc_timeout)]
+                if point_cloud_source not in names:
+                    raise SpotImageError(
+                        f"Spot at {self.where} has no point-cloud source "
+                        f"{point_cloud_source!r}; it has {', '.join(sorted(names)) or 'none'}")
             self.check_estop()
             with self._sdk("acquiring the body lease"):
                 if take_lease:
@@ -383,11 +401,36 @@ class SpotRobot:
         return SimFrame(rgb, depth, k, np.asarray(cam), t, obj, link)
 
     def scan(self) -> NDArray[np.float64]:
-        """Range points (Nx3, odom) back-projected from one depth image (no LiDAR on Spot)."""
+        """Range points (Nx3, odom): the point-cloud source's cloud when one is set, else
+        one depth image back-projected (a Spot without a LiDAR payload)."""
         from adapters.localise import backproject
 
+        self._check_alive("scanning")
+        if self._cloud is not None:
+            return self._point_cloud()
         frame = self.capture()
         return backproject(frame.depth, frame.intrinsics, frame.camera_pose)
+
+    def _point_cloud(self) -> NDArray[np.float64]:
+        from bosdyn.api import point_cloud_pb2
+
+        with self._sdk("reading the point cloud"):
+            resp = self._cloud.get_point_cloud([build_pc_request(self.point_cloud_source)],
+                                               timeout=self.rpc_timeout)[0]
+        cloud = resp.point_cloud
+        if cloud.encoding != point_cloud_pb2.PointCloud.ENCODING_XYZ_32F:
+            raise SpotImageError(f"{self.point_cloud_source}: expected ENCODING_XYZ_32F")
+        pts = np.frombuffer(cloud.data, dtype="<f4").reshape(-1, 3).astype(np.float64)
+        with self._sdk("reading the LiDAR pose"):
+            tf = frame_helpers.get_a_tform_b(cloud.source.transforms_snapshot,
+                                             frame_helpers.ODOM_FRAME_NAME,
+                                             cloud.source.frame_name_sensor)
+        if tf is None:
+            raise SpotImageError(f"{self.point_cloud_source}: no transform from odom to "
+                                 f"{cloud.source.frame_name_sensor!r} in the response")
+        m = tf.to_matrix()
+        out: NDArray[np.float64] = pts @ m[:3, :3].T + m[:3, 3]
+        return out
 
     def move_to(self, pose: ArrayLike) -> MoveResult:
         """Walk to ``pose`` (x, y, heading; z, roll and pitch are ignored) in odom.

@@ -2,7 +2,8 @@
 
 Implemented: RobotId, Auth, Directory, TimeSync, Lease, Estop, Power, RobotState,
 RobotCommand (stand, sit, stop, SE2 trajectories, with feedback) and Image (source list,
-RGB, depth in the visual frame, and a simulator-only ground-truth segmentation source).
+RGB, depth in the visual frame, and a simulator-only ground-truth segmentation source) and
+PointCloud (a simulator-only LiDAR source standing in for an EAP payload's VLP-16).
 Every response carries ``header.error.code`` (``CODE_OK`` unless the request was malformed)
 and explicit status fields, as a robot's do. Calls other than Auth and RobotId need a valid
 user token (``authorization: Bearer``); without one they fail with gRPC ``UNAUTHENTICATED``.
@@ -26,6 +27,7 @@ from bosdyn.api import (
     image_service_pb2_grpc,
     lease_pb2,
     lease_service_pb2_grpc,
+    point_cloud_service_pb2_grpc,
     power_pb2,
     power_service_pb2_grpc,
     robot_command_service_pb2_grpc,
@@ -44,12 +46,14 @@ from bosdyn.util import (
 
 from ._body import ImageService, RobotCommandService, RobotStateService
 from ._certs import CertificatePaths
+from ._lidar import LIDAR_SOURCE, PointCloudService
 from ._service import CAMERA_FRAME, DEPTH_SOURCE, RGB_SOURCE, SEGMENTATION_SOURCE, Service, invalid
 from ._simspot import LEASE_RESOURCE, POWER_S, SimSpot, Stance
 
 __all__ = [
     "CAMERA_FRAME",
     "DEPTH_SOURCE",
+    "LIDAR_SOURCE",
     "RGB_SOURCE",
     "SEGMENTATION_SOURCE",
     "SpotServer",
@@ -67,6 +71,7 @@ _SERVICES = (
     ("robot-state", "bosdyn.api.RobotStateService", "state.spot.robot", True),
     ("robot-command", "bosdyn.api.RobotCommandService", "command.spot.robot", True),
     ("image", "bosdyn.api.ImageService", "api.spot.robot", True),
+    ("point-cloud", "bosdyn.api.PointCloudService", "api.spot.robot", True),
 )
 
 
@@ -78,7 +83,8 @@ class _RobotId(Service, robot_id_service_pb2_grpc.RobotIdServiceServicer):  # ty
             rid.serial_number = self.spot.serial
             rid.species = "spot"
             rid.version = "V3"
-            rid.nickname = f"lsg-sim-spot ({self.spot.scenario_name})"
+            seed = "" if self.spot.seed is None else f", seed {self.spot.seed}"
+            rid.nickname = f"lsg-sim-spot ({self.spot.scenario_name}{seed})"
             rid.computer_serial_number = self.spot.serial
             rid.software_release.version.major_version = 5
             rid.software_release.version.minor_version = 2
@@ -420,6 +426,8 @@ class SpotServer:
             (RobotCommandService,
              robot_command_service_pb2_grpc.add_RobotCommandServiceServicer_to_server),
             (ImageService, image_service_pb2_grpc.add_ImageServiceServicer_to_server),
+            (PointCloudService,
+             point_cloud_service_pb2_grpc.add_PointCloudServiceServicer_to_server),
         ):
             add(servicer(spot), self._server)
         creds = grpc.ssl_server_credentials([(certs.key.read_bytes(), certs.cert.read_bytes())])

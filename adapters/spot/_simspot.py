@@ -23,7 +23,17 @@ from bosdyn.client.lease import Lease
 from bosdyn.client.math_helpers import Quat, SE3Pose
 from numpy.typing import NDArray
 
-from sim import CameraImage, CameraModel, KinematicRobot, MoveOutcome, RobotSpec, World, scenario
+from sim import (
+    CameraImage,
+    CameraModel,
+    KinematicRobot,
+    LidarModel,
+    MoveOutcome,
+    RobotSpec,
+    World,
+    quat_to_matrix,
+    scenario,
+)
 
 __all__ = ["BODY_HEIGHT_SITTING", "BODY_HEIGHT_STANDING", "Motion", "SimSpot", "Stance"]
 
@@ -157,6 +167,9 @@ class SimSpot:
         How many times faster than real time the body walks (1 = Spot's own pace).
     camera
         The body camera (default: the simulator's D455-like camera at 640x480).
+    lidar
+        The simulated LiDAR payload of the point-cloud service (default: 16 beams, 2°
+        azimuth steps, 40 m, the mission runner's direct-simulator LiDAR).
     """
 
     scenario_name: str
@@ -165,6 +178,7 @@ class SimSpot:
     password: str = "password"
     time_scale: float = 1.0
     camera: CameraModel | None = None
+    lidar: LidarModel | None = None
     lock: threading.RLock = field(default_factory=threading.RLock)
 
     def __post_init__(self) -> None:
@@ -173,6 +187,8 @@ class SimSpot:
         self.world = World(scenario(self.scenario_name, seed=self.seed))
         self.spec = RobotSpec.spot()
         self.camera = self.camera if self.camera is not None else CameraModel.d455()
+        if self.lidar is None:
+            self.lidar = LidarModel(horizontal_resolution_deg=2.0, max_range=40.0)
         self.robot = KinematicRobot(self.world, self.spec)
         base = se3_of(self.robot.pose())
         cam = se3_of(self.robot.camera_pose())
@@ -370,6 +386,13 @@ class SimSpot:
         """Render the body camera at the body's current pose and stance."""
         assert self.camera is not None
         return self.camera.render(self.world, pose7_of(self.world_tform_camera(now)))
+
+    def lidar_pose(self, now: float) -> NDArray[np.float64]:
+        """The LiDAR frame (x forward, z up) in odom: its mount on the body's footprint."""
+        body = self.body_pose(now)
+        body[2] = float(self._pose[2])
+        mount = body[:3] + quat_to_matrix(body[3:]) @ np.asarray(self.spec.lidar_offset)
+        return np.array([*mount, *body[3:]])
 
     def world_tform_camera(self, now: float) -> SE3Pose:
         """The camera's optical frame in odom; it sinks with the body when Spot sits."""

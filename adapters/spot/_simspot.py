@@ -296,7 +296,9 @@ class SimSpot:
         if status == lease_pb2.LeaseUseResult.STATUS_OK:
             if attempted.sequence[0] != self.lease.sequence:
                 status = lease_pb2.LeaseUseResult.STATUS_OLDER
-            elif self.lease.returned or now - self.lease.last_activity > LEASE_STALE_S:
+            elif self.lease.returned:
+                # a stale lease stays its owner's until another client acquires it (as on
+                # a robot): a busy client that missed a keep-alive beat is not cut off
                 status = lease_pb2.LeaseUseResult.STATUS_REVOKED
         if status == lease_pb2.LeaseUseResult.STATUS_OK:
             if cmp in (Lease.CompareResult.NEWER, Lease.CompareResult.SUB_LEASE):

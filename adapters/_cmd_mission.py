@@ -475,7 +475,17 @@ def summary_json(run: MissionRun, *, wall_s: float) -> dict[str, Any]:
         "score": score(run.world.truth, targets),
         "phases_s": dict(loop.timer.phases),
         "costs_s": dict(loop.timer.costs),
+        **_spot_json(run),
     }
+
+
+def _spot_json(run: MissionRun) -> dict[str, Any]:
+    """Over ``--spot``: the robot, and the walk back to the last committed pose of a resume."""
+    if run.params.get("spot") is None:
+        return {}
+    return {"spot": {"address": run.params["spot"],
+                     "nickname": str(run.robot.spot.robot_id.nickname),
+                     "walked_back": run.robot.walked_back}}
 
 
 def format_summary(report: Mapping[str, Any]) -> str:

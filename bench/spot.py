@@ -5,9 +5,14 @@ on the client side) and measures: a robot-state round trip, a robot-command roun
 (stop command + one feedback call), an RGB + depth capture (RAW), and a fixed sequence of
 moves and captures through ``SpotRobot`` against the same sequence on ``SimRobot``
 (wall-time ratio; the server walks ``--time-scale`` times faster than Spot so the figure is
-the link's overhead, not Spot's walking time).
+the link's overhead, not Spot's walking time). With ``--missions N`` (default 1) it also
+times ``lsg mission run --spot`` (campus-two-cars, seed 0, ``--noise none``, a 320x240 camera
+and the server's simulated LiDAR) against ``lsg mission run campus-two-cars`` on the direct
+simulator robot: the ``wall_s`` of each mission's report, median of N; the server walks
+``--mission-time-scale`` times faster than Spot (default 50).
 
-Run ``python bench/spot.py [--repeats N] [--time-scale X]``; prints JSON, then a table.
+Run ``python bench/spot.py [--repeats N] [--time-scale X] [--missions N]``; prints JSON, then
+a table.
 Each figure is the median over the calls or repeats.
 """
 
@@ -43,9 +48,10 @@ def _pose(x: float, y: float, yaw: float) -> np.ndarray:
     return np.array([x, y, 0.0, 0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)])
 
 
-def _start_server(certs: Path, time_scale: float) -> tuple[subprocess.Popen[str], int, Path]:
+def _start_server(certs: Path, time_scale: float, *extra: str
+                  ) -> tuple[subprocess.Popen[str], int, Path]:
     cmd = [sys.executable, "-m", "adapters._cmd_spot", "campus-two-cars", "--port", "0",
-           "--certs", str(certs), "--time-scale", str(time_scale)]
+           "--certs", str(certs), "--time-scale", str(time_scale), *extra]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     box: list[str] = []
     t = threading.Thread(target=lambda: box.append(proc.stdout.readline()),  # type: ignore[union-attr]
@@ -132,6 +138,44 @@ def run(repeats: int = 3, calls: int = 30, time_scale: float = 1000.0) -> dict[s
     return res
 
 
+def _mission_wall_s(args: list[str], out: Path) -> dict[str, Any]:
+    cmd = [sys.executable, "-c", "import sys; from adapters._cli import main; "
+           "sys.exit(main(sys.argv[1:]))", "mission", "run", *args, "--noise", "none",
+           "--out", str(out), "--json"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=900, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(args)}: {done.stderr[-2000:]}")
+    report: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    return report
+
+
+def missions(n: int, time_scale: float) -> dict[str, Any]:
+    """Wall seconds of the FLIE mission over Spot against the direct simulator robot."""
+    os.environ.setdefault("BOSDYN_CLIENT_USERNAME", "user")
+    os.environ.setdefault("BOSDYN_CLIENT_PASSWORD", "password")
+    spot_s, sim_s, frames = [], [], []
+    with tempfile.TemporaryDirectory(prefix="lsg-bench-spot-mission-") as tmp:
+        root = Path(tmp)
+        for k in range(n):
+            proc, port, ca = _start_server(root / "certs", time_scale, "--seed", "0",
+                                           "--camera", "320x240")
+            try:
+                rep = _mission_wall_s(["--spot", f"127.0.0.1:{port}", "--spot-ca", str(ca)],
+                                      root / f"spot-{k}")
+            finally:
+                proc.terminate()
+                proc.wait(10)
+            spot_s.append(rep["wall_s"])
+            frames.append(rep["frames"])
+            rep = _mission_wall_s(["campus-two-cars", "--seed", "0"], root / f"sim-{k}")
+            sim_s.append(rep["wall_s"])
+            frames.append(rep["frames"])
+    return {"missions": n, "mission_time_scale": time_scale, "mission_frames": frames,
+            "mission_spot_wall_s": statistics.median(spot_s),
+            "mission_sim_wall_s": statistics.median(sim_s),
+            "mission_ratio_spot_over_sim": statistics.median(spot_s) / statistics.median(sim_s)}
+
+
 def main(argv: list[str] | None = None) -> int:
     """Print the figures as JSON and as a table."""
     parser = argparse.ArgumentParser(description=__doc__,
@@ -140,8 +184,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--calls", type=int, default=30, help="calls per latency (default 30)")
     parser.add_argument("--time-scale", type=float, default=1000.0,
                         help="how much faster than Spot the simulated body walks (default 1000)")
+    parser.add_argument("--missions", type=int, default=1,
+                        help="FLIE missions to time over Spot and direct (default 1; 0: none)")
+    parser.add_argument("--mission-time-scale", type=float, default=50.0,
+                        help="the missions' server --time-scale (default 50)")
     args = parser.parse_args(argv)
     res = run(args.repeats, args.calls, args.time_scale)
+    if args.missions > 0:
+        res.update(missions(args.missions, args.mission_time_scale))
     print(json.dumps(res, indent=2))
     width = max(len(k) for k in res)
     print(f"\n{'figure (medians)':<{width}}  value")

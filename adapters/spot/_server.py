@@ -228,7 +228,7 @@ class _Lease(Service, lease_service_pb2_grpc.LeaseServiceServicer):  # type: ign
 
     def RetainLease(self, req: Any, context: grpc.ServicerContext) -> Any:
         def body(resp: Any, now: float) -> None:
-            resp.lease_use_result.CopyFrom(self.spot.use_lease(req.lease, now))
+            resp.lease_use_result.CopyFrom(self.spot.use_lease(req.lease, now, retain=True))
         return self.serve(req, lease_pb2.RetainLeaseResponse(), context, body)
 
 

@@ -272,8 +272,13 @@ class SimSpot:
         self.lease.returned = False
         return self.lease.root()
 
-    def use_lease(self, attempted: lease_pb2.Lease, now: float) -> lease_pb2.LeaseUseResult:
-        """Check a lease sent with a command; a newer valid one becomes the latest known."""
+    def use_lease(self, attempted: lease_pb2.Lease, now: float, *, retain: bool = False
+                  ) -> lease_pb2.LeaseUseResult:
+        """Check a lease sent with a command; a newer valid one becomes the latest known.
+
+        ``retain``: a keep-alive's RetainLease, which may carry an older sub-lease of the
+        current lease (the SDK advances the wallet's lease for every command, so a retain
+        read before a command can arrive after it)."""
         result = lease_pb2.LeaseUseResult(attempted_lease=attempted)
         if self.lease.owner is not None:
             result.owner.CopyFrom(self.lease.owner)
@@ -293,6 +298,9 @@ class SimSpot:
             return result
         cmp = Lease(attempted).compare(self.lease.latest)
         status = Lease.compare_result_to_lease_use_result_status(cmp, False)
+        if (retain and status == lease_pb2.LeaseUseResult.STATUS_OLDER
+                and attempted.sequence[0] == self.lease.sequence):
+            status = lease_pb2.LeaseUseResult.STATUS_OK
         if status == lease_pb2.LeaseUseResult.STATUS_OK:
             if attempted.sequence[0] != self.lease.sequence:
                 status = lease_pb2.LeaseUseResult.STATUS_OLDER

@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 pytest.importorskip("pybullet", reason="the simulated Spot needs the 'sim' extra (pybullet)")
@@ -73,7 +74,8 @@ def _targets(path: Path) -> dict[tuple[float, float], dict[str, Any]]:
     with MissionStore.open(path, read_only=True) as store:
         for tid in store.targets(Status.INSPECTED):
             levels = store.local_graph(Layer.LEVEL, tid).children
-            poses = sum(len(store.local_graph(Layer.POSE, lv).children) for lv in levels)
+            poses = [store.local_graph(Layer.POSE, lv).pose_of(p)[:3].tolist()
+                     for lv in levels for p in store.local_graph(Layer.POSE, lv).children]
             x, y = store.node(tid).properties["position"][:2]
             out[(round(x), round(y))] = {"id": tid, "levels": len(levels), "poses": poses}
     return out
@@ -111,7 +113,7 @@ def _assert_kept_and_complete(before: dict[str, list[float]], path: Path) -> Non
         assert pid in after, f"{pid} committed before the fault is gone"
         assert after[pid] == pytest.approx(pose, abs=1e-9), pid
     targets = _targets(path)
-    assert len(targets) == 2 and all(t["levels"] == 1 and t["poses"] >= 8
+    assert len(targets) == 2 and all(t["levels"] == 1 and len(t["poses"]) >= 8
                                      for t in targets.values()), targets
 
 
@@ -135,7 +137,11 @@ def test_mission_over_spot_matches_the_direct_simulator_mission(
     for key, ta in a.items():
         tb = b[key]
         assert tb["levels"] == ta["levels"], key
-        assert abs(tb["poses"] - ta["poses"]) <= 0.1 * ta["poses"], (key, ta, tb)
+        na, nb = len(ta["poses"]), len(tb["poses"])
+        assert abs(nb - na) <= 0.1 * na, (key, na, nb)
+        # the view poses themselves: ground footprints where the simulator's robot stood
+        n = min(na, nb)
+        np.testing.assert_allclose(tb["poses"][:n], ta["poses"][:n], atol=0.1, err_msg=str(key))
     # the lease came back: another client can acquire it at once
     sdk = bosdyn.client.create_standard_sdk("probe", cert_resource_glob=str(server["server"].ca))
     robot = sdk.create_robot("127.0.0.1")
@@ -223,6 +229,7 @@ def test_server_killed_mid_mission_then_restarted_resumes_without_loss(
     assert "stopped between frames" in error["message"]
     assert f"lsg mission resume {out}" in error["message"]
     before = _poses(out)
+    checkpoint = json.loads((out / "loop.json").read_text(encoding="utf-8"))
     # a rebooted Spot: same port and CA, the body back at the scenario's start
     server["server"] = support.start(SCENARIO, server["certs"], port=srv.port,
                                      extra=SERVER_ARGS)
@@ -231,4 +238,10 @@ def test_server_killed_mid_mission_then_restarted_resumes_without_loss(
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     report = _last_json(resumed.stdout)
     assert all(r["inspected"] is not None for r in report["score"]), report["score"]
+    # it walked from the rebooted Spot's start back to the checkpointed pose (no teleport)
+    walk = report["spot"]["walked_back"]
+    assert walk and walk[0] == pytest.approx([0.0, 0.0], abs=1e-6), walk
+    ends = [checkpoint[k]["pose"][:2] for k in ("before", "after")]
+    assert any(np.hypot(walk[-1][0] - e[0], walk[-1][1] - e[1]) < 0.05 for e in ends), (walk,
+                                                                                       ends)
     _assert_kept_and_complete(before, out)

@@ -245,3 +245,20 @@ def test_server_killed_mid_mission_then_restarted_resumes_without_loss(
     assert any(np.hypot(walk[-1][0] - e[0], walk[-1][1] - e[1]) < 0.05 for e in ends), (walk,
                                                                                        ends)
     _assert_kept_and_complete(before, out)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--out", "{out}"], "give a SCENARIO"),
+    ([SCENARIO, "--spot", "127.0.0.1:1", "--out", "{out}"], "leave out SCENARIO"),
+    (["--spot", "127.0.0.1:1", "--robot", "uav", "--out", "{out}"], "--robot uav"),
+    (["--spot", "127.0.0.1:99999", "--out", "{out}"], "1..65535"),
+])
+def test_spot_arguments_are_checked_before_connecting(
+        args: list[str], message: str, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from adapters._cli import main
+
+    out = tmp_path / "m"
+    assert main(["mission", "run", *[a.replace("{out}", str(out)) for a in args]]) == 1
+    assert message in capsys.readouterr().err
+    assert not out.exists()

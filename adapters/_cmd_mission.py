@@ -150,16 +150,10 @@ class MissionRun:
                  opened: tuple[Any, Any] | None = None) -> None:
         from adapters.segmenters import PART_CLASSES, GroundTruthSegmenter, NoiseModel
         from adapters.sim_robot import SimRobot
-        from lsg_db import MissingExtraError
         from planner.mission import MissionConfig, MissionLoop
         from sim import CameraModel, LidarModel, RobotKind
 
         self.params = dict(params)
-        if params["segmenter"] == "learned":
-            raise MissingExtraError(
-                "--segmenter learned needs the trained vision model, which is not wired into "
-                "this build yet: pip install 'lsg-db[vision]' and `lsg perception train` (or "
-                "use --segmenter gt)")
         kind = RobotKind.GROUND if params["robot"] == "spot" else RobotKind.MULTIROTOR
         self.robot: Any
         if params.get("spot") is not None:
@@ -182,7 +176,13 @@ class MissionRun:
                                    robot_radius=self.robot.spec.radius)
         noise = NoiseModel.typical() if params["noise"] == "default" else NoiseModel()
         seed = int(params["seed"]) if params.get("seed") is not None else 0
-        segmenter = GroundTruthSegmenter(self.world, noise=noise, seed=seed)
+        segmenter: Any
+        if params["segmenter"] == "learned":
+            from adapters.vision import LearnedSegmenter
+
+            segmenter = LearnedSegmenter()  # the shipped checkpoint, checked on load
+        else:
+            segmenter = GroundTruthSegmenter(self.world, noise=noise, seed=seed)
         self.store = store
         statements = tuple(params.get("then", ()))
         if resume:
@@ -255,6 +255,13 @@ def open_spot(params: Mapping[str, Any], root: Path, config: Any, *,
     return robot, world, nick
 
 
+def _require_learned_model() -> None:
+    """Before the robot moves: the vision extra is installed and the shipped model loads."""
+    from adapters.vision import load_model
+
+    load_model()
+
+
 def _open_run(args: argparse.Namespace) -> tuple[MissionRun, float]:
     from adapters.segmenters import PART_CLASSES
     from lsg_db import MissionExistsError, MissionStore
@@ -271,12 +278,7 @@ def _open_run(args: argparse.Namespace) -> tuple[MissionRun, float]:
     validate_statements(args.then, target_classes=("car", "truck", "house"),
                         part_classes=PART_CLASSES)
     if args.segmenter == "learned":
-        from lsg_db import MissingExtraError
-
-        raise MissingExtraError(
-            "--segmenter learned needs the trained vision model, which is not wired into this "
-            "build yet: pip install 'lsg-db[vision]' and `lsg perception train` (or use "
-            "--segmenter gt)")
+        _require_learned_model()
     out: Path = args.out
     if (out / "mission.json").exists():
         raise MissionExistsError(f"{out} already holds a mission; choose another --out or "
@@ -298,7 +300,7 @@ def _open_spot_run(args: argparse.Namespace) -> tuple[MissionRun, float]:
     so that a refused connection writes nothing."""
     from adapters.segmenters import PART_CLASSES
     from adapters.spot import parse_address
-    from lsg_db import MissingExtraError, MissionExistsError, MissionStore, ValidationError
+    from lsg_db import MissionExistsError, MissionStore, ValidationError
 
     if args.scenario is not None:
         raise ValidationError(f"lsg mission run --spot: leave out SCENARIO "
@@ -306,10 +308,7 @@ def _open_spot_run(args: argparse.Namespace) -> tuple[MissionRun, float]:
     if args.robot != "spot":
         raise ValidationError(f"--robot {args.robot} cannot run over --spot (a ground robot)")
     if args.segmenter == "learned":
-        raise MissingExtraError(
-            "--segmenter learned needs the trained vision model, which is not wired into this "
-            "build yet: pip install 'lsg-db[vision]' and `lsg perception train` (or use "
-            "--segmenter gt)")
+        _require_learned_model()
     parse_address(args.spot)
     validate_statements(args.then, target_classes=("car", "truck", "house"),
                         part_classes=PART_CLASSES)

@@ -469,3 +469,17 @@ class LSGConstructor:
             non-collinear), or the open level has no view pose.
         """
         return self._inspector.finish(t, events=events)
+
+    def abandon_inspection(self, t: float, *, reason: str, events: EventSource[str] = ()
+                           ) -> str:
+        """Give up the target being inspected: prune it, with its levels, view poses and
+        features, for ``reason`` (for instance a false detection whose inspection found fewer
+        than three view poses, which bound no polygon). Returns the target's id; nothing is
+        inspected afterwards. ``events``' function gets the target's id.
+
+        Raises
+        ------
+        ValidationError
+            No target is being inspected, or ``reason`` is empty.
+        """
+        return self._inspector.abandon(t, reason=reason, events=events)

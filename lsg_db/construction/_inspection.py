@@ -235,6 +235,15 @@ class Inspector:
         self._progress = None
         return result
 
+    def abandon(self, t: float, *, reason: str, events: EventSource[str] = ()) -> str:
+        progress = self._require()
+        target = progress.target
+        with self._store.transaction(t=t) as tx:
+            tx.prune(target, reason=reason)  # its levels, poses and features with it
+            add_events(tx, events, target)
+        self._progress = None
+        return target
+
     # ------------------------------------------------------------------ helpers
     def _require(self) -> InspectionProgress:
         if self._progress is None:

@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+from shapely.geometry import MultiPoint
 
 from lsg_db import (
     Layer,
@@ -374,11 +375,19 @@ class MissionLoop(MovingPhases):
                     c.open_level, t, lambda **kw: c.open_level(t, height, **kw), opened))
                 return
             self._note("climb_blocked", target=st.target, height=height)
+        target = st.target
+        assert target is not None
+        if not self._level0_bounds_area(target):
+            # A false or degenerate detection: too few view poses to bound a polygon, so it
+            # cannot become an inspected target. Prune it with its levels and poses.
+            self._abandon(target, f"its inspection found {st.level_poses} view pose(s) on "
+                                  "Level-0, too few to bound the target (a polygon needs "
+                                  "three non-collinear poses)")
+            return
         after = st.copy()
         self._phase(Phase.EXPLORE_LOCAL, "start", state=after)
         c = self.constructor
         level = c.current_level
-        target = st.target
         done = {"poses": st.level_poses, "closed": closed}
 
         def finished(ins: Any) -> list[MissionEvent]:
@@ -389,3 +398,29 @@ class MissionLoop(MovingPhases):
         self._commit(after, lambda t: self._call(
             c.finish_inspection, t, lambda **kw: c.finish_inspection(t, **kw), finished))
 
+
+    def _level0_bounds_area(self, target: str) -> bool:
+        """Whether the target's Level-0 view poses span a polygon (the inspected target's
+        footprint the paper's traversal rule tests against)."""
+        levels = self.store.local_graph(Layer.LEVEL, target)
+        level0 = next((node for node, label in zip(levels.ids, levels.labels, strict=True)
+                       if label == "Level-0"), None)
+        if level0 is None:
+            return False
+        xy = self.store.local_graph(Layer.POSE, level0).positions[1:, :2]
+        return len(xy) >= 3 and float(MultiPoint(xy.tolist()).convex_hull.area) > 1e-6
+
+    def _abandon(self, target: str, reason: str) -> None:
+        st = self.state
+        after = st.copy()
+        pos = self.store.local_graph(Layer.TARGET).position_of(target)
+        after.given_up.append({"target": target, "position": [float(v) for v in pos],
+                               "reason": reason})
+        self._phase(Phase.PRUNE_AND_RANK, "rank", state=after)
+        after.target = None
+        c = self.constructor
+        self._commit(after, lambda t: self._call(
+            c.abandon_inspection, t,
+            lambda **kw: c.abandon_inspection(t, reason=reason, **kw),
+            lambda tid: [MissionEvent(EventPhase.INSPECT, "give_up", target=tid,
+                                      detail={"reason": reason})]), decision=True)

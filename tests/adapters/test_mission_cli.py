@@ -174,8 +174,6 @@ def test_bad_input_is_refused_before_the_robot_moves(tmp_path: Path,
     assert main(["mission", "run", SCENARIO, "--out", str(out), "--then",
                  "visit spoiler-1 of car-1"]) == 1
     assert "spoiler-1" in capsys.readouterr().err
-    assert main(["mission", "run", SCENARIO, "--out", str(out), "--segmenter", "learned"]) == 1
-    assert "pip install" in capsys.readouterr().err
     assert not out.exists()
     with pytest.raises(SystemExit):
         from adapters._cli import build_parser
@@ -253,3 +251,24 @@ def test_ctrl_c_stops_between_frames_and_says_how_to_resume(tmp_path: Path) -> N
     assert done.returncode == 0, done.stderr
     report = _last_json(done.stdout)
     assert sum(t["status"] == "inspected" for t in report["targets"]) == 2
+
+
+@pytest.mark.slow
+def test_learned_segmenter_mission_inspects_both_cars(tmp_path: Path) -> None:
+    """`--segmenter learned` (the shipped checkpoint) finds and inspects both cars within 2 m
+    of the truth; a false detection whose inspection bounds no polygon is given up (pruned,
+    with its reason), never a crash."""
+    out = tmp_path / "learned"
+    done = subprocess.run(_lsg("mission", "run", SCENARIO, "--segmenter", "learned",
+                               "--out", str(out), "--json"),
+                          capture_output=True, text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    report = _last_json(done.stdout)
+    assert all(row["inspected"] is not None and row["error_m"] < 2.0
+               for row in report["score"]), report["score"]
+    with MissionStore.open(out, read_only=True) as store:
+        for target in store.targets(Status.INSPECTED):
+            assert store.node(target).properties["polygon_x"]
+        gave_up = store.events(kind="give_up").column("target").to_pylist()
+        for target in gave_up:
+            assert store.status(target) is Status.PRUNED

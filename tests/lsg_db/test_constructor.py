@@ -651,3 +651,41 @@ def test_read_only_store_refuses(two_car_path: Path) -> None:
         c = LSGConstructor(ro)
         with pytest.raises(ReadOnlyError):
             c.register_detections(1000.0, [det(0)])
+
+
+# ----------------------------------------------------------------------------- abandoning
+def test_abandoned_inspection_prunes_the_target_and_all_it_holds(store: MissionStore) -> None:
+    """A false detection inspected from one view pose bounds no polygon: abandoning it prunes
+    the target, its level, pose and features in one frame; nothing is left being inspected,
+    also after a reopen; the next target can be inspected."""
+    c = LSGConstructor(store)
+    reg = c.register_detections(1.0, [det(10.0), det(30.0)])
+    fake, real = reg.registered
+    c.start_inspection(2.0, fake)
+    c.open_level(2.0, 0.7)
+    pose = c.add_view_pose(3.0, (12.0, 0.0, 0.7, *Q),
+                           observations=[PartObservation("hood", (10.5, 0.0, 0.9), 0.9, 400)]
+                           ).pose
+    with pytest.raises(ValidationError, match="bound no area"):
+        c.finish_inspection(4.0)
+    with pytest.raises(ValidationError, match="reason"):
+        c.abandon_inspection(4.0, reason=" ")
+    assert c.abandon_inspection(4.0, reason="one view pose only") == fake
+    assert c.inspecting is None
+    assert store.status(fake) is Status.PRUNED
+    level = store.parent_of(pose)
+    assert level is not None
+    for node in (fake, level, pose):
+        assert not store.alive(node)
+    removed = store.query("MATCH (n) WHERE n.t_removed = 4.0 RETURN n.id").column(0).to_pylist()
+    assert len(removed) == 4  # target, level, pose, feature: one frame
+    assert store.at(3.5).alive(pose)
+    with pytest.raises(ValidationError, match="start_inspection"):
+        c.abandon_inspection(5.0, reason="again")
+    path = store.path
+    store.close()
+    with MissionStore.open(path) as again:
+        c2 = LSGConstructor(again)
+        assert c2.inspecting is None
+        inspect_ring(c2, 6.0, real, square(30.0, 0.0))
+        assert again.status(real) is Status.INSPECTED

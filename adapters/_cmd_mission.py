@@ -57,6 +57,7 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
                      help="operator statement to drive after the return to base (repeatable), "
                           "e.g. 'visit front-bumper-1 in Level-0 of car-1'")
     _spot_arguments(run)
+    _rerun_argument(run)
     run.add_argument("--json", action="store_true",
                      help="print one JSON summary object as the last line of stdout")
     run.set_defaults(handler=_run)
@@ -68,6 +69,7 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
                         help="a mission run over Spot: the robot's address if it changed")
     resume.add_argument("--spot-ca", default=None, type=Path, metavar="CA.pem",
                         help="a mission run over Spot: its CA certificate if it changed")
+    _rerun_argument(resume)
     resume.add_argument("--json", action="store_true",
                         help="print one JSON summary object as the last line of stdout")
     resume.set_defaults(handler=_resume)
@@ -87,6 +89,28 @@ def _spot_arguments(run: argparse.ArgumentParser) -> None:
     run.add_argument("--spot-ca", default=None, type=Path, metavar="CA.pem",
                      help="CA certificate of --spot (`lsg sim spot-server` prints it; default: "
                           "the SDK's Boston Dynamics robot CA)")
+
+
+def _rerun_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--rerun", type=Path, default=None, metavar="FILE.rrd",
+                        help="when the mission finishes, write its Rerun recording there "
+                             "(as `lsg viz`; viz extra); checked before the robot moves")
+
+
+def _with_recording(args: argparse.Namespace, out: Path, drive: Any) -> int:
+    """Check ``--rerun`` before anything runs, drive the mission, then record it."""
+    if args.rerun is None:
+        return int(drive())
+    from adapters.viz import check_recording_path, record_mission
+    from lsg_db import MissionStore
+
+    path = check_recording_path(args.rerun)
+    code = int(drive())
+    if code == 0:
+        with MissionStore.open(out, read_only=True, engine=getattr(args, "engine", None)) as st:
+            record_mission(st, path)
+        print(f"lsg: recorded the mission to {path}", file=sys.stderr)
+    return code
 
 
 def _usage(parser: argparse.ArgumentParser) -> int:
@@ -340,11 +364,18 @@ def _open_spot_run(args: argparse.Namespace) -> tuple[MissionRun, float]:
 
 
 def _run(args: argparse.Namespace) -> int:
-    run, start = _open_run(args)
-    return _drive(run, start, args, Path(args.out))
+    def drive() -> int:
+        run, start = _open_run(args)
+        return _drive(run, start, args, Path(args.out))
+
+    return _with_recording(args, Path(args.out), drive)
 
 
 def _resume(args: argparse.Namespace) -> int:
+    return _with_recording(args, Path(args.dir), lambda: _resume_mission(args))
+
+
+def _resume_mission(args: argparse.Namespace) -> int:
     from lsg_db import MissionStore, ValidationError
 
     store = MissionStore.open(args.dir, engine=getattr(args, "engine", None))

@@ -89,7 +89,8 @@ def _layer_geometry(view: Any, layer: Layer, gap: float) -> tuple[np.ndarray, li
 
 def check_recording_path(path: str | os.PathLike[str]) -> Path:
     """Check where a recording will go before a long run writes it (``--rerun FILE.rrd``):
-    a ``.rrd`` name in an existing directory. Returns the path; raises ValidationError."""
+    a ``.rrd`` name in an existing directory, and rerun-sdk installed. Returns the path;
+    raises ValidationError or MissingExtraError."""
     path = Path(path)
     if path.suffix != ".rrd":
         raise ValidationError(f"a Rerun recording's file name ends in .rrd, not {path.name!r}")
@@ -98,6 +99,7 @@ def check_recording_path(path: str | os.PathLike[str]) -> Path:
             f"cannot write {path}: the directory {path.parent} does not exist")
     if path.is_dir():
         raise ValidationError(f"cannot write {path}: it is a directory")
+    _rerun()
     return path
 
 

@@ -87,3 +87,22 @@ def test_viz_of_a_directory_that_is_not_a_mission(tmp_path: Path,
     assert main(["viz", str(tmp_path), "--rrd", str(tmp_path / "m.rrd")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "is not a mission directory" in err[0]
+
+
+def test_mission_run_with_rerun_records_the_finished_mission(tmp_path: Path) -> None:
+    """`lsg mission run … --rerun FILE.rrd`: a bad path is refused before anything is written;
+    a good one holds the finished mission, every layer with the store's final counts."""
+    out = tmp_path / "m"
+    assert main(["mission", "run", "showroom:car", "--out", str(out), "--noise", "none",
+                 "--rerun", str(tmp_path / "missing" / "m.rrd")]) == 1
+    assert not out.exists()
+    rrd = tmp_path / "m.rrd"
+    assert main(["mission", "run", "showroom:car", "--out", str(out), "--noise", "none",
+                 "--rerun", str(rrd)]) == 0
+    rows = _rows(rrd)
+    with MissionStore.open(out, read_only=True) as store:
+        stats = store.stats()
+    assert stats[Layer.POSE].order > 8
+    for layer in Layer:
+        nodes = max(rows[f"/lsg/{layer.value}/nodes"], key=lambda r: r["mission"])
+        assert len(nodes["Points3D:positions"]) == stats[layer].order, layer

@@ -3,18 +3,101 @@
 Images live beside the database, not in it: the engines' BLOB paths are poor (kuzu rejects
 ``bytes`` parameters; ladybug copies array/blob columns slowly), PNGs are viewable with any tool,
 and the database stays small enough to open and scan fast. The node keeps the relative path.
+
+An image path is confined to the mission's ``images/`` folder: :func:`check_image_path` is the
+one rule for every ``image`` value that enters a mission (an import, a bulk load) and
+:func:`image_file` the one way to turn it into a file, refusing symbolic links on the way.
 """
 
 from __future__ import annotations
 
 import os
 import shutil
-from pathlib import Path
+import stat
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import numpy as np
 
-__all__ = ["write_image"]
+from ._errors import ValidationError
+
+__all__ = ["IMAGES_DIR", "MAX_IMAGE_PATH", "check_image_path", "image_file", "write_image",
+           "write_image_bytes"]
+
+#: The folder of a mission that holds every image file.
+IMAGES_DIR = "images"
+#: The longest image path accepted (characters).
+MAX_IMAGE_PATH = 1024
+
+
+def check_image_path(value: object, *, record: str | None = None, field: str = "image") -> str:
+    """An image path as a node stores it: ``images/<name>...``, relative, POSIX separators.
+
+    Refused: anything not a string, an absolute path, a ``..``, ``.`` or empty part, a
+    backslash, a control character, a path not under ``images/`` or longer than
+    :data:`MAX_IMAGE_PATH`.
+
+    Examples
+    --------
+    >>> check_image_path("images/car-0/Level-0/pose-0.png")
+    'images/car-0/Level-0/pose-0.png'
+    >>> check_image_path("images/../../etc/passwd", record="car-0")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    lsg_db._errors.ValidationError: car-0.image: must be a path inside the mission's images/ ...
+    """
+    why = None
+    if not isinstance(value, str):
+        why = f"must be a string, got {type(value).__name__}"
+    elif len(value) > MAX_IMAGE_PATH:
+        why = f"is {len(value)} characters long (at most {MAX_IMAGE_PATH})"
+    elif any(c < " " or c == "\x7f" for c in value) or "\\" in value:
+        why = "contains a control character or a backslash"
+    else:
+        parts = value.split("/")
+        if (value.startswith("/") or PurePosixPath(value).is_absolute() or len(parts) < 2
+                or parts[0] != IMAGES_DIR or any(p in ("", ".", "..") for p in parts)):
+            why = "must be a path inside the mission's images/ folder (relative, no '..')"
+    if why is not None:
+        shown = value if not isinstance(value, str) or len(value) <= 120 else value[:120] + "..."
+        raise ValidationError(f"{why}, got {shown!r}", record=record, field=field)
+    assert isinstance(value, str)
+    return value
+
+
+def _refuse_links(root: Path, rel: str, *, record: str | None, field: str) -> Path:
+    """``root / rel``, refusing a symbolic link (or a non-directory) at any part below root."""
+    path = root
+    parts = rel.split("/")
+    for i, part in enumerate(parts):
+        path = path / part
+        try:
+            mode = os.lstat(path).st_mode
+        except FileNotFoundError:
+            break
+        if stat.S_ISLNK(mode):
+            raise ValidationError(f"{path} is a symbolic link; images are never read or "
+                                  "written through links", record=record, field=field)
+        last = i == len(parts) - 1
+        if not last and not stat.S_ISDIR(mode):
+            raise ValidationError(f"{path} is not a directory", record=record, field=field)
+        if last and not stat.S_ISREG(mode):
+            raise ValidationError(f"{path} is not a regular file", record=record, field=field)
+    return root / rel
+
+
+def image_file(root: Path, rel: object, *, record: str | None = None,
+               field: str = "image") -> Path:
+    """The file of image path ``rel`` in the mission at ``root`` (it need not exist yet).
+
+    Raises
+    ------
+    ValidationError
+        ``rel`` breaks :func:`check_image_path`, or a part of the path below ``root`` is a
+        symbolic link or of the wrong kind.
+    """
+    return _refuse_links(root, check_image_path(rel, record=record, field=field),
+                         record=record, field=field)
 
 
 def write_image(path: Path, image: Any) -> None:
@@ -28,3 +111,19 @@ def write_image(path: Path, image: Any) -> None:
     else:
         shutil.copyfile(Path(image), tmp)
     os.replace(tmp, path)
+
+
+def write_image_bytes(root: Path, rel: str, data: bytes, *, record: str | None = None) -> Path:
+    """Write ``data`` as image ``rel`` of the mission at ``root``, atomically, never through a
+    link (checked again just before writing; the new file replaces whatever name is there)."""
+    target = image_file(root, rel, record=record)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    image_file(root, rel, record=record)  # a link made while the folders were created
+    tmp = target.with_name(f".{target.name}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o644)
+    try:
+        os.write(fd, data)
+    finally:
+        os.close(fd)
+    os.replace(tmp, target)
+    return target

@@ -23,18 +23,22 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ._bulk import conform_edges, conform_nodes, edge_columns
-from ._catalogue import Catalogue, NodeTable
+from ._bulk import conform_edges, conform_nodes, edge_columns, validate_bulk
+from ._catalogue import Catalogue, NodeTable, catalogue_of
 from ._errors import MissionExistsError, MissionNotFoundError, ValidationError
+from ._events import validate_events
+from ._images import IMAGES_DIR, check_image_path, write_image_bytes
 from ._model import AGENT_TABLE, Agent, Layer
-from ._schema import Schema
+from ._schema import Schema, default_schema
 from ._store import MissionStore
+from ._validate import as_label, as_node_id
 
 __all__ = ["export_parquet", "import_parquet", "read_mission_tables"]
 
@@ -120,6 +124,189 @@ def _missions_in(dataset: Path) -> list[str]:
     return sorted(p.name.removeprefix("mission_id=") for p in root.glob("mission_id=*"))
 
 
+@dataclass(frozen=True)
+class _Plan:
+    """A dataset's mission, read and checked in full; nothing written yet."""
+
+    agent: Agent
+    scenario: str | None
+    params: dict[str, Any]
+    nodes: dict[str, pa.Table]
+    events: pa.Table | None
+    edges: dict[Layer, dict[tuple[str, str], pa.Table]]
+    embedded: list[tuple[str, bytes, str]]  # (image path, bytes, record)
+    files: list[tuple[Path, str]]  # (source file, image path)
+
+
+def _no_link(path: Path) -> None:
+    if path.is_symlink():
+        raise ValidationError(f"{path} is a symbolic link; a dataset is read without following "
+                              "links")
+
+
+def _read_table(dataset: Path, folder: str, partition: str) -> pa.Table:
+    where = dataset / folder / partition
+    _no_link(dataset / folder)
+    _no_link(where)
+    for f in where.iterdir() if where.is_dir() else ():
+        _no_link(f)
+    try:
+        table: pa.Table = pq.read_table(where)
+    except (pa.ArrowException, OSError) as exc:
+        raise ValidationError(f"{where} is not a readable Parquet table: {exc}") from exc
+    return table
+
+
+def _image_files(root: Path) -> list[tuple[Path, str]]:
+    """The regular files under a dataset's ``images/mission_id=<id>/``, refusing links."""
+    found = []
+    for here, dirs, files in os.walk(root, followlinks=False):
+        for name in [*dirs, *files]:
+            full = Path(here) / name
+            if full.is_symlink():
+                raise ValidationError(f"{full} is a symbolic link; a dataset's images must be "
+                                      "plain files", record="images")
+            if name in files and not full.is_file():
+                raise ValidationError(f"{full} is not a regular file", record="images")
+        for name in files:
+            full = Path(here) / name
+            rel = IMAGES_DIR + "/" + full.relative_to(root).as_posix()
+            found.append((full, check_image_path(rel, record="images", field=str(full))))
+    return sorted(found)
+
+
+def _check_rows(table: str, data: pa.Table) -> None:
+    """The API's rules for what a node's label, id, parent and image may be, row by row."""
+    names = data.column_names
+    cols = {c: data.column(c).to_pylist() for c in ("id", "label", "parent", "image")
+            if c in names}
+    ids = cols.get("id", [None] * data.num_rows)
+    for row in range(data.num_rows):
+        nid = ids[row]
+        record = f"{table} row {row}"
+        if "id" in cols:
+            as_node_id(nid, record=record, field="id")
+            record = f"{table} {_short(nid)}"
+            if any(part in (".", "..") for part in str(nid).split("/")):
+                raise ValidationError(f"must not have a '.' or '..' part, got {_short(nid)}",
+                                      record=record, field="id")
+        if "label" in cols:
+            label = as_label(cols["label"][row], record=record)
+            if label in (".", ".."):
+                raise ValidationError(f"must not be {label!r}", record=record, field="label")
+            if "id" in cols and str(nid).rsplit("/", 1)[-1] != label:
+                raise ValidationError(f"id {_short(nid)} does not end in its label "
+                                      f"{_short(label)}", record=record, field="id")
+        parent = cols.get("parent", [None] * data.num_rows)[row]
+        if parent is not None:
+            as_node_id(parent, record=record, field="parent")
+            if "id" in cols and "/" in str(nid) and str(nid).rsplit("/", 1)[0] != parent:
+                raise ValidationError(f"id {_short(nid)} does not start with its parent "
+                                      f"{_short(parent)}", record=record, field="id")
+        image = cols.get("image", [None] * data.num_rows)[row]
+        if image is not None:
+            check_image_path(image, record=record)
+
+
+def _short(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _read_plan(dataset: Path, mission_id: str, catalogue: Catalogue) -> _Plan:
+    partition = f"mission_id={mission_id}"
+    try:
+        source = json.loads(_read_table(dataset, "missions", partition)
+                            .column("manifest")[0].as_py())
+    except (KeyError, IndexError, TypeError, ValueError) as exc:
+        raise ValidationError(f"the manifest of mission {mission_id!r} in {dataset} is not "
+                              f"valid: {exc}", record="missions") from exc
+    if not isinstance(source, dict) or not isinstance(source.get("params", {}), dict):
+        raise ValidationError(f"the manifest of mission {mission_id!r} in {dataset} is not a "
+                              "JSON object with a params object", record="missions")
+    agent_data = _read_table(dataset, "agent", partition)
+    _check_rows(AGENT_TABLE, agent_data)
+    agent_rows = agent_data.to_pylist()
+    if len(agent_rows) != 1:
+        raise ValidationError(f"the dataset's mission has {len(agent_rows)} agents, not 1",
+                              record="Agent")
+    agent = Agent(pose=agent_rows[0]["pose"], label=agent_rows[0]["label"])
+    scenario = source.get("scenario")
+    if scenario is not None and not isinstance(scenario, str):
+        raise ValidationError(f"scenario must be a string, got {_short(scenario)}",
+                              record="missions", field="scenario")
+    params = {**source.get("params", {}), "imported_from": str(source.get("mission_id"))}
+    nodes: dict[str, pa.Table] = {}
+    events = None
+    embedded: list[tuple[str, bytes, str]] = []
+    for table in _exported(catalogue):
+        if table.name == AGENT_TABLE:
+            continue
+        if not (dataset / _folder(table.name) / partition).is_dir():
+            if table is catalogue.events:  # a dataset of a mission from before events
+                continue
+            raise ValidationError(f"{dataset} lacks the {table.name} table of mission "
+                                  f"{mission_id}", record=table.name)
+        data = _read_table(dataset, _folder(table.name), partition)
+        if table is not catalogue.events:
+            _check_rows(table.name, data)
+        if "image_png" in data.column_names:
+            if "image" not in data.column_names:
+                raise ValidationError("has image_png but no image column", record=table.name)
+            ids = data.column("id").to_pylist() if "id" in data.column_names else []
+            for i, (rel, blob) in enumerate(zip(data.column("image").to_pylist(),
+                                                data.column("image_png").to_pylist(),
+                                                strict=True)):
+                record = f"{table.name} {_short(ids[i]) if ids else i}"
+                if blob is not None and rel is None:
+                    raise ValidationError("has image bytes but no image path", record=record,
+                                          field="image_png")
+                if rel is not None and blob is not None:
+                    if not isinstance(blob, bytes):
+                        raise ValidationError("must be binary", record=record, field="image_png")
+                    embedded.append((check_image_path(rel, record=record), blob, record))
+            data = data.drop_columns(["image_png"])
+        if table is catalogue.events:
+            events = conform_nodes(table, data)
+        else:
+            nodes[table.name] = conform_nodes(table, data)
+    paths = [rel for rel, _, _ in embedded]
+    if len(set(paths)) != len(paths):
+        dup = next(p for p in paths if paths.count(p) > 1)
+        raise ValidationError(f"image path {dup!r} belongs to more than one node",
+                              record="image")
+    edges: dict[Layer, dict[tuple[str, str], pa.Table]] = {}
+    for layer in Layer:
+        data = _read_table(dataset, layer.edge_table.lower(), partition)
+        rel = catalogue.edges(layer)
+        for column in ("from_table", "to_table"):
+            if column not in data.column_names:
+                raise ValidationError(f"column {column!r} is missing", record=rel.name)
+        src_col = data.column("from_table").to_pylist()
+        dst_col = data.column("to_table").to_pylist()
+        groups: dict[tuple[str, str], pa.Table] = {}
+        for src, dst in sorted(set(zip(src_col, dst_col, strict=True)), key=repr):
+            if not isinstance(src, str) or not isinstance(dst, str):
+                raise ValidationError(f"edge end tables must be named, got {src!r}, {dst!r}",
+                                      record=rel.name)
+            mask = [a == src and b == dst for a, b in zip(src_col, dst_col, strict=True)]
+            groups[(src, dst)] = conform_edges(
+                rel, data.filter(pa.array(mask)).select(list(edge_columns(rel))))
+        edges[layer] = groups
+    files: list[tuple[Path, str]] = []
+    images = dataset / "images" / partition
+    _no_link(dataset / "images")
+    _no_link(images)
+    if images.is_dir():
+        files = _image_files(images)
+    agent_id = agent.node_id()
+    validate_bulk(catalogue, nodes, edges, existing={agent_id: (AGENT_TABLE, 0)},
+                  existing_parent={agent_id: None})
+    if events is not None and events.num_rows:
+        validate_events(events)
+    return _Plan(agent, scenario, params, nodes, events, edges, embedded, files)
+
+
 def import_parquet(
     dataset: str | os.PathLike[str],
     path: str | os.PathLike[str],
@@ -134,6 +321,18 @@ def import_parquet(
     mission's; the new mission gets a fresh id and records the source in its parameters.
     ``mission_id`` is needed when the dataset holds several missions; ``schema`` is the schema
     of the new mission (default: this lsg-db's).
+
+    The dataset is untrusted: the whole of it is read and checked (the API's rules for ids and
+    labels, image paths confined to the mission's ``images/``, no symbolic links, the graph's
+    rules) before anything is written, and a failed import leaves ``path`` as it was (absent, or
+    the directory without what the import added).
+
+    Raises
+    ------
+    ValidationError
+        The dataset breaks a rule; the message names the table, row and field.
+    MissionExistsError
+        ``path`` already holds a mission.
     """
     dataset = Path(dataset)
     found = _missions_in(dataset)
@@ -147,73 +346,33 @@ def import_parquet(
     if mission_id not in found:
         raise MissionNotFoundError(f"no mission {mission_id!r} in {dataset}",
                                    suggestions=found[:3])
-    partition = f"mission_id={mission_id}"
-    source = json.loads(pq.read_table(dataset / "missions" / partition)
-                        .column("manifest")[0].as_py())
-
-    def read(folder: str) -> pa.Table:
-        table: pa.Table = pq.read_table(dataset / folder / partition)
-        return table
-
-    agent_rows = read("agent").to_pylist()
-    if len(agent_rows) != 1:
-        raise ValidationError(f"the dataset's mission has {len(agent_rows)} agents, not 1",
-                              record="Agent")
-    agent = Agent(pose=agent_rows[0]["pose"], label=agent_rows[0]["label"])
-    params = {**source.get("params", {}), "imported_from": source["mission_id"]}
-    created_dir = not Path(path).exists()
-    store = MissionStore.create(path, agent=agent, scenario=source.get("scenario"),
-                                params=params, engine=engine, schema=schema)
+    plan = _read_plan(dataset, mission_id, catalogue_of(schema or default_schema()))
+    target = Path(path)
+    created_dir = not os.path.lexists(target)
+    before = set() if created_dir or not target.is_dir() else set(os.listdir(target))
+    store = MissionStore.create(target, agent=plan.agent, scenario=plan.scenario,
+                                params=plan.params, engine=engine, schema=schema)
     try:
-        catalogue = store.catalogue
-        nodes = {}
-        events = None
-        for table in _exported(catalogue):
-            if table.name == AGENT_TABLE:
-                continue
-            if not (dataset / _folder(table.name) / partition).is_dir():
-                if table is catalogue.events:  # a dataset of a mission from before events
-                    continue
-                raise ValidationError(f"{dataset} lacks the {table.name} table of mission "
-                                      f"{mission_id}", record=table.name)
-            data = read(_folder(table.name))
-            if "image_png" in data.column_names:
-                _restore_embedded(store.path, data)
-                data = data.drop_columns(["image_png"])
-            if table is catalogue.events:
-                events = conform_nodes(table, data)
-            else:
-                nodes[table.name] = conform_nodes(table, data)
-        edges: dict[Layer, dict[tuple[str, str], pa.Table]] = {}
-        for layer in Layer:
-            data = read(layer.edge_table.lower())
-            groups: dict[tuple[str, str], pa.Table] = {}
-            pairs = set(zip(data.column("from_table").to_pylist(),
-                            data.column("to_table").to_pylist(), strict=True))
-            for src, dst in sorted(pairs):
-                mask = [a == src and b == dst for a, b in zip(
-                    data.column("from_table").to_pylist(), data.column("to_table").to_pylist(),
-                    strict=True)]
-                rel = catalogue.edges(layer)
-                groups[(src, dst)] = conform_edges(
-                    rel, data.filter(pa.array(mask)).select(list(edge_columns(rel))))
-            edges[layer] = groups
-        store.bulk_load(nodes, edges, events=events)
-        images = dataset / "images" / partition
-        if images.is_dir():
-            shutil.copytree(images, store.path / "images", dirs_exist_ok=True)
+        store.bulk_load(plan.nodes, plan.edges, events=plan.events)
+        for rel, blob, record in plan.embedded:
+            write_image_bytes(store.path, rel, blob, record=record)
+        for source_file, rel in plan.files:
+            write_image_bytes(store.path, rel, source_file.read_bytes(), record="images")
     except BaseException:
         store.close()
-        if created_dir:  # nothing of the failed import stays behind
-            shutil.rmtree(path, ignore_errors=True)
+        _undo(target, created_dir=created_dir, before=before)
         raise
     return store
 
 
-def _restore_embedded(root: Path, data: pa.Table) -> None:
-    for rel, blob in zip(data.column("image").to_pylist(), data.column("image_png").to_pylist(),
-                         strict=True):
-        if rel and blob is not None:
-            target = root / rel
-            target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_bytes(blob)
+def _undo(target: Path, *, created_dir: bool, before: set[str]) -> None:
+    """Remove what a failed import made: the directory it created, or the entries it added."""
+    if created_dir:
+        shutil.rmtree(target, ignore_errors=True)
+        return
+    for name in set(os.listdir(target)) - before:
+        entry = target / name
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)

@@ -1,0 +1,126 @@
+"""Hostile Parquet datasets: an import writes nothing outside the new mission, checks the whole
+dataset before it writes anything, and a failed import leaves no half-made mission."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from lsg_db import MissionStore, ValidationError, export_parquet, import_parquet
+
+
+def _edit(dataset: Path, folder: str, column: str, row: int, value: object) -> None:
+    """Set one cell of a dataset's only partition of ``folder`` (as an attacker would)."""
+    part = next((dataset / folder).glob("mission_id=*/part-0.parquet"))
+    table = pq.read_table(part)
+    values = table.column(column).to_pylist()
+    values[row] = value
+    index = table.column_names.index(column)
+    pq.write_table(table.set_column(index, column, pa.array(values, table.schema.field(column)
+                                                             .type)), part)
+
+
+def _files(root: Path) -> set[str]:
+    return {str(p.relative_to(root)) for p in root.rglob("*")}
+
+
+@pytest.fixture
+def embedded(two_car: MissionStore, tmp_path: Path) -> Path:
+    export_parquet(two_car, tmp_path / "ds", embed_images=True)
+    return tmp_path / "ds"
+
+
+@pytest.mark.parametrize("where", ["absolute", "dotdot"])
+def test_embedded_image_outside_the_mission_is_refused(embedded: Path, tmp_path: Path,
+                                                       where: str) -> None:
+    victim = tmp_path / "victim.png"
+    (tmp_path / "a" / "b").mkdir(parents=True)
+    mission = tmp_path / "a" / "b" / "copy"
+    # ../../ESCAPED.png from the mission directory is tmp_path/a/ESCAPED.png
+    escaped = tmp_path / "a" / "ESCAPED.png"
+    image = str(victim) if where == "absolute" else "../../ESCAPED.png"
+    _edit(embedded, "target", "image", 0, image)
+    before = _files(tmp_path)
+    with pytest.raises(ValidationError, match=r"Target 'car-0'\.image: must be a path inside"):
+        import_parquet(embedded, mission)
+    assert not victim.exists() and not escaped.exists()
+    assert not mission.exists()
+    assert _files(tmp_path) == before
+
+
+@pytest.mark.parametrize("image", ["images/../../x.png", "images", "images//x.png",
+                                   "images/./x.png", "images\\..\\x.png", "images/x\x00.png",
+                                   "lsg.db", "mission.json", "images/" + "x" * 2000])
+def test_every_image_path_outside_images_is_refused(embedded: Path, tmp_path: Path,
+                                                    image: str) -> None:
+    _edit(embedded, "pose", "image", 1, image)
+    with pytest.raises(ValidationError, match=r"Pose 'car-0/Level-0/pose-1'\.image"):
+        import_parquet(embedded, tmp_path / "copy")
+    assert not (tmp_path / "copy").exists()
+
+
+def test_a_bad_row_after_the_images_writes_no_image(embedded: Path, tmp_path: Path) -> None:
+    """The dataset is checked whole before anything is written, also into an existing empty
+    directory, which is left empty."""
+    _edit(embedded, "feature", "parent", 0, "car-9/Level-0/pose-0")
+    mission = tmp_path / "empty"
+    mission.mkdir()
+    with pytest.raises(ValidationError, match="car-9/Level-0/pose-0"):
+        import_parquet(embedded, mission)
+    assert list(mission.iterdir()) == []
+
+
+def test_a_failed_write_into_an_existing_directory_removes_only_what_it_added(
+        embedded: Path, tmp_path: Path) -> None:
+    """A destination whose images/ is a link to elsewhere: refused, nothing written there, the
+    directory as it was."""
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    mission = tmp_path / "mission"
+    mission.mkdir()
+    (mission / "notes.txt").write_text("mine")
+    (mission / "images").symlink_to(elsewhere, target_is_directory=True)
+    with pytest.raises(ValidationError, match="symbolic link"):
+        import_parquet(embedded, mission)
+    assert list(elsewhere.iterdir()) == []
+    assert sorted(p.name for p in mission.iterdir()) == ["images", "notes.txt"]
+    assert (mission / "images").is_symlink()
+
+
+def test_an_image_file_linked_out_of_a_plain_dataset_is_refused(two_car: MissionStore,
+                                                                  tmp_path: Path) -> None:
+    """A plain dataset whose images folder holds a link to a file of this machine: the link is
+    never followed (the file's bytes would end up in the mission)."""
+    export_parquet(two_car, tmp_path / "ds")
+    secret = tmp_path / "secret.txt"
+    secret.write_text("private")
+    png = next((tmp_path / "ds" / "images").glob("mission_id=*/car-0.png"))
+    png.unlink()
+    png.symlink_to(secret)
+    with pytest.raises(ValidationError, match=r"car-0\.png is a symbolic link"):
+        import_parquet(tmp_path / "ds", tmp_path / "copy")
+    assert not (tmp_path / "copy").exists()
+
+
+def test_a_linked_partition_is_refused(two_car: MissionStore, tmp_path: Path) -> None:
+    export_parquet(two_car, tmp_path / "ds")
+    part = next((tmp_path / "ds" / "pose").glob("mission_id=*"))
+    os.rename(part, tmp_path / "moved")
+    part.symlink_to(tmp_path / "moved", target_is_directory=True)
+    with pytest.raises(ValidationError, match="symbolic link"):
+        import_parquet(tmp_path / "ds", tmp_path / "copy")
+    assert not (tmp_path / "copy").exists()
+
+
+def test_the_intact_dataset_still_imports(embedded: Path, two_car: MissionStore,
+                                          tmp_path: Path) -> None:
+    with import_parquet(embedded, tmp_path / "copy") as copy:
+        path = copy.image_path("car-0")
+        source = two_car.image_path("car-0")
+        assert path is not None and source is not None
+        assert path.read_bytes() == source.read_bytes()
+        assert path.resolve().is_relative_to((tmp_path / "copy" / "images").resolve())

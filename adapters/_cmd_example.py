@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import shutil
 from collections.abc import Mapping
 from pathlib import Path
 
-from lsg_db import MissionExistsError, build_two_car_example
+from lsg_db import build_two_car_example, remove_mission
 
 from ._cmd_info import format_lsg
 
@@ -23,7 +22,8 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
                    help="which example: two-car, the paper's field run around two cars")
     p.add_argument("dir", metavar="MISSION", help="mission directory to create")
     p.add_argument("--force", action="store_true",
-                   help="replace a mission already there (never a directory that is not one)")
+                   help="replace a mission already there (never a directory that is not one, "
+                        "nor a mission a writer holds)")
     p.add_argument("--no-images", action="store_true", help="skip the image files")
     p.set_defaults(handler=run)
 
@@ -32,9 +32,7 @@ def run(args: argparse.Namespace) -> int:
     """Handler of ``lsg example``."""
     out = Path(args.dir)
     if args.force and out.exists():
-        if not (out / "mission.json").is_file():
-            raise MissionExistsError(f"{out} exists and is not a mission; not removing it")
-        shutil.rmtree(out)
+        remove_mission(out)  # refuses a directory that is not a mission, or a held one
     with build_two_car_example(out, engine=args.engine, images=not args.no_images) as store:
         print(format_lsg(store))
         print(f"wrote {out}")

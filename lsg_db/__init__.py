@@ -46,7 +46,7 @@ from ._errors import (
 from ._events import MissionEvent, Phase
 from ._example import build_two_car_example
 from ._mirror import LocalGraph
-from ._mission import Manifest
+from ._mission import Manifest, remove_mission
 from ._model import (
     Agent,
     Edge,
@@ -160,5 +160,6 @@ __all__ = [
     "export_parquet",
     "import_parquet",
     "migrate_mission",
+    "remove_mission",
     "synthetic_lsg",
 ]

@@ -15,6 +15,7 @@ import datetime as dt
 import fcntl
 import json
 import os
+import shutil
 import socket
 import threading
 import uuid
@@ -22,9 +23,9 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from ._errors import MissionLockedError, MissionNotFoundError, ValidationError
+from ._errors import MissionExistsError, MissionLockedError, MissionNotFoundError, ValidationError
 
-__all__ = ["Manifest", "MissionPaths", "WriterLock"]
+__all__ = ["Manifest", "MissionPaths", "WriterLock", "remove_mission"]
 
 MANIFEST_FORMAT = "lsg-mission"
 
@@ -106,25 +107,36 @@ class WriterLock:
     """
 
     def __init__(self, path: Path) -> None:
-        self.path = path.resolve()
+        self.path = path.parent.resolve() / path.name  # never the target of a link
         self._fd: int | None = None
 
-    def acquire(self) -> None:
+    def acquire(self, *, hint: str | None = None) -> None:
+        """Take the lock or raise :class:`MissionLockedError` naming who holds it and ``hint``.
+
+        The lock file is never opened through a symbolic link.
+        """
         with _held_lock:
             if self.path in _held:
                 raise MissionLockedError(
                     f"mission {self.path.parent} is already open for writing in this process "
-                    f"(PID {os.getpid()}); close it first or open it read-only"
+                    f"(PID {os.getpid()}); {hint or 'close it first or open it read-only'}"
                 )
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+            except OSError as exc:
+                raise MissionLockedError(
+                    f"cannot open the writer lock {self.path}: {exc.strerror} (a lock file is "
+                    "never followed through a link)"
+                ) from exc
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                holder = os.read(fd, 200).decode("utf-8", "replace").strip() or "another process"
+                raw = os.read(fd, 200).decode("utf-8", "replace").strip()
+                holder = "".join(c if c.isprintable() else "?" for c in raw) or "another process"
                 os.close(fd)
                 raise MissionLockedError(
-                    f"mission {self.path.parent} is being written by {holder}; open it "
-                    f"read-only (read_only=True) or stop that writer"
+                    f"mission {self.path.parent} is being written by {holder}; "
+                    f"{hint or 'open it read-only (read_only=True) or stop that writer'}"
                 ) from None
             os.ftruncate(fd, 0)
             os.write(
@@ -143,3 +155,33 @@ class WriterLock:
             os.close(self._fd)
             self._fd = None
             _held.discard(self.path)
+
+
+def remove_mission(path: str | os.PathLike[str]) -> None:
+    """Delete the mission at ``path`` (its directory stays, empty but for the lock file), while
+    holding its writer lock, so a mission that a live writer holds is never removed.
+
+    Entries are removed without following links (a link is deleted, never its target).
+
+    Raises
+    ------
+    MissionExistsError
+        ``path`` exists and is not a mission (no ``mission.json``); nothing is removed.
+    MissionLockedError
+        Another writer holds the mission; the message names it. Nothing is removed.
+    """
+    paths = MissionPaths(Path(path))
+    if not paths.manifest.is_file() or paths.manifest.is_symlink():
+        raise MissionExistsError(f"{paths.root} exists and is not a mission; not removing it")
+    lock = WriterLock(paths.lock)
+    lock.acquire(hint="not removing it: stop that writer first")
+    try:
+        for entry in sorted(paths.root.iterdir()):
+            if entry.name == paths.lock.name:
+                continue
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
+    finally:
+        lock.release()

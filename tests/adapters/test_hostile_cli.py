@@ -3,6 +3,8 @@ outside the mission, no mission deleted from under its writer."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pyarrow as pa
@@ -10,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from adapters import _cli
-from lsg_db import MissionStore, export_parquet
+from lsg_db import Layer, MissionStore, export_parquet
 
 
 def _set_cell(dataset: Path, folder: str, column: str, row: int, value: object) -> None:
@@ -33,3 +35,60 @@ def test_import_of_an_image_path_outside_the_mission_exits_1(
     assert err.startswith("lsg: error: Target 'car-0'.image: must be a path inside")
     assert err.count("\n") == 1
     assert not victim.exists() and not (tmp_path / "copy").exists()
+
+
+_WRITER = """
+import sys
+from lsg_db import MissionStore, Target
+with MissionStore.open(sys.argv[1]) as store:
+    print("ready", flush=True)
+    sys.stdin.readline()
+    with store.transaction(t=10000.0) as tx:
+        tx.add(Target("late-car", "car", (9.0, 9.0, 0.0), 0.5, 1, (10, 10)))
+    print("committed", flush=True)
+"""
+
+
+def test_example_force_never_deletes_a_mission_a_live_writer_holds(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    mission = tmp_path / "m"
+    assert _cli.main(["example", "two-car", str(mission), "--no-images"]) == 0
+    capsys.readouterr()
+    before = sorted(p.name for p in mission.iterdir())
+    writer = subprocess.Popen([sys.executable, "-c", _WRITER, str(mission)],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert writer.stdout is not None and writer.stdin is not None
+        assert writer.stdout.readline().strip() == "ready"
+        assert _cli.main(["example", "two-car", str(mission), "--force"]) == 1
+        err = capsys.readouterr().err
+        assert err.startswith(f"lsg: error: mission {mission.resolve()} is being written by "
+                              f"PID {writer.pid} on ")
+        assert "not removing it" in err and err.count("\n") == 1
+        assert sorted(p.name for p in mission.iterdir()) == before
+        writer.stdin.write("go\n")
+        writer.stdin.flush()
+        assert writer.stdout.readline().strip() == "committed"
+        assert writer.wait(timeout=60) == 0
+    finally:
+        if writer.poll() is None:
+            writer.kill()
+            writer.wait()
+    with MissionStore.open(mission, read_only=True) as store:  # the writer's frame is there
+        assert "late-car" in store.local_graph(Layer.TARGET).ids
+    # once the writer is gone, --force replaces it
+    assert _cli.main(["example", "two-car", str(mission), "--force"]) == 0
+    with MissionStore.open(mission, read_only=True) as store:
+        assert "late-car" not in store.local_graph(Layer.TARGET).ids
+
+
+def test_example_force_does_not_follow_links_out_of_the_mission(tmp_path: Path) -> None:
+    mission = tmp_path / "m"
+    assert _cli.main(["example", "two-car", str(mission), "--no-images"]) == 0
+    keep = tmp_path / "keep"
+    keep.mkdir()
+    (keep / "precious.txt").write_text("x")
+    (mission / "link").symlink_to(keep, target_is_directory=True)
+    assert _cli.main(["example", "two-car", str(mission), "--force", "--no-images"]) == 0
+    assert (keep / "precious.txt").read_text() == "x"
+    assert not (mission / "link").exists()

@@ -34,7 +34,7 @@ from ._bulk import conform_edges, conform_nodes, edge_columns, validate_bulk
 from ._catalogue import Catalogue, NodeTable, catalogue_of
 from ._errors import MissionExistsError, MissionNotFoundError, ValidationError
 from ._events import validate_events
-from ._images import IMAGES_DIR, check_image_path, write_image_bytes
+from ._images import IMAGES_DIR, check_image_path, image_file, write_image_bytes
 from ._model import AGENT_TABLE, Agent, Layer
 from ._schema import Schema, default_schema
 from ._store import MissionStore
@@ -96,19 +96,41 @@ def export_parquet(
             raise MissionExistsError(f"{target} exists: mission {mission} is already exported")
     manifest = pa.table({"manifest": [json.dumps(asdict(store.manifest), sort_keys=True)],
                          "schema_version": [store.schema.version]})
+    # read and check everything (image paths stay inside the mission, no links) before writing
+    for table, data in nodes.items():
+        if "image" in data.column_names:
+            _check_rows(table, data.select(["id", "image"]))
+            if embed_images:
+                nodes[table] = data.append_column("image_png", pa.array(
+                    [_read_image(store.path, p, record=f"{table} {_short(i)}") if p else None
+                     for i, p in zip(data.column("id").to_pylist(),
+                                     data.column("image").to_pylist(), strict=True)],
+                    pa.binary()))
+    images = store.path / IMAGES_DIR
+    files = []
+    if not embed_images:
+        _no_link(images)
+        if images.is_dir():
+            files = _image_files(images)
     _write(manifest, out / "missions" / partition, meta)
     for table, data in nodes.items():
-        if embed_images and "image" in data.column_names:
-            data = data.append_column("image_png", pa.array(
-                [(store.path / p).read_bytes() if p else None
-                 for p in data.column("image").to_pylist()], pa.binary()))
         _write(data, out / _folder(table) / partition, meta)
     for layer, data in edges.items():
         _write(data, out / layer.edge_table.lower() / partition, meta)
-    images = store.path / "images"
-    if not embed_images and images.is_dir() and any(images.iterdir()):
-        shutil.copytree(images, out / "images" / partition)
+    for source_file, rel in files:
+        dest = out / "images" / partition / rel.removeprefix(IMAGES_DIR + "/")
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(source_file, dest)
     return out
+
+
+def _read_image(root: Path, rel: str, *, record: str) -> bytes:
+    path = image_file(root, rel, record=record)
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise ValidationError(f"cannot read image file {path}: {exc.strerror}", record=record,
+                              field="image") from exc
 
 
 def _write(data: pa.Table, folder: Path, meta: dict[bytes, bytes]) -> None:

@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from adapters import _cli
-from lsg_db import Layer, MissionStore, export_parquet
+from lsg_db import Layer, MissionStore, build_two_car_example, export_parquet
 
 
 def _set_cell(dataset: Path, folder: str, column: str, row: int, value: object) -> None:
@@ -92,3 +92,20 @@ def test_example_force_does_not_follow_links_out_of_the_mission(tmp_path: Path) 
     assert _cli.main(["example", "two-car", str(mission), "--force", "--no-images"]) == 0
     assert (keep / "precious.txt").read_text() == "x"
     assert not (mission / "link").exists()
+
+
+def test_export_embed_images_does_not_exfiltrate_a_file_named_by_the_database(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    secret = tmp_path / "secret.txt"
+    secret.write_text("private-bytes")
+    mission = tmp_path / "m"
+    build_two_car_example(mission, images=False).close()
+    with MissionStore.open(mission) as store:
+        store.query(f"MATCH (t:Target {{id: 'car-1'}}) SET t.image = '{secret}'")
+    out = tmp_path / "out"
+    assert _cli.main(["export", str(mission), "--parquet", str(out), "--embed-images"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("lsg: error: Target 'car-1'.image: must be a path inside")
+    leaked = [p for p in out.rglob("*") if p.is_file() and b"private-bytes" in p.read_bytes()]
+    assert leaked == []
+    assert not any(p.name.startswith("mission_id=") for p in out.rglob("*"))

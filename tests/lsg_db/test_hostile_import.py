@@ -10,7 +10,13 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from lsg_db import MissionStore, ValidationError, export_parquet, import_parquet
+from lsg_db import (
+    MissionStore,
+    ValidationError,
+    build_two_car_example,
+    export_parquet,
+    import_parquet,
+)
 
 
 def _edit(dataset: Path, folder: str, column: str, row: int, value: object) -> None:
@@ -124,3 +130,54 @@ def test_the_intact_dataset_still_imports(embedded: Path, two_car: MissionStore,
         assert path is not None and source is not None
         assert path.read_bytes() == source.read_bytes()
         assert path.resolve().is_relative_to((tmp_path / "copy" / "images").resolve())
+
+
+def test_a_plain_dataset_with_an_image_path_outside_the_mission_is_refused(
+        two_car: MissionStore, tmp_path: Path) -> None:
+    """Issue 14, major 3: the path was stored, and a later export --embed-images read the
+    file it names."""
+    export_parquet(two_car, tmp_path / "ds")
+    secret = tmp_path / "secret.txt"
+    secret.write_text("private")
+    _edit(tmp_path / "ds", "target", "image", 1, "../secret.txt")
+    with pytest.raises(ValidationError, match=r"Target 'car-1'\.image: must be a path inside"):
+        import_parquet(tmp_path / "ds", tmp_path / "copy")
+    assert not (tmp_path / "copy").exists()
+
+
+@pytest.fixture
+def leaky(tmp_path: Path) -> tuple[Path, Path]:
+    """A mission whose database names a file outside it as an image (written with raw Cypher,
+    as an older lsg-db's import let it be), and the secret file."""
+    secret = tmp_path / "secret.txt"
+    secret.write_text("private")
+    mission = tmp_path / "leaky"
+    build_two_car_example(mission).close()
+    with MissionStore.open(mission) as store:
+        store.query(f"MATCH (t:Target {{id: 'car-0'}}) SET t.image = '{secret}'")
+    return mission, secret
+
+
+def test_export_never_reads_an_image_outside_the_mission(leaky: tuple[Path, Path],
+                                                         tmp_path: Path) -> None:
+    mission, _ = leaky
+    with MissionStore.open(mission, read_only=True) as store:
+        with pytest.raises(ValidationError, match=r"Target 'car-0'\.image: must be a path"):
+            export_parquet(store, tmp_path / "out", embed_images=True)
+        with pytest.raises(ValidationError, match=r"Target 'car-0'\.image: must be a path"):
+            export_parquet(store, tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_export_never_copies_a_linked_image(tmp_path: Path) -> None:
+    secret = tmp_path / "secret.txt"
+    secret.write_text("private")
+    mission = tmp_path / "m"
+    build_two_car_example(mission).close()
+    (mission / "images" / "car-0.png").unlink()
+    (mission / "images" / "car-0.png").symlink_to(secret)
+    with MissionStore.open(mission, read_only=True) as store:
+        for embed in (False, True):
+            with pytest.raises(ValidationError, match="symbolic link"):
+                export_parquet(store, tmp_path / "out", embed_images=embed)
+    assert not (tmp_path / "out").exists()

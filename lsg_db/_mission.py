@@ -15,6 +15,7 @@ import datetime as dt
 import fcntl
 import json
 import os
+import re
 import shutil
 import socket
 import threading
@@ -25,9 +26,36 @@ from typing import Any
 
 from ._errors import MissionExistsError, MissionLockedError, MissionNotFoundError, ValidationError
 
-__all__ = ["Manifest", "MissionPaths", "WriterLock", "remove_mission"]
+__all__ = ["MAX_MISSION_ID", "Manifest", "MissionPaths", "WriterLock", "check_mission_id",
+           "remove_mission"]
 
 MANIFEST_FORMAT = "lsg-mission"
+#: The longest mission id accepted (characters).
+MAX_MISSION_ID = 128
+_MISSION_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+
+
+def check_mission_id(value: object, *, where: str = "mission_id") -> str:
+    """A mission id: letters, digits, ``.``, ``_`` and ``-``, starting with a letter or digit,
+    at most :data:`MAX_MISSION_ID` characters. It names folders (``mission_id=<id>``
+    partitions), so it can never be a path (no ``/``, no ``..``) nor hold control characters.
+
+    Examples
+    --------
+    >>> check_mission_id("20261215T140000-1a2b3c4d")
+    '20261215T140000-1a2b3c4d'
+    >>> check_mission_id("x/../../ESCAPED")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    lsg_db._errors.ValidationError: mission_id: must be letters, digits, '.', '_' or '-' ...
+    """
+    if not isinstance(value, str) or len(value) > MAX_MISSION_ID or not _MISSION_ID.fullmatch(
+            value):
+        shown = repr(value) if len(repr(value)) <= 80 else repr(value)[:77] + "..."
+        raise ValidationError(
+            f"must be letters, digits, '.', '_' or '-' (starting with a letter or digit, at "
+            f"most {MAX_MISSION_ID} characters), got {shown}", field=where)
+    return value
 
 
 @dataclass(frozen=True)
@@ -73,6 +101,9 @@ class Manifest:
     def now() -> str:
         return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
 
+    def __post_init__(self) -> None:
+        check_mission_id(self.mission_id)
+
     def with_schema_version(self, version: int) -> Manifest:
         return replace(self, schema_version=version)
 
@@ -88,10 +119,20 @@ class Manifest:
             raise MissionNotFoundError(f"no mission at {path.parent} (no {path.name} in it)")
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
+            if not isinstance(data, dict):
+                raise ValueError(f"it holds a JSON {type(data).__name__}, not an object")
             if data.get("format") != MANIFEST_FORMAT:
                 raise ValueError(f"format is {data.get('format')!r}, not {MANIFEST_FORMAT!r}")
             known = {f for f in cls.__dataclass_fields__}
-            return cls(**{k: v for k, v in data.items() if k in known})
+            manifest = cls(**{k: v for k, v in data.items() if k in known})
+            for name, kind in (("engine", str), ("engine_version", str), ("created", str),
+                               ("schema_version", int), ("params", dict)):
+                value = getattr(manifest, name)
+                if not isinstance(value, kind) or isinstance(value, bool):
+                    raise ValueError(f"{name} must be {kind.__name__}, got {value!r}"[:200])
+            if manifest.scenario is not None and not isinstance(manifest.scenario, str):
+                raise ValueError(f"scenario must be a string, got {manifest.scenario!r}"[:200])
+            return manifest
         except (ValueError, TypeError) as exc:
             raise ValidationError(f"{path} is not a valid mission manifest: {exc}") from exc
 

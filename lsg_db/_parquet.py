@@ -35,6 +35,7 @@ from ._catalogue import Catalogue, NodeTable, catalogue_of
 from ._errors import MissionExistsError, MissionNotFoundError, ValidationError
 from ._events import validate_events
 from ._images import IMAGES_DIR, check_image_path, image_file, write_image_bytes
+from ._mission import check_mission_id
 from ._model import AGENT_TABLE, Agent, Layer
 from ._schema import Schema, default_schema
 from ._store import MissionStore
@@ -81,7 +82,7 @@ def export_parquet(
     """Write the mission into a Parquet dataset at ``out`` (other missions may already be
     there). Returns the dataset path."""
     out = Path(out)
-    mission = store.mission_id
+    mission = _agreed_mission_id(store)
     meta = {
         b"lsg_db.schema_version": str(store.schema.version).encode(),
         b"lsg_db.engine": store.engine.encode(),
@@ -122,6 +123,20 @@ def export_parquet(
         dest.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(source_file, dest)
     return out
+
+
+def _agreed_mission_id(store: MissionStore) -> str:
+    """The mission's id, when its manifest and its database agree on it (and it follows the one
+    rule for mission ids: it names the dataset's partitions)."""
+    mission = check_mission_id(store.mission_id)
+    stored = store.query("MATCH (m:LSGMeta {key: 'mission_id'}) RETURN m.value AS v"
+                         ).column("v").to_pylist()
+    if stored != [mission]:
+        raise ValidationError(
+            f"mission {store.path}: its mission.json says mission id {mission!r}, its database "
+            f"{_short(stored[0]) if stored else 'none'}; the manifest was edited or the mission "
+            "is damaged", field="mission_id")
+    return mission
 
 
 def _read_image(root: Path, rel: str, *, record: str) -> bytes:
@@ -257,7 +272,11 @@ def _read_plan(dataset: Path, mission_id: str, catalogue: Catalogue) -> _Plan:
     if scenario is not None and not isinstance(scenario, str):
         raise ValidationError(f"scenario must be a string, got {_short(scenario)}",
                               record="missions", field="scenario")
-    params = {**source.get("params", {}), "imported_from": str(source.get("mission_id"))}
+    source_id = check_mission_id(source.get("mission_id"), where="missions.mission_id")
+    if source_id != mission_id:
+        raise ValidationError(f"the manifest in partition mission_id={mission_id} names mission "
+                              f"{source_id!r}", record="missions", field="mission_id")
+    params = {**source.get("params", {}), "imported_from": source_id}
     nodes: dict[str, pa.Table] = {}
     events = None
     embedded: list[tuple[str, bytes, str]] = []

@@ -3,6 +3,7 @@ outside the mission, no mission deleted from under its writer."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -109,3 +110,19 @@ def test_export_embed_images_does_not_exfiltrate_a_file_named_by_the_database(
     leaked = [p for p in out.rglob("*") if p.is_file() and b"private-bytes" in p.read_bytes()]
     assert leaked == []
     assert not any(p.name.startswith("mission_id=") for p in out.rglob("*"))
+
+
+def test_export_of_an_edited_manifest_id_writes_nothing_outside(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    mission = tmp_path / "m"
+    build_two_car_example(mission, images=False).close()
+    manifest = json.loads((mission / "mission.json").read_text())
+    manifest["mission_id"] = "x/../../ESCAPED"
+    (mission / "mission.json").write_text(json.dumps(manifest))
+    before = set(tmp_path.rglob("*"))
+    out = tmp_path / "out" / "ds"
+    assert _cli.main(["export", str(mission), "--parquet", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("lsg: error: ") and "mission_id: must be letters" in err
+    assert err.count("\n") == 1
+    assert set(tmp_path.rglob("*")) == before

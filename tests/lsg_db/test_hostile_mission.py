@@ -3,6 +3,7 @@ never removed, a manifest whose id disagrees with the database refused."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -11,7 +12,9 @@ from lsg_db import (
     MissionExistsError,
     MissionLockedError,
     MissionStore,
+    ValidationError,
     build_two_car_example,
+    export_parquet,
     remove_mission,
 )
 
@@ -46,3 +49,59 @@ def test_remove_mission_refuses_a_directory_that_is_not_a_mission(tmp_path: Path
     with pytest.raises(MissionExistsError, match="not a mission"):
         remove_mission(tmp_path / "d")
     assert (tmp_path / "d" / "file").exists()
+
+
+def _edit_manifest(mission: Path, **changes: object) -> None:
+    path = mission / "mission.json"
+    data = json.loads(path.read_text())
+    data.update(changes)
+    path.write_text(json.dumps(data))
+
+
+@pytest.mark.parametrize("bad", ["x/../../ESCAPED", "..", "/etc", "a\x1b[31m", "", "x" * 200,
+                                 7, None])
+def test_a_manifest_mission_id_that_is_not_an_id_is_refused(tmp_path: Path, bad: object
+                                                            ) -> None:
+    build_two_car_example(tmp_path / "m", images=False).close()
+    _edit_manifest(tmp_path / "m", mission_id=bad)
+    with pytest.raises(ValidationError, match=r"not a valid mission manifest: mission_id: must "
+                                              r"be letters, digits"):
+        MissionStore.open(tmp_path / "m", read_only=True)
+
+
+def test_export_refuses_an_escaping_manifest_id_and_writes_nothing(tmp_path: Path) -> None:
+    """Issue 14, major 4: ``mission_id`` edited to ``x/../../ESCAPED``."""
+    mission = tmp_path / "m"
+    build_two_car_example(mission, images=False).close()
+    _edit_manifest(mission, mission_id="x/../../ESCAPED")
+    out = tmp_path / "out" / "ds"
+    before = {p for p in tmp_path.rglob("*")}
+    with pytest.raises(ValidationError, match="mission_id"), \
+            MissionStore.open(mission, read_only=True) as store:
+        export_parquet(store, out)
+    assert {p for p in tmp_path.rglob("*")} == before
+
+
+def test_export_refuses_a_manifest_id_the_database_does_not_hold(tmp_path: Path) -> None:
+    mission = tmp_path / "m"
+    build_two_car_example(mission, images=False).close()
+    with MissionStore.open(mission, read_only=True) as store:
+        real = store.mission_id
+    _edit_manifest(mission, mission_id="20200101T000000-deadbeef")
+    with MissionStore.open(mission, read_only=True) as store, \
+            pytest.raises(ValidationError, match=f"its database '{real}'"):
+        export_parquet(store, tmp_path / "ds")
+    assert not (tmp_path / "ds").exists()
+
+
+@pytest.mark.parametrize(("text", "why"), [
+    ("[]", "JSON list, not an object"),
+    ('{"format": "lsg-mission", "mission_id": "a", "engine": "ladybug", "engine_version": "1",'
+     ' "schema_version": "1", "created": "now"}', "schema_version must be int, got '1'"),
+])
+def test_a_malformed_manifest_is_one_validation_error(tmp_path: Path, text: str, why: str
+                                                      ) -> None:
+    build_two_car_example(tmp_path / "m", images=False).close()
+    (tmp_path / "m" / "mission.json").write_text(text)
+    with pytest.raises(ValidationError, match=why):
+        MissionStore.open(tmp_path / "m", read_only=True)

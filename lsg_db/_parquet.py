@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from ._bulk import conform_edges, conform_nodes, edge_columns, validate_bulk
@@ -212,9 +213,45 @@ def _image_files(root: Path) -> list[tuple[Path, str]]:
     return sorted(found)
 
 
+#: The longest text a dataset's cell may hold: labels, ids, classes and other short strings,
+#: and an event's JSON detail.
+MAX_TEXT = 1024
+MAX_DETAIL = 1 << 20
+_CONTROL = r"[\x{00}-\x{1f}\x{7f}-\x{9f}]"
+
+
+def _check_text(table: str, data: pa.Table) -> None:
+    """Every string cell of a dataset's table: no control characters (C0, DEL, C1: terminal
+    escapes among them), and not longer than :data:`MAX_TEXT` (:data:`MAX_DETAIL` for JSON
+    detail). Vectorised; the error names the first offending row."""
+    ids = data.column("id") if "id" in data.column_names else None
+    for name, column in zip(data.column_names, data.columns, strict=True):
+        if not (pa.types.is_string(column.type) or pa.types.is_large_string(column.type)):
+            continue
+        limit = MAX_DETAIL if name == "detail" else MAX_TEXT
+        bad = pc.fill_null(pc.greater(pc.utf8_length(column), limit), False)
+        why = f"is longer than {limit} characters"
+        if not pc.any(bad).as_py() and name != "detail":
+            bad = pc.fill_null(pc.match_substring_regex(column, _CONTROL), False)
+            why = "contains a control character (terminal escapes among them)"
+        if pc.any(bad).as_py():
+            row = int(pc.index(bad, True).as_py())
+            nid = ids[row].as_py() if ids is not None else None
+            where = f"{table} {_short(nid)}" if isinstance(nid, str) and len(nid) <= MAX_TEXT \
+                else f"{table} row {row}"
+            raise ValidationError(f"{why}: {_short(column[row].as_py())}", record=where,
+                                  field=name)
+
+
 def _check_rows(table: str, data: pa.Table) -> None:
-    """The API's rules for what a node's label, id, parent and image may be, row by row."""
+    """The API's rules for what a node's label, class, id, parent and image may be, row by
+    row (after :func:`_check_text`)."""
+    _check_text(table, data)
     names = data.column_names
+    if "class" in names:
+        for row, value in enumerate(data.column("class").to_pylist()):
+            if value is not None:
+                as_label(value, record=f"{table} row {row}", field="class")
     cols = {c: data.column(c).to_pylist() for c in ("id", "label", "parent", "image")
             if c in names}
     ids = cols.get("id", [None] * data.num_rows)
@@ -289,7 +326,9 @@ def _read_plan(dataset: Path, mission_id: str, catalogue: Catalogue) -> _Plan:
             raise ValidationError(f"{dataset} lacks the {table.name} table of mission "
                                   f"{mission_id}", record=table.name)
         data = _read_table(dataset, _folder(table.name), partition)
-        if table is not catalogue.events:
+        if table is catalogue.events:
+            _check_text(table.name, data)
+        else:
             _check_rows(table.name, data)
         if "image_png" in data.column_names:
             if "image" not in data.column_names:
@@ -320,6 +359,7 @@ def _read_plan(dataset: Path, mission_id: str, catalogue: Catalogue) -> _Plan:
     for layer in Layer:
         data = _read_table(dataset, layer.edge_table.lower(), partition)
         rel = catalogue.edges(layer)
+        _check_text(rel.name, data)
         for column in ("from_table", "to_table"):
             if column not in data.column_names:
                 raise ValidationError(f"column {column!r} is missing", record=rel.name)

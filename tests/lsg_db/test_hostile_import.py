@@ -11,7 +11,12 @@ import pyarrow.parquet as pq
 import pytest
 
 from lsg_db import (
+    EdgeKind,
+    MissionEvent,
     MissionStore,
+    Phase,
+    Target,
+    TargetEdge,
     ValidationError,
     build_two_car_example,
     export_parquet,
@@ -181,3 +186,54 @@ def test_export_never_copies_a_linked_image(tmp_path: Path) -> None:
             with pytest.raises(ValidationError, match="symbolic link"):
                 export_parquet(store, tmp_path / "out", embed_images=embed)
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(("label", "why"), [
+    ("car/0", "without '/'"),
+    ("car-0\n", "control character"),
+    ("car-\x1b[2J\x1b]0;pwned\x07", "control character"),
+    ("car-\x9b31m", "control character"),
+    ("x" * (50 * 1024 * 1024), "longer than 1024 characters"),
+    ("", "non-empty string"),
+    ("..", "must not be '..'"),
+])
+def test_import_applies_the_label_rules(two_car: MissionStore, tmp_path: Path, label: str,
+                                        why: str) -> None:
+    """Issue 14, major 5: such labels were imported and later printed raw to the terminal."""
+    export_parquet(two_car, tmp_path / "ds")
+    _edit(tmp_path / "ds", "target", "label", 0, label)
+    with pytest.raises(ValidationError, match=rf"Target 'car-0'\.label: .*{why}") as caught:
+        import_parquet(tmp_path / "ds", tmp_path / "copy")
+    assert len(str(caught.value)) < 400  # the error never echoes the 50 MB
+    assert not (tmp_path / "copy").exists()
+
+
+@pytest.mark.parametrize(("folder", "column", "value", "match"), [
+    ("target", "class", "car\x1b[31m", r"Target 'car-0'\.class: contains a control"),
+    ("target", "class", "ca/r", r"Target row 0\.class: must be a non-empty string"),
+    ("target", "removed_reason", "x" * 5000, r"Target 'car-0'\.removed_reason: is longer"),
+    ("agent", "label", "sp\x1bot", r"Agent 'spot'\.label: contains a control"),
+    ("target_edge", "kind", "symbolic\x07", r"TARGET_EDGE row 0\.kind: contains a control"),
+    ("pose", "id", "car-0/Level-0/../pose-0", r"Pose .*\.id: must not have a '\.' or '\.\.'"),
+    ("pose", "id", "car-0/Level-0/pose-X", r"Pose .*\.id: .*does not end in its label"),
+])
+def test_every_text_column_is_checked(two_car: MissionStore, tmp_path: Path, folder: str,
+                                      column: str, value: str, match: str) -> None:
+    export_parquet(two_car, tmp_path / "ds")
+    _edit(tmp_path / "ds", folder, column, 0, value)
+    with pytest.raises(ValidationError, match=match):
+        import_parquet(tmp_path / "ds", tmp_path / "copy")
+    assert not (tmp_path / "copy").exists()
+
+
+def test_event_text_is_checked(tmp_path: Path) -> None:
+    with MissionStore.create(tmp_path / "m") as mission:
+        with mission.transaction(t=1.5) as tx:
+            car = tx.add(Target("car-0", "car", (4, 2, 0.8), 0.9, 5000, (640, 480)))
+            tx.add(TargetEdge(mission.agent, car, EdgeKind.SYMBOLIC))
+            tx.add(MissionEvent(Phase.EXPLORE_360, "register", target=car))
+        export_parquet(mission, tmp_path / "ds")
+    _edit(tmp_path / "ds", "missionevent", "kind", 0, "reg\x1b[0m")
+    with pytest.raises(ValidationError, match=r"MissionEvent .*\.kind: contains a control"):
+        import_parquet(tmp_path / "ds", tmp_path / "copy")
+    assert not (tmp_path / "copy").exists()

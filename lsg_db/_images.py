@@ -101,7 +101,18 @@ def image_file(root: Path, rel: object, *, record: str | None = None,
 
 
 def write_image(path: Path, image: Any) -> None:
-    """Write a uint8 array as PNG (fast compression) or copy an image file, atomically."""
+    """Write a uint8 array as PNG (fast compression) or copy an image file, atomically.
+
+    Raises
+    ------
+    ValidationError
+        ``path`` has a ``..`` or ``.`` part (a node id made of such labels would place its
+        image outside the mission's ``images/``).
+    """
+    rel = path.parts[path.parts.index(IMAGES_DIR):] if IMAGES_DIR in path.parts else path.parts
+    if any(part in (".", "..") for part in rel):
+        raise ValidationError(f"image path {path} has a '.' or '..' part; images stay inside "
+                              "the mission's images/ folder", field="image")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     if isinstance(image, np.ndarray):

@@ -6,12 +6,16 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from lsg_db import (
+    Level,
     MissionExistsError,
     MissionLockedError,
     MissionStore,
+    Pose,
+    Target,
     ValidationError,
     build_two_car_example,
     export_parquet,
@@ -105,3 +109,19 @@ def test_a_malformed_manifest_is_one_validation_error(tmp_path: Path, text: str,
     (tmp_path / "m" / "mission.json").write_text(text)
     with pytest.raises(ValidationError, match=why):
         MissionStore.open(tmp_path / "m", read_only=True)
+
+
+def test_a_frame_whose_image_would_leave_the_mission_writes_nothing(tmp_path: Path) -> None:
+    """A target and a level labelled '..' (the label rules allow it) put a pose's image at
+    images/../../pose-0.png, outside the mission: the frame is refused, nothing written."""
+    with MissionStore.create(tmp_path / "m") as mission:
+        with mission.transaction(t=1.0) as tx:
+            tx.add(Target("..", "car", (4, 2, 0.8), 0.9, 5000, (640, 480)))
+            tx.add(Level(parent="..", index=0, position=(4, 2, 0), label=".."))
+        with pytest.raises(ValidationError, match=r"has a '\.' or '\.\.' part"), \
+                mission.transaction(t=2.0) as tx:
+            tx.add(Pose(parent="../..", index=0, pose=(0, 0, 0, 0, 0, 0, 1),
+                        image=np.zeros((4, 4, 3), np.uint8)))
+    assert not (tmp_path / "pose-0.png").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m"]
+    assert list((tmp_path / "m" / "images").iterdir()) == []

@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import uuid
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -429,9 +430,20 @@ def import_parquet(
                                    suggestions=found[:3])
     plan = _read_plan(dataset, mission_id, catalogue_of(schema or default_schema()))
     target = Path(path)
-    created_dir = not os.path.lexists(target)
-    before = set() if created_dir or not target.is_dir() else set(os.listdir(target))
-    store = MissionStore.create(target, agent=plan.agent, scenario=plan.scenario,
+    if (target / "mission.json").exists() or (target / "lsg.db").exists():
+        raise MissionExistsError(f"{target} already holds a mission")
+    # built beside the target and renamed into place when complete (onto nothing or an empty
+    # directory), so a killed import never leaves a mission at ``path`` that reads as valid
+    staged = not os.path.lexists(target) or (
+        target.is_dir() and not target.is_symlink() and not any(target.iterdir()))
+    if staged:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        build = target.parent / f".{target.name}.importing-{uuid.uuid4().hex[:8]}"
+    else:
+        build = target
+    created_dir = not os.path.lexists(build)
+    before = set() if created_dir or not build.is_dir() else set(os.listdir(build))
+    store = MissionStore.create(build, agent=plan.agent, scenario=plan.scenario,
                                 params=plan.params, engine=engine, schema=schema)
     try:
         store.bulk_load(plan.nodes, plan.edges, events=plan.events)
@@ -439,9 +451,13 @@ def import_parquet(
             write_image_bytes(store.path, rel, blob, record=record)
         for source_file, rel in plan.files:
             write_image_bytes(store.path, rel, source_file.read_bytes(), record="images")
+        if staged:
+            store.close()
+            os.rename(build, target)
+            store = MissionStore.open(target, engine=engine, schema=schema)
     except BaseException:
         store.close()
-        _undo(target, created_dir=created_dir, before=before)
+        _undo(build, created_dir=created_dir, before=before)
         raise
     return store
 

@@ -115,6 +115,9 @@ class Manifest:
 
     @classmethod
     def read(cls, path: Path) -> Manifest:
+        if not path.parent.is_dir():
+            what = "is not a directory" if path.parent.exists() else "does not exist"
+            raise MissionNotFoundError(f"no mission at {path.parent}: the path {what}")
         if not path.is_file():
             raise MissionNotFoundError(f"no mission at {path.parent} (no {path.name} in it)")
         try:

@@ -237,3 +237,28 @@ def test_event_text_is_checked(tmp_path: Path) -> None:
     with pytest.raises(ValidationError, match=r"MissionEvent .*\.kind: contains a control"):
         import_parquet(tmp_path / "ds", tmp_path / "copy")
     assert not (tmp_path / "copy").exists()
+
+
+@pytest.mark.parametrize(("manifest", "match"), [
+    ("[1,2,3]", "not a JSON object"),
+    ("{not json", "is not valid"),
+    ('{"mission_id": "a/../b", "params": {}}', r"missions\.mission_id: must be letters"),
+    ('{"mission_id": "x", "params": []}', "params object"),
+])
+def test_a_bad_dataset_manifest_is_one_validation_error(two_car: MissionStore, tmp_path: Path,
+                                                        manifest: str, match: str) -> None:
+    export_parquet(two_car, tmp_path / "ds")
+    _edit(tmp_path / "ds", "missions", "manifest", 0, manifest)
+    with pytest.raises(ValidationError, match=match):
+        import_parquet(tmp_path / "ds", tmp_path / "copy")
+    assert not (tmp_path / "copy").exists()
+
+
+def test_a_file_that_is_not_parquet_is_one_validation_error(two_car: MissionStore,
+                                                            tmp_path: Path) -> None:
+    export_parquet(two_car, tmp_path / "ds")
+    part = next((tmp_path / "ds" / "level").glob("mission_id=*/part-0.parquet"))
+    part.write_bytes(b"PAR1 this is not parquet")
+    with pytest.raises(ValidationError, match=r"level/mission_id=.* is not a readable Parquet"):
+        import_parquet(tmp_path / "ds", tmp_path / "copy")
+    assert not (tmp_path / "copy").exists()

@@ -13,6 +13,7 @@ from lsg_db import (
     Level,
     MissionExistsError,
     MissionLockedError,
+    MissionNotFoundError,
     MissionStore,
     Pose,
     Target,
@@ -125,3 +126,14 @@ def test_a_frame_whose_image_would_leave_the_mission_writes_nothing(tmp_path: Pa
     assert not (tmp_path / "pose-0.png").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m"]
     assert list((tmp_path / "m" / "images").iterdir()) == []
+
+
+def test_a_missing_directory_is_named_as_missing(tmp_path: Path) -> None:
+    with pytest.raises(MissionNotFoundError, match="the path does not exist"):
+        MissionStore.open(tmp_path / "nowhere", read_only=True)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(MissionNotFoundError, match="the path is not a directory"):
+        MissionStore.open(tmp_path / "file", read_only=True)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(MissionNotFoundError, match=r"no mission\.json in it"):
+        MissionStore.open(tmp_path / "empty", read_only=True)

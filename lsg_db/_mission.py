@@ -15,6 +15,8 @@ import datetime as dt
 import fcntl
 import json
 import os
+import re
+import shutil
 import socket
 import threading
 import uuid
@@ -22,11 +24,38 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from ._errors import MissionLockedError, MissionNotFoundError, ValidationError
+from ._errors import MissionExistsError, MissionLockedError, MissionNotFoundError, ValidationError
 
-__all__ = ["Manifest", "MissionPaths", "WriterLock"]
+__all__ = ["MAX_MISSION_ID", "Manifest", "MissionPaths", "WriterLock", "check_mission_id",
+           "remove_mission"]
 
 MANIFEST_FORMAT = "lsg-mission"
+#: The longest mission id accepted (characters).
+MAX_MISSION_ID = 128
+_MISSION_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+
+
+def check_mission_id(value: object, *, where: str = "mission_id") -> str:
+    """A mission id: letters, digits, ``.``, ``_`` and ``-``, starting with a letter or digit,
+    at most :data:`MAX_MISSION_ID` characters. It names folders (``mission_id=<id>``
+    partitions), so it can never be a path (no ``/``, no ``..``) nor hold control characters.
+
+    Examples
+    --------
+    >>> check_mission_id("20261215T140000-1a2b3c4d")
+    '20261215T140000-1a2b3c4d'
+    >>> check_mission_id("x/../../ESCAPED")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    lsg_db._errors.ValidationError: mission_id: must be letters, digits, '.', '_' or '-' ...
+    """
+    if not isinstance(value, str) or len(value) > MAX_MISSION_ID or not _MISSION_ID.fullmatch(
+            value):
+        shown = repr(value) if len(repr(value)) <= 80 else repr(value)[:77] + "..."
+        raise ValidationError(
+            f"must be letters, digits, '.', '_' or '-' (starting with a letter or digit, at "
+            f"most {MAX_MISSION_ID} characters), got {shown}", field=where)
+    return value
 
 
 @dataclass(frozen=True)
@@ -72,6 +101,9 @@ class Manifest:
     def now() -> str:
         return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
 
+    def __post_init__(self) -> None:
+        check_mission_id(self.mission_id)
+
     def with_schema_version(self, version: int) -> Manifest:
         return replace(self, schema_version=version)
 
@@ -83,14 +115,27 @@ class Manifest:
 
     @classmethod
     def read(cls, path: Path) -> Manifest:
+        if not path.parent.is_dir():
+            what = "is not a directory" if path.parent.exists() else "does not exist"
+            raise MissionNotFoundError(f"no mission at {path.parent}: the path {what}")
         if not path.is_file():
             raise MissionNotFoundError(f"no mission at {path.parent} (no {path.name} in it)")
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
+            if not isinstance(data, dict):
+                raise ValueError(f"it holds a JSON {type(data).__name__}, not an object")
             if data.get("format") != MANIFEST_FORMAT:
                 raise ValueError(f"format is {data.get('format')!r}, not {MANIFEST_FORMAT!r}")
             known = {f for f in cls.__dataclass_fields__}
-            return cls(**{k: v for k, v in data.items() if k in known})
+            manifest = cls(**{k: v for k, v in data.items() if k in known})
+            for name, kind in (("engine", str), ("engine_version", str), ("created", str),
+                               ("schema_version", int), ("params", dict)):
+                value = getattr(manifest, name)
+                if not isinstance(value, kind) or isinstance(value, bool):
+                    raise ValueError(f"{name} must be {kind.__name__}, got {value!r}"[:200])
+            if manifest.scenario is not None and not isinstance(manifest.scenario, str):
+                raise ValueError(f"scenario must be a string, got {manifest.scenario!r}"[:200])
+            return manifest
         except (ValueError, TypeError) as exc:
             raise ValidationError(f"{path} is not a valid mission manifest: {exc}") from exc
 
@@ -106,25 +151,36 @@ class WriterLock:
     """
 
     def __init__(self, path: Path) -> None:
-        self.path = path.resolve()
+        self.path = path.parent.resolve() / path.name  # never the target of a link
         self._fd: int | None = None
 
-    def acquire(self) -> None:
+    def acquire(self, *, hint: str | None = None) -> None:
+        """Take the lock or raise :class:`MissionLockedError` naming who holds it and ``hint``.
+
+        The lock file is never opened through a symbolic link.
+        """
         with _held_lock:
             if self.path in _held:
                 raise MissionLockedError(
                     f"mission {self.path.parent} is already open for writing in this process "
-                    f"(PID {os.getpid()}); close it first or open it read-only"
+                    f"(PID {os.getpid()}); {hint or 'close it first or open it read-only'}"
                 )
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+            except OSError as exc:
+                raise MissionLockedError(
+                    f"cannot open the writer lock {self.path}: {exc.strerror} (a lock file is "
+                    "never followed through a link)"
+                ) from exc
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                holder = os.read(fd, 200).decode("utf-8", "replace").strip() or "another process"
+                raw = os.read(fd, 200).decode("utf-8", "replace").strip()
+                holder = "".join(c if c.isprintable() else "?" for c in raw) or "another process"
                 os.close(fd)
                 raise MissionLockedError(
-                    f"mission {self.path.parent} is being written by {holder}; open it "
-                    f"read-only (read_only=True) or stop that writer"
+                    f"mission {self.path.parent} is being written by {holder}; "
+                    f"{hint or 'open it read-only (read_only=True) or stop that writer'}"
                 ) from None
             os.ftruncate(fd, 0)
             os.write(
@@ -143,3 +199,33 @@ class WriterLock:
             os.close(self._fd)
             self._fd = None
             _held.discard(self.path)
+
+
+def remove_mission(path: str | os.PathLike[str]) -> None:
+    """Delete the mission at ``path`` (its directory stays, empty but for the lock file), while
+    holding its writer lock, so a mission that a live writer holds is never removed.
+
+    Entries are removed without following links (a link is deleted, never its target).
+
+    Raises
+    ------
+    MissionExistsError
+        ``path`` exists and is not a mission (no ``mission.json``); nothing is removed.
+    MissionLockedError
+        Another writer holds the mission; the message names it. Nothing is removed.
+    """
+    paths = MissionPaths(Path(path))
+    if not paths.manifest.is_file() or paths.manifest.is_symlink():
+        raise MissionExistsError(f"{paths.root} exists and is not a mission; not removing it")
+    lock = WriterLock(paths.lock)
+    lock.acquire(hint="not removing it: stop that writer first")
+    try:
+        for entry in sorted(paths.root.iterdir()):
+            if entry.name == paths.lock.name:
+                continue
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
+    finally:
+        lock.release()

@@ -1,0 +1,139 @@
+"""Hostile mission directories: a writer lock never followed through a link, a held mission
+never removed, a manifest whose id disagrees with the database refused."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lsg_db import (
+    Level,
+    MissionExistsError,
+    MissionLockedError,
+    MissionNotFoundError,
+    MissionStore,
+    Pose,
+    Target,
+    ValidationError,
+    build_two_car_example,
+    export_parquet,
+    remove_mission,
+)
+
+
+def test_a_linked_writer_lock_is_refused_and_its_target_untouched(tmp_path: Path) -> None:
+    with MissionStore.create(tmp_path / "m"):
+        pass
+    victim = tmp_path / "victim.txt"
+    victim.write_text("do not truncate me")
+    lock = tmp_path / "m" / "writer.lock"
+    lock.unlink()
+    lock.symlink_to(victim)
+    with pytest.raises(MissionLockedError, match=r"writer\.lock"):
+        MissionStore.open(tmp_path / "m")
+    assert victim.read_text() == "do not truncate me"
+
+
+def test_remove_mission_refuses_a_mission_open_for_writing(tmp_path: Path) -> None:
+    with MissionStore.create(tmp_path / "m") as store:
+        with pytest.raises(MissionLockedError, match="not removing it"):
+            remove_mission(tmp_path / "m")
+        assert (tmp_path / "m" / "mission.json").is_file()
+        assert store.local_graph is not None
+    remove_mission(tmp_path / "m")
+    assert [p.name for p in (tmp_path / "m").iterdir()] == ["writer.lock"]
+    build_two_car_example(tmp_path / "m", images=False).close()  # the directory is reusable
+
+
+def test_remove_mission_refuses_a_directory_that_is_not_a_mission(tmp_path: Path) -> None:
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "file").write_text("x")
+    with pytest.raises(MissionExistsError, match="not a mission"):
+        remove_mission(tmp_path / "d")
+    assert (tmp_path / "d" / "file").exists()
+
+
+def _edit_manifest(mission: Path, **changes: object) -> None:
+    path = mission / "mission.json"
+    data = json.loads(path.read_text())
+    data.update(changes)
+    path.write_text(json.dumps(data))
+
+
+@pytest.mark.parametrize("bad", ["x/../../ESCAPED", "..", "/etc", "a\x1b[31m", "", "x" * 200,
+                                 7, None])
+def test_a_manifest_mission_id_that_is_not_an_id_is_refused(tmp_path: Path, bad: object
+                                                            ) -> None:
+    build_two_car_example(tmp_path / "m", images=False).close()
+    _edit_manifest(tmp_path / "m", mission_id=bad)
+    with pytest.raises(ValidationError, match=r"not a valid mission manifest: mission_id: must "
+                                              r"be letters, digits"):
+        MissionStore.open(tmp_path / "m", read_only=True)
+
+
+def test_export_refuses_an_escaping_manifest_id_and_writes_nothing(tmp_path: Path) -> None:
+    """Issue 14, major 4: ``mission_id`` edited to ``x/../../ESCAPED``."""
+    mission = tmp_path / "m"
+    build_two_car_example(mission, images=False).close()
+    _edit_manifest(mission, mission_id="x/../../ESCAPED")
+    out = tmp_path / "out" / "ds"
+    before = {p for p in tmp_path.rglob("*")}
+    with pytest.raises(ValidationError, match="mission_id"), \
+            MissionStore.open(mission, read_only=True) as store:
+        export_parquet(store, out)
+    assert {p for p in tmp_path.rglob("*")} == before
+
+
+def test_export_refuses_a_manifest_id_the_database_does_not_hold(tmp_path: Path) -> None:
+    mission = tmp_path / "m"
+    build_two_car_example(mission, images=False).close()
+    with MissionStore.open(mission, read_only=True) as store:
+        real = store.mission_id
+    _edit_manifest(mission, mission_id="20200101T000000-deadbeef")
+    with MissionStore.open(mission, read_only=True) as store, \
+            pytest.raises(ValidationError, match=f"its database '{real}'"):
+        export_parquet(store, tmp_path / "ds")
+    assert not (tmp_path / "ds").exists()
+
+
+@pytest.mark.parametrize(("text", "why"), [
+    ("[]", "JSON list, not an object"),
+    ('{"format": "lsg-mission", "mission_id": "a", "engine": "ladybug", "engine_version": "1",'
+     ' "schema_version": "1", "created": "now"}', "schema_version must be int, got '1'"),
+])
+def test_a_malformed_manifest_is_one_validation_error(tmp_path: Path, text: str, why: str
+                                                      ) -> None:
+    build_two_car_example(tmp_path / "m", images=False).close()
+    (tmp_path / "m" / "mission.json").write_text(text)
+    with pytest.raises(ValidationError, match=why):
+        MissionStore.open(tmp_path / "m", read_only=True)
+
+
+def test_a_frame_whose_image_would_leave_the_mission_writes_nothing(tmp_path: Path) -> None:
+    """A target and a level labelled '..' (the label rules allow it) put a pose's image at
+    images/../../pose-0.png, outside the mission: the frame is refused, nothing written."""
+    with MissionStore.create(tmp_path / "m") as mission:
+        with mission.transaction(t=1.0) as tx:
+            tx.add(Target("..", "car", (4, 2, 0.8), 0.9, 5000, (640, 480)))
+            tx.add(Level(parent="..", index=0, position=(4, 2, 0), label=".."))
+        with pytest.raises(ValidationError, match=r"has a '\.' or '\.\.' part"), \
+                mission.transaction(t=2.0) as tx:
+            tx.add(Pose(parent="../..", index=0, pose=(0, 0, 0, 0, 0, 0, 1),
+                        image=np.zeros((4, 4, 3), np.uint8)))
+    assert not (tmp_path / "pose-0.png").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m"]
+    assert list((tmp_path / "m" / "images").iterdir()) == []
+
+
+def test_a_missing_directory_is_named_as_missing(tmp_path: Path) -> None:
+    with pytest.raises(MissionNotFoundError, match="the path does not exist"):
+        MissionStore.open(tmp_path / "nowhere", read_only=True)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(MissionNotFoundError, match="the path is not a directory"):
+        MissionStore.open(tmp_path / "file", read_only=True)
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(MissionNotFoundError, match=r"no mission\.json in it"):
+        MissionStore.open(tmp_path / "empty", read_only=True)

@@ -204,6 +204,16 @@ class MissionStore(LSGView):
                         f"{stored[0][0] if stored else 'none'}, its manifest "
                         f"{manifest.schema_version}: the mission is inconsistent"
                     )
+                recorded = eng.rows(
+                    "MATCH (m:LSGMeta {key: 'mission_id'}) RETURN m.value",
+                    context="reading the mission id",
+                )
+                if [r[0] for r in recorded] != [manifest.mission_id]:
+                    in_db = repr(str(recorded[0][0])[:80]) if recorded else "none"
+                    raise ValidationError(
+                        f"mission {paths.root}: its mission.json says mission id "
+                        f"{manifest.mission_id!r}, its database {in_db}; the manifest was "
+                        "edited or the mission is damaged", field="mission_id")
                 mirror = Mirror.from_engine(eng, catalogue_of(schema))
             except BaseException:
                 eng.close()

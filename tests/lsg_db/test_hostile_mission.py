@@ -87,16 +87,18 @@ def test_export_refuses_an_escaping_manifest_id_and_writes_nothing(tmp_path: Pat
     assert {p for p in tmp_path.rglob("*")} == before
 
 
-def test_export_refuses_a_manifest_id_the_database_does_not_hold(tmp_path: Path) -> None:
+def test_a_manifest_id_the_database_does_not_hold_is_refused_on_open(tmp_path: Path) -> None:
+    """An edited mission.json id is refused when the mission is opened (so nothing, export
+    included, ever acts on the wrong id), naming both ids."""
     mission = tmp_path / "m"
     build_two_car_example(mission, images=False).close()
     with MissionStore.open(mission, read_only=True) as store:
         real = store.mission_id
     _edit_manifest(mission, mission_id="20200101T000000-deadbeef")
-    with MissionStore.open(mission, read_only=True) as store, \
-            pytest.raises(ValidationError, match=f"its database '{real}'"):
-        export_parquet(store, tmp_path / "ds")
-    assert not (tmp_path / "ds").exists()
+    for read_only in (True, False):
+        with pytest.raises(ValidationError, match=f"its database '{real}'"):
+            MissionStore.open(mission, read_only=read_only)
+
 
 
 @pytest.mark.parametrize(("text", "why"), [

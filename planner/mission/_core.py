@@ -439,9 +439,10 @@ class LoopCore:
         for leg in record.get("vp", []):
             self._event("plan", target=to, planner="vp", **leg)
 
-    def _give_up(self, target: str, reason: str, record: dict[str, Any] | None = None) -> None:
-        st = self.state
-        after = st.copy()
+    def _given_up_state(self, target: str, reason: str,
+                        record: dict[str, Any] | None = None) -> LoopState:
+        """The loop state after giving up ``target``: noted with its reason, back to ranking."""
+        after = self.state.copy()
         pos = self.store.local_graph(Layer.TARGET).position_of(target)
         after.given_up.append({"target": target, "position": [float(v) for v in pos],
                                "reason": reason})
@@ -449,6 +450,11 @@ class LoopCore:
             after.travels.append(record)
         self._phase(Phase.PRUNE_AND_RANK, "rank", state=after)
         after.target = None
+        return after
+
+    def _give_up(self, target: str, reason: str, record: dict[str, Any] | None = None) -> None:
+        st = self.state
+        after = self._given_up_state(target, reason, record)
 
         phase = event_phase(st.phase)
 

@@ -411,13 +411,7 @@ class MissionLoop(MovingPhases):
         return len(xy) >= 3 and float(MultiPoint(xy.tolist()).convex_hull.area) > 1e-6
 
     def _abandon(self, target: str, reason: str) -> None:
-        st = self.state
-        after = st.copy()
-        pos = self.store.local_graph(Layer.TARGET).position_of(target)
-        after.given_up.append({"target": target, "position": [float(v) for v in pos],
-                               "reason": reason})
-        self._phase(Phase.PRUNE_AND_RANK, "rank", state=after)
-        after.target = None
+        after = self._given_up_state(target, reason)
         c = self.constructor
         self._commit(after, lambda t: self._call(
             c.abandon_inspection, t,

@@ -1,19 +1,25 @@
 """Fuzzing: generated and mutated statements raise nothing but the project's errors.
 
-Three property tests, each example checking a batch of inputs (a statement and its mutations),
+Property tests, each example checking a batch of inputs (a statement and its mutations),
 together well over 10,000 inputs: parsed, and when they parse, resolved and executed against the
-two-car mission (``cypher`` pass-through is only parsed: its text goes to the engine verbatim).
+two-car mission. ``cypher`` pass-through statements run too: generated and mutated Cypher reads
+and writes go through a read-only session on a store open for writing, and must answer rows or
+raise a project error; a write must be refused, and no statement may change a row.
 """
 
 from __future__ import annotations
 
 import contextlib
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from dsl import Cypher, Session, complete, highlight, parse
-from lsg_db import LSGError
+from dsl import Cypher, RowsResult, Session, WriteRefusedError, complete, highlight, is_write, parse
+from lsg_db import EngineConfig, LSGError, MissionStore
 
 KEYWORDS = ["visit", "go", "to", "inspect", "return", "base", "robot", "in", "of", "list",
             "count", "show", "path", "nearest", "targets", "target", "levels", "poses",
@@ -73,8 +79,6 @@ def check(session: Session, text: str) -> None:
         statement = parse(text)
     except LSGError:
         return
-    if isinstance(statement, Cypher):
-        return
     with contextlib.suppress(LSGError):
         session.execute(statement)
 
@@ -104,3 +108,95 @@ def test_arbitrary_text(session: Session, text: str, prefix: str) -> None:
     check(session, prefix + text)
     with contextlib.suppress(LSGError):
         complete(prefix + text, session.labels, session.classes)
+
+
+# ----------------------------------------------------------------------------- cypher
+CYPHER_TEMPLATES = [
+    "MATCH (t:Target) RETURN t.label AS l ORDER BY l",
+    "MATCH (n:{table}) WHERE n.{column} {op} {value} RETURN n.id LIMIT {k}",
+    "MATCH (a)-[e:{rel}]->(b) RETURN a.id, b.id, e.kind, e.weight ORDER BY e.weight LIMIT {k}",
+    "MATCH (n:{table}) RETURN count(*) AS c",
+    "MATCH (t:Target {{id: {value}}}) RETURN t.*",
+    "MATCH (p:Pose) WHERE p.parent = 'car-1/Level-0' RETURN p.id, p.pose[1] ORDER BY p.id",
+    "UNWIND range(1, {k}) AS i RETURN i * 2 AS j",
+    "RETURN {value} AS v",
+    "MATCH (n:{table}) WITH n.parent AS p, count(*) AS c RETURN p, c ORDER BY c DESC LIMIT {k}",
+    "CREATE (:LSGMeta {{key: {value}, value: 'fuzz'}})",
+    "MATCH (n:{table}) SET n.label = {value}",
+    "MATCH (n:{table}) WHERE n.{column} {op} {value} DETACH DELETE n",
+    "MERGE (m:LSGMeta {{key: {value}}})",
+    "MATCH (n:{table}) DETACH DELETE n",
+    "MATCH (n:{table}) WHERE n.t_created {op} {value} SET n.t_removed = 0",
+    "MATCH (t:Target) /* CREATE */ RETURN 'SET' AS s, t.id // DELETE",
+    "DROP TABLE {table}",
+    "COPY {table} FROM '/tmp/i15-tests-fuzz-never.csv'",
+]
+_TABLES = ["Target", "Level", "Pose", "Feature", "Agent", "MissionEvent", "LSGMeta", "Nope"]
+_cypher = st.builds(
+    lambda tpl, table, column, op, value, k, rel: tpl.format(
+        table=table, column=column, op=op, value=value, k=k, rel=rel),
+    st.sampled_from(CYPHER_TEMPLATES), st.sampled_from(_TABLES),
+    st.sampled_from(["id", "label", "confidence", "t_created", "status", "nope"]),
+    st.sampled_from(["=", "<>", "<", ">=", "STARTS WITH", "IN"]),
+    st.sampled_from(["'car-1'", "0.5", "1", "[1, 2]", "NULL", "'x\\' OR 1=1'", "$p", "'"]),
+    st.integers(0, 5),
+    st.sampled_from(["TARGET_EDGE", "POSE_EDGE", "LEVEL_EDGE", "FEATURE_EDGE", "NOPE"]))
+
+CYPHER_SETTINGS = settings(max_examples=150, deadline=None, database=None,
+                           suppress_health_check=[HealthCheck.too_slow,
+                                                  HealthCheck.function_scoped_fixture])
+
+
+def _fingerprint(store: MissionStore) -> list[object]:
+    out: list[object] = []
+    for table in ("LSGMeta", "Agent", "Target", "Level", "Pose", "Feature", "MissionEvent"):
+        out.append(sorted(map(repr, store.query(f"MATCH (n:{table}) RETURN n.*").to_pylist())))
+    out.append(store.query("MATCH ()-[e]->() RETURN count(e) AS c").to_pylist())
+    return out
+
+
+@pytest.fixture(scope="module")
+def guarded(two_car_path: Path, tmp_path_factory: pytest.TempPathFactory
+            ) -> Iterator[tuple[Session, list[object]]]:
+    """A read-only session on a copy of the two-car mission open for writing: the guard alone
+    stands between a fuzzed statement and the rows."""
+    path = tmp_path_factory.mktemp("fuzz-cypher") / "mission"
+    shutil.copytree(two_car_path, path)
+    store = MissionStore.open(path, config=EngineConfig(query_timeout_s=5.0))
+    yield Session(store), _fingerprint(store)
+    store.close()
+
+
+def check_cypher(session: Session, before: list[object], text: str) -> None:
+    try:
+        statement = parse(text)
+    except LSGError:
+        return
+    if not isinstance(statement, Cypher):
+        with contextlib.suppress(LSGError):
+            session.execute(statement)
+        return
+    clause = is_write(statement.text)
+    try:
+        result = session.execute(statement)
+    except WriteRefusedError:
+        assert clause is not None, text
+        return
+    except LSGError:
+        assert clause is None, text  # a write is refused before it reaches the engine
+        return
+    assert clause is None, text
+    assert isinstance(result, RowsResult)
+    assert _fingerprint(session.store) == before, f"{text!r} changed the mission"
+
+
+@pytest.mark.slow
+@CYPHER_SETTINGS
+@given(text=_cypher, ops=_mutations)
+def test_cypher_statements_and_their_mutations(guarded: tuple[Session, list[object]], text: str,
+                                               ops: list[tuple[str, int, str]]) -> None:
+    session, before = guarded
+    for candidate in (f"cypher {text}", f"CYPHER {text}", f"cypher {mutate(text, ops)}",
+                      mutate(f"cypher {text}", ops)):
+        check_cypher(session, before, candidate)
+    assert not Path("/tmp/i15-tests-fuzz-never.csv").exists()

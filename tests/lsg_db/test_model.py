@@ -10,9 +10,11 @@ import pytest
 from lsg_db import (
     EdgeKind,
     Feature,
+    FeatureEdge,
     Layer,
     Level,
     LevelEdge,
+    MissionStore,
     Pose,
     PoseEdge,
     Target,
@@ -103,7 +105,35 @@ def test_edges_validate_kind_and_weight() -> None:
     with pytest.raises(ValidationError, match="one of"):
         LevelEdge("car-0", "car-0/Level-0", kind="teleport")  # type: ignore[arg-type]
     assert LevelEdge("car-0", "car-0/Level-0", kind="symbolic").kind is EdgeKind.SYMBOLIC  # type: ignore[arg-type]
-    assert TargetEdge.layer is Layer.TARGET
+
+
+def test_each_edge_record_lands_in_its_layer(store: MissionStore) -> None:
+    """An edge record's class decides its relationship table and local graph: read back
+    through Cypher (the stored rows) and through the local graph of that layer only."""
+    with store.transaction(t=1) as tx:
+        tx.add(Target("car-0", "car", (5, 0, 0.7), 0.9, 10, (64, 48)))
+        level = tx.add(Level("car-0", 0, (5, 0, 0.7)))
+        pose = tx.add(Pose(level, 0, (3, 0, 0.7, 0, 0, 0, 1)))
+        feature = tx.add(Feature(pose, "hood-0", "hood", (5, 0, 1), 0.9, 10))
+        edges = {
+            Layer.TARGET: TargetEdge("agent", "car-0", EdgeKind.SYMBOLIC),
+            Layer.LEVEL: LevelEdge("car-0", level, EdgeKind.SYMBOLIC),
+            Layer.POSE: PoseEdge(level, pose),
+            Layer.FEATURE: FeatureEdge(pose, feature, EdgeKind.SYMBOLIC),
+        }
+        for edge in edges.values():
+            tx.add(edge)
+    parents = {Layer.TARGET: "agent", Layer.LEVEL: "car-0", Layer.POSE: level,
+               Layer.FEATURE: pose}
+    for layer, edge in edges.items():
+        for other in Layer:
+            stored = store.query(f"MATCH (a)-[e:{other.edge_table}]->(b) RETURN a.id AS u, "
+                                 "b.id AS v, e.kind AS k").to_pylist()
+            want = [{"u": edge.u, "v": edge.v, "k": edge.kind.value}] if other is layer else []
+            assert [r for r in stored if (r["u"], r["v"]) == (edge.u, edge.v)] == want
+        graph = store.local_graph(layer, parents[layer])
+        assert [(u, v) for u, v, _, _ in graph.edges()] == [(edge.u, edge.v)]
+    assert store.local_graph(Layer.POSE, level).edge_weight.tolist() == [2.0]  # the distance
 
 
 def test_errors_are_also_builtin_errors() -> None:

@@ -100,8 +100,14 @@ def test_two_car_cumulative_vs_union(two_car: MissionStore) -> None:
     assert (s[Layer.LEVEL].order, s[Layer.LEVEL].order_union, s[Layer.LEVEL].size) == (4, 2, 2)
     poses = s[Layer.POSE]
     assert poses.order_union == 45 and poses.order == 47 and poses.local_graphs == 2
+    # feature graphs counted from the rows: one per pose that has a live feature, each with its
+    # pose's copy (order) beside its features (union)
+    [row] = two_car.query("MATCH (f:Feature) WHERE f.t_removed IS NULL RETURN count(f) AS n, "
+                          "count(DISTINCT f.parent) AS graphs").to_pylist()
     features = s[Layer.FEATURE]
-    assert features.order == features.order_union + features.local_graphs
+    assert row["graphs"] > 1
+    assert (features.order_union, features.local_graphs) == (row["n"], row["graphs"])
+    assert features.order == row["n"] + row["graphs"]
     union_total = sum(x.order_union for x in s.values())
     n_nodes = sum(two_car.query(f"MATCH (n:{t}) WHERE n.t_removed IS NULL RETURN count(n) AS c")
                   .to_pylist()[0]["c"] for t in ("Agent", "Target", "Level", "Pose", "Feature"))

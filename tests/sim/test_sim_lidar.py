@@ -37,8 +37,29 @@ def test_lidar_hits_a_wall_at_the_right_range(car_world: sim.World) -> None:
                                                         abs=2e-3)
 
 
+def test_ray_batches_keep_every_ray_in_order_across_the_batch_limit(
+        car_world: sim.World) -> None:
+    # pybullet answers at most 16383 rays a call (16384 silently returns one fewer): two full
+    # batches and a few rays, every other ray pointing down at the ground (fraction 3/4), the
+    # others up into nothing; a lost or shifted ray breaks the pattern at a batch boundary
+    n = 2 * 16383 + 5
+    i = np.arange(n)
+    xy = np.column_stack([6.0 + (i % 97) * 0.05, -6.0 + (i // 97) * 0.04])
+    origins = np.column_stack([xy, np.full(n, 3.0)])
+    down = i % 2 == 0
+    ends = origins + np.where(down[:, None], [0.0, 0.0, -4.0], [0.0, 0.0, 4.0])
+    hits = car_world.ray_test(origins, ends)
+    assert len(hits.body) == n
+    assert (hits.hit == down).all()
+    np.testing.assert_allclose(hits.fraction[down], 0.75, atol=1e-6)
+    np.testing.assert_allclose(hits.position[down][:, :2], xy[down], atol=1e-9)
+    assert (hits.fraction[~down] == 1.0).all()
+    for k in (16381, 16382, 16383, 16384, 32765, 32766, 32767, n - 1):  # one ray alone
+        single = car_world.ray_test(origins[k], ends[k:k + 1])
+        assert single.body[0] == hits.body[k] and single.fraction[0] == hits.fraction[k]
+
+
 def test_scan_is_batched_past_16383_rays(car_world: sim.World) -> None:
-    assert sim.MAX_RAYS_PER_BATCH == 16383
     lidar = sim.LidarModel()  # 28 800 rays: two batches
     scan = lidar.scan(car_world, (0.0, -5.0, 0.8, 0.0, 0.0, 0.0, 1.0))
     assert scan.n_rays == 28800

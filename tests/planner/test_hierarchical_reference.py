@@ -42,7 +42,7 @@ from lsg_db import (
     TargetEdge,
     Terminal,
 )
-from planner import NoRouteError, plan_route, shortest_path
+from planner import NoRouteError, localise, plan_route, shortest_path
 
 A_STAR_ABOVE = 64  # planner._hierarchical switches to A* on metric graphs above this order
 
@@ -393,3 +393,47 @@ def test_shortest_path_against_networkx(tmp_path: Path, n: int, shrink: float) -
         for b in poses[:10]:
             path, d = shortest_path(graph, 0, graph.index[b])
             assert d == pytest.approx(nx.dijkstra_path_length(g, level, b), rel=1e-9)
+
+
+# ----------------------------------------------------------------------------- past views
+def test_routes_over_past_views_use_the_edges_of_then(tmp_path: Path) -> None:
+    """A traversal edge added at t=5 shortens a landmark route: views before 5 must not see it,
+    views from 5 on (and the live store) must, however the calls interleave (the planner keeps
+    indexes and hand-over memos per view)."""
+    store = build_lsg(tmp_path / "m", 11, n_targets=6, link=0.0)
+    try:
+        ref = Reference.read(store)
+        before = ref.graphs[(Layer.TARGET, ref.agent)].subgraph(
+            [n for n in ref.graphs[(Layer.TARGET, ref.agent)] if n != ref.agent]).copy()
+        hops = dict(nx.all_pairs_shortest_path_length(before))
+        a, b = max(itertools.combinations(sorted(before), 2), key=lambda p: hops[p[0]][p[1]])
+        assert hops[a][b] >= 2
+        with store.transaction(t=5.0) as tx:
+            tx.add(TargetEdge(a, b, EdgeKind.TRAVERSAL))
+        rows = store.query("MATCH (u:Target)-[e:TARGET_EDGE]->(v:Target) RETURN u.id AS u, "
+                           "v.id AS v, e.weight AS w, e.t_created AS c").to_pylist()
+
+        def landmarks_at(t: float) -> list[str]:
+            g = nx.Graph()
+            g.add_weighted_edges_from((r["u"], r["v"], r["w"]) for r in rows if r["c"] <= t)
+            return list(nx.dijkstra_path(g, a, b))
+
+        start = ref.position[ref.children(ref.level0(a))[0]]
+        terminal = Terminal(b, ref.level0(b), ref.children(ref.level0(b))[0])
+        old, new = landmarks_at(4.999), landmarks_at(5.0)
+        assert old != new == [a, b]
+        for view, want in [(store, new), (store.at(4.999), old), (store.at(5.0), new),
+                           (store, new), (store.at(4.999), old), (store.at(100.0), new),
+                           (store.at(4.0), old)]:
+            assert list(plan_route(view, start, terminal).landmarks) == want, view.t
+        with pytest.raises(NoRouteError):  # before any traversal edge existed
+            plan_route(store.at(3.5), start, terminal)
+        # the robot stands at a view pose of a only once a is inspected (t=3): the pose index
+        # the planner keeps per view must be the one of the view's time
+        pose = ref.children(ref.level0(a))[0]
+        for view, at_pose in [(store, True), (store.at(2.5), False), (store.at(3.0), True),
+                              (store.at(1.0), False), (store, True), (store.at(2.999), False)]:
+            place = localise(view, start)
+            assert (place.pose == pose) is at_pose and (place.target == a) is at_pose, view.t
+    finally:
+        store.close()

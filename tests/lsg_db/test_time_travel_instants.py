@@ -350,7 +350,10 @@ def test_query_language_as_of_at_each_instant(mission: MissionStore, rows: Rows)
                             (Layer.FEATURE, "features")):
             count = session.run(f"count {word} as of {t!r}").rows[0]["count"]
             assert count == sum(1 for r in rows.layer_rows(layer) if r.alive(t)), (word, t)
-        for status in (Status.DETECTED, Status.INSPECTED):
+        for target in alive:
+            [shown] = session.run(f"show {target} as of {t!r}").rows
+            assert shown["status"] == rows.status(target, t).value, (target, t)  # type: ignore[union-attr]
+        for status in Status:
             got = session.run(
                 f"list targets where status = {status.value} as of {t!r}").rows
             assert [r["id"] for r in got] == sorted(

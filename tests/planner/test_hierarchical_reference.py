@@ -87,6 +87,11 @@ def build_lsg(path: Path, seed: int, *, n_targets: int = 5, link: float = 0.35) 
         for name, (x, y) in zip(names, centres, strict=True):
             tx.set_status(name, Status.INSPECTED,
                           polygon=[(x - 3, y - 3), (x + 3, y - 3), (x + 3, y + 3)])
+    with store.transaction(t=3.5) as tx:  # detections not yet inspected: no levels, no links
+        for k in range(2):
+            x, y = rng.uniform(0, 60, size=2)
+            tx.add(Target(f"truck-{k}", "truck", (float(x), float(y), 1.0), 0.7, 100, (64, 48)))
+            tx.add(TargetEdge("robot", f"truck-{k}", EdgeKind.SYMBOLIC))
     with store.transaction(t=4.0) as tx:
         order = rng.permutation(n_targets)
         pairs = {tuple(sorted((int(a), int(b)))) for a, b in itertools.pairwise(order)}
@@ -106,6 +111,7 @@ class Reference:
     label: dict[str, str] = field(default_factory=dict)
     parent: dict[str, str | None] = field(default_factory=dict)
     graphs: dict[tuple[Layer, str], nx.Graph] = field(default_factory=dict)
+    status: dict[str, str] = field(default_factory=dict)
     agent: str = ""
 
     @classmethod
@@ -120,6 +126,8 @@ class Reference:
                 ref.parent[r["id"]] = r["parent"]
                 if table == "Agent":
                     ref.agent = r["id"]
+        for r in store.query("MATCH (t:Target) RETURN t.id AS id, t.status AS s").to_pylist():
+            ref.status[r["id"]] = r["s"]
         for layer in (Layer.TARGET, Layer.LEVEL, Layer.POSE):
             for r in store.query(f"MATCH (a)-[e:{layer.edge_table}]->(b) RETURN a.id AS u, "
                                  "b.id AS v, e.kind AS k, e.weight AS w").to_pylist():
@@ -161,12 +169,15 @@ class Expected:
 
 
 def expected_route(ref: Reference, start_pose: str, terminal: Terminal) -> Expected:
-    """The hand-over rule applied by hand from the robot's view pose to ``terminal``."""
+    """The hand-over rule applied by hand from the robot's view pose to ``terminal``: another
+    inspected target (through the landmark route), the robot's own target (another level or
+    pose), a detected target (leave toward it, then a straight leg) or the base (through the
+    inspected target nearest the base, then a straight leg)."""
     out = Expected()
     level = ref.parent[start_pose]
     assert level is not None
     origin = ref.parent[level]
-    assert origin is not None and terminal.target is not None
+    assert origin is not None
     here = start_pose
 
     def walk(layer: Layer, parent: str, a: str, b: str) -> None:
@@ -174,36 +185,68 @@ def expected_route(ref: Reference, start_pose: str, terminal: Terminal) -> Expec
         out.walks.append((layer, parent, a, b))
         out.length += length
 
+    def leave(toward: np.ndarray) -> str:
+        start = start_pose
+        level0 = ref.level0(origin)
+        if level != level0:
+            walk(Layer.POSE, level, start_pose, level)
+            walk(Layer.LEVEL, origin, level, level0)
+            start = level0
+        exit_pose = ref.nearest_pose(level0, toward)
+        walk(Layer.POSE, level0, start, exit_pose)
+        return exit_pose
+
+    if terminal.is_base:
+        base = ref.position[ref.agent]
+        inspected = [t for t in ref.children(ref.agent) if ref.status[t] == "inspected"]
+        goal = min(inspected, key=lambda t: float(np.linalg.norm(ref.position[t] - base)))
+        if goal == origin:
+            leave(base)
+            return out
+    elif terminal.target == origin:
+        goal_level = terminal.level or (ref.parent[terminal.pose] if terminal.pose else None)
+        if goal_level is None:
+            return out
+        if goal_level == level:
+            if terminal.pose is not None:
+                walk(Layer.POSE, level, start_pose, terminal.pose)
+            return out
+        walk(Layer.POSE, level, start_pose, level)
+        walk(Layer.LEVEL, origin, level, goal_level)
+        walk(Layer.POSE, goal_level, goal_level,
+             terminal.pose or ref.nearest_pose(goal_level, ref.position[start_pose]))
+        return out
+    elif ref.status[terminal.target or ""] == "detected":  # straight to it from our target
+        leave(ref.position[terminal.target or ""])
+        return out
+    else:
+        goal = terminal.target or ""
     targets = ref.graphs[(Layer.TARGET, ref.agent)].subgraph(
         [n for n in ref.graphs[(Layer.TARGET, ref.agent)] if n != ref.agent])
-    length, route = nx.single_source_dijkstra(targets, origin, terminal.target)
+    length, route = nx.single_source_dijkstra(targets, origin, goal)
     out.landmarks = list(route)
     out.length += float(length)
-    level0 = ref.level0(origin)
-    if level != level0:
-        walk(Layer.POSE, level, here, level)
-        walk(Layer.LEVEL, origin, level, level0)
-        here = level0
-    exit_pose = ref.nearest_pose(level0, ref.position[route[1]])
-    walk(Layer.POSE, level0, here, exit_pose)
-    here = exit_pose
+    here = leave(ref.position[route[1]])
     for k in range(1, len(route) - 1):
         lv0 = ref.level0(route[k])
         entry = ref.nearest_pose(lv0, ref.position[here])
         exit_pose = ref.nearest_pose(lv0, ref.position[route[k + 1]])
         walk(Layer.POSE, lv0, entry, exit_pose)
         here = exit_pose
-    lv0 = ref.level0(terminal.target)
+    lv0 = ref.level0(goal)
     entry = ref.nearest_pose(lv0, ref.position[here])
+    if terminal.is_base:
+        walk(Layer.POSE, lv0, entry, ref.nearest_pose(lv0, ref.position[ref.agent]))
+        return out
     goal_level = terminal.level or (ref.parent[terminal.pose] if terminal.pose else None)
     if goal_level is None or goal_level == lv0:
         if terminal.pose is not None:
             walk(Layer.POSE, lv0, entry, terminal.pose)
         return out
     walk(Layer.POSE, lv0, entry, lv0)
-    walk(Layer.LEVEL, terminal.target, lv0, goal_level)
-    goal = terminal.pose or ref.nearest_pose(goal_level, ref.position[entry])
-    walk(Layer.POSE, goal_level, goal_level, goal)
+    walk(Layer.LEVEL, goal, lv0, goal_level)
+    walk(Layer.POSE, goal_level, goal_level,
+         terminal.pose or ref.nearest_pose(goal_level, ref.position[entry]))
     return out
 
 
@@ -221,17 +264,28 @@ def lsgs(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[MissionStore
 
 
 def queries(ref: Reference, seed: int, n: int) -> Iterator[tuple[str, Terminal]]:
+    """Random (start pose, terminal) pairs: other inspected targets (at a level, a pose, a
+    Level-0 pose), the robot's own target (another level or pose), detected targets, the base."""
     rng = np.random.default_rng(1000 + seed)
     poses = sorted(p for p in ref.parent if p.count("/") == 2)
-    targets = sorted(t for t in ref.parent if ref.parent[t] == ref.agent)
+    inspected = sorted(t for t, s in ref.status.items() if s == "inspected")
+    detected = sorted(t for t, s in ref.status.items() if s == "detected")
     for _ in range(n):
         start = poses[int(rng.integers(len(poses)))]
         origin = start.split("/")[0]
-        target = str(rng.choice([t for t in targets if t != origin]))
+        kind = int(rng.integers(6))
+        if kind == 4:
+            yield start, Terminal(str(rng.choice(detected)))
+            continue
+        if kind == 5:
+            yield start, Terminal.base()
+            continue
+        target = origin if kind == 3 else str(rng.choice([t for t in inspected if t != origin]))
         levels = sorted(ref.children(target))
-        kind = int(rng.integers(3))
         level = levels[int(rng.integers(len(levels)))]
-        if kind == 0:
+        if kind == 3 and rng.random() < 0.5:
+            yield start, Terminal(target, level)
+        elif kind in (0, 3):
             pose = sorted(ref.children(level))[int(rng.integers(len(ref.children(level))))]
             yield start, Terminal(target, level, pose)
         elif kind == 1:
@@ -255,11 +309,39 @@ def check_route(store: MissionStore, ref: Reference, start: str, terminal: Termi
         assert sum(g[u][v]["weight"] for u, v in itertools.pairwise(s.nodes)) == \
             pytest.approx(s.length, rel=1e-9, abs=1e-9)
         assert s.parent not in s.nodes[1:-1]
-    [target_segment] = [s for s in route.segments if s.layer is Layer.TARGET]
-    assert list(target_segment.nodes) == want.landmarks
+    target_segments = [list(s.nodes) for s in route.segments if s.layer is Layer.TARGET]
+    assert target_segments == ([want.landmarks] if want.landmarks else [])
     assert route.length == pytest.approx(want.length, rel=1e-9)
+    if terminal.is_base:  # a straight leg from the last view pose to the agent's pose
+        assert route.handover == ref.agent
+        base_pose = store.local_graph(Layer.TARGET).pose_of(ref.agent)
+        np.testing.assert_allclose(route.waypoints[-1], base_pose, atol=1e-12)
+        last_pose = ref.position[want.walks[-1][3]]
+        np.testing.assert_allclose(route.waypoints[-2, :3], last_pose)
+        assert route.handover_length == pytest.approx(
+            float(np.linalg.norm(base_pose[:3] - last_pose)))
+        return
+    assert terminal.target is not None
+    if ref.status[terminal.target] == "detected":  # straight toward it, stopping short, facing it
+        assert route.handover == terminal.target
+        exit_pose = ref.position[want.walks[-1][3]]
+        goal = ref.position[terminal.target]
+        stop = route.waypoints[-1]
+        np.testing.assert_allclose(route.waypoints[-2, :3], exit_pose)
+        ahead, reach = goal[:2] - exit_pose[:2], stop[:2] - exit_pose[:2]
+        assert abs(ahead[0] * reach[1] - ahead[1] * reach[0]) < 1e-9  # on the line to it
+        assert 0 <= float(reach @ ahead) <= float(ahead @ ahead) + 1e-9  # not past it
+        assert stop[2] == pytest.approx(exit_pose[2])
+        yaw = 2 * math.atan2(stop[5], stop[6])
+        assert math.cos(yaw - math.atan2(ahead[1], ahead[0])) == pytest.approx(1.0)
+        assert route.handover_length == pytest.approx(float(np.linalg.norm(reach)))
+        return
+    assert route.handover is None
     # the robot ends where the terminal is: its pose, or the goal level's nearest pose (a bare
     # Level-0 terminal: see the xfail below)
+    if not want.walks:  # already there (the robot's own level): nothing to drive
+        assert len(route.waypoints) == 0 and route.segments == ()
+        return
     last = route.waypoints[-1, :3]
     if terminal.pose is not None:
         np.testing.assert_allclose(last, ref.position[terminal.pose])

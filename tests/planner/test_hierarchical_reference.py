@@ -519,3 +519,28 @@ def test_routes_over_past_views_use_the_edges_of_then(tmp_path: Path) -> None:
             assert (place.pose == pose) is at_pose and (place.target == a) is at_pose, view.t
     finally:
         store.close()
+
+
+def test_a_robot_at_no_view_pose_enters_at_the_nearest_level0_pose(
+        lsgs: list[MissionStore]) -> None:
+    for store in lsgs[:2]:
+        ref = Reference.read(store)
+        here = ref.position[ref.agent] + np.array([0.5, -0.25, 0.0])  # no pose within 1 m
+        for target in sorted(t for t, s in ref.status.items() if s == "inspected"):
+            lv0 = ref.level0(target)
+            entry = ref.nearest_pose(lv0, here)
+            for level in sorted(ref.children(target)):
+                pose = sorted(ref.children(level))[-1]
+                route = plan_route(store, here, Terminal(target, level, pose))
+                assert route.start.target is None and route.landmarks == ()
+                np.testing.assert_allclose(route.waypoints[0, :3], ref.position[entry])
+                np.testing.assert_allclose(route.waypoints[-1, :3], ref.position[pose])
+                walks = [(s.layer, s.parent, s.nodes[0], s.nodes[-1]) for s in route.segments]
+                if level == lv0:
+                    assert walks == [(Layer.POSE, lv0, entry, pose)]
+                else:
+                    assert walks == [(Layer.POSE, lv0, entry, lv0),
+                                     (Layer.LEVEL, target, lv0, level),
+                                     (Layer.POSE, level, level, pose)]
+                want = sum(ref.walk(*w)[1] for w in walks)
+                assert route.length == pytest.approx(want, rel=1e-9)

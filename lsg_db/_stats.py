@@ -5,8 +5,8 @@ Every count comes from lifetimes, so "now", "as of t" and the timeline share one
 - a node lives over ``[t_created, t_removed)``;
 - an edge lives from its ``t_created`` while both its ends live;
 - a **parent copy** (the frontier node each local graph holds) lives while its
-  parent lives and its local graph is non-empty: from its first child's creation to the last
-  removal of a child (or the parent's removal).
+  parent lives and its local graph is non-empty: the union of its children's lifetimes, cut
+  to the parent's (a graph that empties and later gains a child has a gap).
 
 *Cumulative* order counts each local graph's parent copy in the layer of that graph, as the paper's
 plots do; *union* order merges each copy with its original, so every node counts once, in its own
@@ -76,20 +76,19 @@ def _intervals(mirror: Mirror, layer: Layer) -> _Intervals:
     copy_starts = np.empty(0)
     copy_ends = np.empty(0)
     if layer is not Layer.TARGET and len(cols):
-        # one copy per parent with children: from its first child's birth (not before the
-        # parent's) to its last child's removal (not after the parent's)
+        # a parent's copy counts while at least one child lives (not before the parent's birth,
+        # not after its removal): the union of its children's intervals, which has gaps when a
+        # local graph empties and later gains a child
         encoded = pc.dictionary_encode(pa.array(cols.parents, pa.string()))
         codes = encoded.indices.to_numpy(zero_copy_only=False)
-        n_parents = len(encoded.dictionary)
-        first = np.full(n_parents, np.inf)
-        last = np.full(n_parents, -np.inf)
-        np.minimum.at(first, codes, starts)
-        np.maximum.at(last, codes, ends)
         ptable = mirror.nodes[layer.parent_table]
         prow = [mirror.where[p][1] for p in encoded.dictionary.to_pylist()]
         ptimes = ptable.times[np.asarray(prow, dtype=np.int64)]
-        copy_starts = np.maximum(first, ptimes[:, 0])
-        copy_ends = np.minimum(last, _end(ptimes[:, 1]))
+        seg_code, seg_start, seg_end = _union_per_group(codes, starts, ends)
+        copy_starts = np.maximum(seg_start, ptimes[seg_code, 0])
+        copy_ends = np.minimum(seg_end, _end(ptimes[seg_code, 1]))
+        keep = copy_starts < copy_ends
+        copy_starts, copy_ends = copy_starts[keep], copy_ends[keep]
     ecols = mirror.edges[layer]
     evals = ecols.values.values
     e_end = np.empty(0)
@@ -105,6 +104,29 @@ def _intervals(mirror: Mirror, layer: Layer) -> _Intervals:
         copies=(copy_starts, copy_ends),
         edges=(evals[:, 1], _end(e_end)),
     )
+
+
+def _union_per_group(codes: npt.NDArray[np.int64], starts: FloatArray,
+                     ends: FloatArray) -> tuple[npt.NDArray[np.int64], FloatArray, FloatArray]:
+    """Merge the half-open intervals ``[start, end)`` of each group into disjoint segments.
+
+    Returns each segment's group code, start and end. Vectorised: times become ranks, each
+    group's ranks are shifted above the previous group's, so one running maximum over the
+    sorted intervals finds where a segment ends without a Python loop.
+    """
+    order = np.lexsort((starts, codes))
+    codes, starts, ends = codes[order], starts[order], ends[order]
+    values, ranks = np.unique(np.concatenate([starts, ends]), return_inverse=True)
+    span = np.int64(len(values) + 1)
+    key_start = codes * span + ranks[: len(starts)]
+    key_end = codes * span + ranks[len(starts):]
+    reach = np.maximum.accumulate(key_end)
+    new = np.ones(len(starts), dtype=bool)
+    new[1:] = (codes[1:] != codes[:-1]) | (key_start[1:] > reach[:-1])
+    first = np.flatnonzero(new)
+    last = np.append(first[1:] - 1, len(starts) - 1)
+    seg_end = values[reach[last] - codes[last] * span]
+    return codes[first], starts[first], seg_end
 
 
 def _count(interval: tuple[FloatArray, FloatArray], at: FloatArray) -> npt.NDArray[np.int64]:

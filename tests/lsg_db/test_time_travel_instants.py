@@ -375,10 +375,6 @@ def test_query_language_as_of_navigation(mission: MissionStore, rows: Rows) -> N
         session.run("visit Target-I-car-0 as of 3.999")
 
 
-@pytest.mark.xfail(strict=True, reason="bug: lsg_db/_stats.py _intervals (lines 80-93) gives a "
-                   "parent copy one interval from its first child's birth to its last child's "
-                   "removal, so a local graph that is empty between two children still counts "
-                   "its copy (order 1, local_graphs 1 with no node); timeline() shares it")
 def test_stats_while_a_local_graph_is_empty_between_two_children(tmp_path: Path) -> None:
     """A pose's only feature is pruned at 2, another is observed from it at 3: in between the
     pose's Feature graph is empty, so its parent copy does not count (order = 0)."""

@@ -54,10 +54,12 @@ from ._ast import (
     Statement,
     Visit,
 )
+from ._build import MAX_LIMIT
 from ._complete import Completion, complete, highlight
 from ._cypher import CypherQuery, to_cypher
 from ._errors import (
     AmbiguousReferenceError,
+    CypherRefusedError,
     InvalidQueryError,
     PlanningUnavailableError,
     QueryError,
@@ -67,6 +69,7 @@ from ._errors import (
     WriteRefusedError,
 )
 from ._grammar import grammar_text, keywords
+from ._guard import CypherCheck, Refusal, check_cypher, tokenize_cypher
 from ._parser import expected_at, parse
 from ._resolver import Resolver
 from ._session import (
@@ -83,6 +86,7 @@ from ._session import (
 )
 
 __all__ = [
+    "MAX_LIMIT",
     "AmbiguousReferenceError",
     "And",
     "Base",
@@ -92,7 +96,9 @@ __all__ = [
     "Condition",
     "CountNodes",
     "Cypher",
+    "CypherCheck",
     "CypherQuery",
+    "CypherRefusedError",
     "Distance",
     "Field",
     "GoTo",
@@ -114,6 +120,7 @@ __all__ = [
     "QuerySyntaxError",
     "Question",
     "Ref",
+    "Refusal",
     "Resolver",
     "Result",
     "ReturnToBase",
@@ -131,6 +138,7 @@ __all__ = [
     "UnknownNameError",
     "Visit",
     "WriteRefusedError",
+    "check_cypher",
     "complete",
     "error_to_json",
     "expected_at",
@@ -140,4 +148,5 @@ __all__ = [
     "keywords",
     "parse",
     "to_cypher",
+    "tokenize_cypher",
 ]

@@ -297,6 +297,8 @@ class Cypher:
 
     text: str
     span: Span = _field(default=NO_SPAN, compare=False)
+    #: Where ``text`` itself starts in the statement (for errors inside the Cypher).
+    text_span: Span = _field(default=NO_SPAN, compare=False)
 
 
 Navigation: TypeAlias = Visit | GoTo | Inspect | ReturnToBase

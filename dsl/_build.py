@@ -47,12 +47,14 @@ from ._ast import (
     Statement,
     Visit,
 )
-from ._errors import InvalidQueryError
+from ._errors import InvalidQueryError, clip
 
-__all__ = ["MAX_DEPTH", "AstBuilder"]
+__all__ = ["MAX_DEPTH", "MAX_LIMIT", "AstBuilder"]
 
 #: Deepest nesting of ``not`` and parentheses in a filter.
 MAX_DEPTH = 64
+#: The largest ``limit`` (the engine takes a signed 64-bit integer).
+MAX_LIMIT = 2**63 - 1
 
 _LAYERS = {
     "TARGETS": Layer.TARGET, "TARGET": Layer.TARGET,
@@ -189,7 +191,7 @@ class AstBuilder(Transformer[Token, Statement]):
                        self._as_of(k), _cover(c))
 
     def cypher(self, c: list[Any]) -> Cypher:
-        return Cypher(str(c[1]).rstrip(), _cover(c))
+        return Cypher(str(c[1]).rstrip(), _cover(c), _tspan(c[1]))
 
     # --- clauses
     def target_set(self, c: list[Token]) -> _Wrapped:
@@ -207,10 +209,14 @@ class AstBuilder(Transformer[Token, Statement]):
         return _Wrapped("origin", Robot(_span(c[1])), _cover(c))
 
     def limit(self, c: list[Token]) -> _Wrapped:
-        value = _number(c[1])
+        digits = str(c[1]).lstrip("+")
+        value: float = int(digits) if digits.isdigit() and digits.isascii() else _number(c[1])
         if value != int(value) or value < 0:
-            raise InvalidQueryError(f"limit must be a whole number >= 0, got {c[1]!s}",
+            raise InvalidQueryError(f"limit must be a whole number >= 0, got {clip(str(c[1]))}",
                                     span=_tspan(c[1]))
+        if int(value) > MAX_LIMIT:
+            raise InvalidQueryError(f"limit {clip(str(c[1]))} is too large; the most is "
+                                    f"{MAX_LIMIT} (2**63 - 1)", span=_tspan(c[1]))
         return _Wrapped("limit", int(value), _cover(c))
 
     def as_of(self, c: list[Token]) -> _Wrapped:

@@ -14,6 +14,7 @@ from ._ast import Span
 
 __all__ = [
     "AmbiguousReferenceError",
+    "CypherRefusedError",
     "InvalidQueryError",
     "PlanningUnavailableError",
     "QueryError",
@@ -22,18 +23,36 @@ __all__ = [
     "UnknownNameError",
     "WriteRefusedError",
     "caret_block",
+    "clip",
 ]
+
+#: Characters of a statement's line shown around an error (before, and in all).
+_BEFORE, _WINDOW = 30, 100
+
+
+def clip(text: str, width: int = 60) -> str:
+    """``text`` cut to ``width`` characters (an ellipsis marks the cut), for echoing input."""
+    return text if len(text) <= width else text[: width - 1] + "\u2026"
 
 
 def caret_block(text: str, span: Span) -> str:
-    """The statement's line that holds ``span``, with carets under the span."""
+    """The statement's line that holds ``span``, with carets under the span.
+
+    A long line is shown as a window of about 100 characters around the span (``…`` marks
+    what is cut), so an error never echoes a whole long statement.
+    """
     lines = text.split("\n")
     index = min(max(span.line - 1, 0), len(lines) - 1) if lines else 0
     line = lines[index] if lines else ""
-    column = max(span.column - 1, 0)
+    column = min(max(span.column - 1, 0), len(line))
     width = max(1, min(span.end - span.start, len(line) - column))
-    shown = line.replace("\t", " ")
-    return f"  {shown}\n  {' ' * column}{'^' * width}"
+    first = max(0, column - _BEFORE) if len(line) > _WINDOW else 0
+    last = min(len(line), first + _WINDOW)
+    lead = "\u2026" if first > 0 else ""
+    shown = lead + line[first:last].replace("\t", " ") + ("\u2026" if last < len(line) else "")
+    pad = len(lead) + column - first
+    width = max(1, min(width, last - column))
+    return f"  {shown}\n  {' ' * pad}{'^' * width}"
 
 
 class QueryError(LSGError):
@@ -58,6 +77,9 @@ class QueryError(LSGError):
         super().__init__(message, suggestions=suggestions)
         self.text = text
         self.span = span
+        #: Lines before the statement in its script (``lsg query`` from stdin): ``line``
+        #: counts from the script's first line, the caret block from the statement's.
+        self.line_offset = 0
 
     @property
     def kind(self) -> str:
@@ -66,7 +88,7 @@ class QueryError(LSGError):
 
     @property
     def line(self) -> int | None:
-        return self.span.line if self.span is not None else None
+        return self.span.line + self.line_offset if self.span is not None else None
 
     @property
     def column(self) -> int | None:
@@ -143,6 +165,11 @@ class InvalidQueryError(QueryError, ValueError):
 
 class WriteRefusedError(QueryError, ReadOnlyError):
     """``cypher`` with a writing clause in a console that was not started writable."""
+
+
+class CypherRefusedError(QueryError, PermissionError):
+    """``cypher`` that the pass-through never runs, writable or not: file access (``LOAD
+    FROM``, ``COPY``, ``ATTACH`` ...), ``CALL``, schema changes, transactions."""
 
 
 class PlanningUnavailableError(QueryError, NotImplementedError):

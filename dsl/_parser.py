@@ -21,7 +21,7 @@ from lark.exceptions import LarkError, UnexpectedCharacters, UnexpectedInput, Un
 
 from ._ast import Span, Statement
 from ._build import AstBuilder
-from ._errors import InvalidQueryError, QueryError, QuerySyntaxError
+from ._errors import InvalidQueryError, QueryError, QuerySyntaxError, clip
 from ._grammar import (
     describe_expected,
     grammar_text,
@@ -90,10 +90,10 @@ def _syntax_error(text: str, exc: UnexpectedInput) -> QuerySyntaxError:
                 else:
                     m = _WORD.match(value)
                     word = m.group(0) if m else value[:1]
-                    found = repr(word)
+                    found = repr(clip(word))
                 width = len(word)
             else:
-                width, found = len(value), repr(value)
+                width, found = len(value), repr(clip(value))
     elif isinstance(exc, UnexpectedCharacters):
         offset = exc.pos_in_stream or 0
         expected = set(exc.allowed or ())

@@ -9,7 +9,6 @@ Navigation statements resolve to :class:`~dsl.Terminal` nodes; questions run as 
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -26,16 +25,19 @@ from ._ast import (
     PathTo,
     ReturnToBase,
     Show,
+    Span,
     Statement,
     Visit,
 )
 from ._cypher import CypherQuery, to_cypher
 from ._errors import (
+    CypherRefusedError,
     InvalidQueryError,
     PlanningUnavailableError,
     QueryError,
     WriteRefusedError,
 )
+from ._guard import Refusal, check_cypher
 from ._parser import parse
 from ._resolver import Resolver
 
@@ -151,20 +153,24 @@ def _jsonable(value: Any) -> Any:
 
 
 # ----------------------------------------------------------------------------- cypher writes
-_STRIP = re.compile(
-    r"'(?:[^'\\]|\\.)*'|\"(?:[^\"\\]|\\.)*\"|`[^`]*`|//[^\n]*|/\*[\s\S]*?\*/", re.DOTALL)
-_WRITES = re.compile(
-    r"\b(CREATE|MERGE|SET|DELETE|DETACH|REMOVE|DROP|ALTER|COPY|INSTALL|UNINSTALL|ATTACH|"
-    r"IMPORT|EXPORT|CHECKPOINT|BEGIN|COMMIT|ROLLBACK|USE)\b", re.IGNORECASE)
-
-
 def is_write(cypher: str) -> str | None:
-    """The first clause of ``cypher`` that writes (or changes the session), or None.
+    """The first clause of ``cypher`` that writes data (``CREATE``, ``SET``, ``CHECKPOINT``
+    ...), or None (:func:`dsl.check_cypher` judges it).
 
-    String literals, quoted names and comments are skipped, so ``RETURN 'CREATE'`` reads.
+    String literals, quoted names, comments and names such as ``AS set`` are skipped, so
+    ``RETURN 'CREATE'`` reads.
     """
-    m = _WRITES.search(_STRIP.sub(" ", cypher))
-    return m.group(1).upper() if m else None
+    return check_cypher(cypher, writable=True).writes
+
+
+def _span_in(statement: Cypher, start: int, end: int) -> Span:
+    """The span of ``statement.text[start:end]`` in the whole statement."""
+    base = statement.text_span
+    before = statement.text[:start]
+    newlines = before.count("\n")
+    column = start - (before.rfind("\n") + 1) + 1 if newlines else base.column + start
+    return Span(base.start + start, base.start + max(end, start + 1), base.line + newlines,
+                column)
 
 
 # ----------------------------------------------------------------------------- errors as JSON
@@ -306,15 +312,19 @@ class Session:
         return RowsResult(statement, columns, rows, query)
 
     def _cypher(self, statement: Cypher) -> RowsResult:
-        clause = is_write(statement.text)
-        if clause is not None and not self.writable:
+        check = check_cypher(statement.text, writable=self.writable)
+        if check.refusal is not None:
+            span = _span_in(statement, check.start, check.end)
+            if check.refusal is Refusal.WRITE:
+                raise WriteRefusedError(check.message, span=span)
+            if check.refusal is Refusal.SHAPE:
+                raise InvalidQueryError(check.message, span=span, suggestions=check.suggestions)
+            raise CypherRefusedError(check.message, span=span)
+        if check.writes is not None and self.store.read_only:
             raise WriteRefusedError(
-                f"cypher: {clause} writes; this console is read-only (start it with "
-                "--writable to write)", span=statement.span)
-        if clause is not None and self.store.read_only:
-            raise WriteRefusedError(
-                f"cypher: {clause} writes, but the mission is open read-only", span=statement.span)
-        return self._rows(statement, CypherQuery(statement.text))
+                f"cypher: {check.writes} writes, but the mission is open read-only",
+                span=statement.span)
+        return self._rows(statement, CypherQuery(check.text))
 
 
 def _kind(statement: Statement) -> str:

@@ -166,7 +166,10 @@ def test_meaningless_statements_are_reported(session: Session, text: str, messag
 
 def test_engine_errors_of_cypher_stay_in_the_tree(session: Session) -> None:
     with pytest.raises(lsg_db.CypherSyntaxError):
-        session.run("cypher MATC (n) RETURN n")
+        session.run("cypher MATCH (n RETURN n")
+    with pytest.raises(InvalidQueryError, match="starts with MATCH") as info:
+        session.run("cypher MATC (n) RETURN n")  # the guard knows every statement start
+    assert "MATCH" in info.value.suggestions
     with pytest.raises(lsg_db.CypherError):
         session.run("cypher MATCH (n:Nope) RETURN n")
 
@@ -177,7 +180,8 @@ def test_writes_are_detected_outside_literals() -> None:
     assert is_write("MATCH (n) RETURN 'CREATE' AS x, `SET` AS y // DELETE") is None
     assert is_write("match (n) detach delete n") == "DETACH"
     assert is_write("MERGE (:Target {id: 'a'})") == "MERGE"
-    assert is_write("COPY Target TO 'x.csv'") == "COPY"
+    assert is_write("COPY Target TO 'x.csv'") is None  # file access: refused, not a write
+    assert is_write("MATCH (n) RETURN n.id AS set ORDER BY n.id") is None
 
 
 def test_error_json_carries_kind_and_position(session: Session) -> None:

@@ -1,11 +1,12 @@
 """``lsg query MISSION "STATEMENT"... [--json]``: run operator statements on a mission.
 
 The statements are the arguments, or one a line from stdin (blank lines and ``#`` comments
-skipped). With ``--json`` each statement prints one JSON object: ``{"terminal": {...}}`` for
-navigation, ``{"route": {...}}`` for ``path to``, ``{"rows": [...]}`` for questions and
-``{"error": {"type", "message", "kind", "line", "column"}}`` for a statement that failed. A
-failed statement does not stop the others; the exit status is 1 when any failed. A mission that
-cannot be opened is the command's own error (one line, exit 1).
+skipped; an error names the line of stdin it is on). With ``--json`` each statement prints one
+JSON object: ``{"terminal": {...}}`` for navigation, ``{"route": {...}}`` for ``path to``,
+``{"rows": [...]}`` for questions and ``{"error": {"type", "message", "kind", "line",
+"column"}}`` for a statement that failed. A failed statement does not stop the others; the exit
+status is 1 when any failed. A mission that cannot be opened is the command's own error (one
+line, exit 1). Ctrl-C cancels the running statement's engine query and exits 130.
 """
 
 from __future__ import annotations
@@ -34,17 +35,19 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``lsg query``."""
-    from ._console import iter_statements, open_handle, run_statement
+    from ._console import numbered_statements, open_handle, run_statement
 
-    statements: list[str] = list(args.statements)
-    if not statements or statements == ["-"]:
-        statements = list(iter_statements(sys.stdin))
+    # (lines before the statement in its script, the statement): stdin keeps its line numbers
+    statements: list[tuple[int, str]] = [(0, text) for text in args.statements]
+    if not statements or args.statements == ["-"]:
+        statements = [(number - 1, text) for number, text in numbered_statements(sys.stdin)]
     handle = open_handle(args)
     ok = True
     try:
-        for text in statements:
+        for offset, text in statements:
             ok = run_statement(handle, text, out=sys.stdout, err=sys.stderr,
-                               as_json=args.json, prefix="lsg: error: ") and ok
+                               as_json=args.json, prefix="lsg: error: ",
+                               line_offset=offset) and ok
     finally:
         handle.close()
     return 0 if ok else 1

@@ -17,9 +17,10 @@ from __future__ import annotations
 import json
 import os
 import sys
-from collections.abc import Iterable, Iterator, Sequence
+import threading
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any, TypeVar
 
 import dsl
 from lsg_db import LSGError, MissionLockedError, MissionStore
@@ -33,6 +34,7 @@ __all__ = [
     "MissionHandle",
     "history_path",
     "iter_statements",
+    "numbered_statements",
     "open_handle",
     "print_error",
     "print_result",
@@ -136,6 +138,48 @@ class MissionHandle:
     def close(self) -> None:
         self.refresh()
 
+    def interrupt(self) -> None:
+        """Interrupt the engine query running on the mission (from another thread)."""
+        if self._store is not None:
+            self._store.interrupt()
+
+
+_T = TypeVar("_T")
+
+
+def run_interruptibly(handle: MissionHandle, work: Callable[[], _T]) -> _T:
+    """``work()`` in a worker thread, so that Ctrl-C can cancel the engine query it runs.
+
+    The main thread waits; on Ctrl-C it interrupts the engine (``MissionStore.interrupt``),
+    waits until the worker has stopped (the store is usable again) and raises
+    :class:`KeyboardInterrupt`. Work in Python (resolving, planning) is not cut short: its
+    result is dropped when it ends.
+    """
+    box: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            box["value"] = work()
+        except BaseException as exc:  # handed to the main thread below
+            box["error"] = exc
+
+    worker = threading.Thread(target=target, name="lsg-statement", daemon=True)
+    worker.start()
+    interrupted = False
+    while worker.is_alive():
+        try:
+            worker.join(0.05)
+        except KeyboardInterrupt:
+            interrupted = True
+        if interrupted:  # again and again: the engine drops an interrupt that comes while
+            handle.interrupt()  # the query is still compiling, and a statement may run several
+    if interrupted:
+        raise KeyboardInterrupt
+    if "error" in box:
+        raise box["error"]
+    value: _T = box["value"]
+    return value
+
 
 def open_handle(args: argparse.Namespace) -> MissionHandle:
     """The mission that ``lsg console``'s or ``lsg query``'s arguments name, opened: an error
@@ -150,6 +194,8 @@ def open_handle(args: argparse.Namespace) -> MissionHandle:
 def _fmt(value: Any) -> str:
     if value is None:
         return "–"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
     if isinstance(value, float):
         return f"{value:.6g}"
     if isinstance(value, (list, tuple)):
@@ -178,11 +224,16 @@ def print_result(result: dsl.Result, out: IO[str] | None = None, *, as_json: boo
             table.add_row(layer, node or "–")
         console.print(table)
         return
-    table = Table(show_header=True, caption=f"{len(result.rows)} row"
-                  f"{'' if len(result.rows) == 1 else 's'}", caption_justify="left")
+    rows = result.rows
+    caption = f"{len(rows)} row{'' if len(rows) == 1 else 's'}"
+    if isinstance(result, dsl.RouteResult):
+        straight = sum(r["length"] for r in rows if not r["planned"])
+        caption = (f"{result.total_length:.2f} m in all: {result.route.length:.2f} m planned "
+                   f"along the graph, {straight:.2f} m straight (unplanned)")
+    table = Table(show_header=True, caption=caption, caption_justify="left")
     for column in result.columns:
         table.add_column(column, overflow="fold")
-    for row in result.rows:
+    for row in rows:
         table.add_row(*(_fmt(row.get(c)) for c in result.columns))
     console.print(table)
 
@@ -231,11 +282,14 @@ def print_schema(store: MissionStore, out: IO[str] | None = None) -> None:
 
 # ----------------------------------------------------------------------------- statements
 def run_statement(handle: MissionHandle, text: str, *, out: IO[str], err: IO[str],
-                  as_json: bool = False, prefix: str = "error: ") -> bool:
+                  as_json: bool = False, prefix: str = "error: ", line_offset: int = 0) -> bool:
     """Run one statement or console command; True when it succeeded.
 
     A statement's error is printed (to ``err``, or as JSON to ``out``; ``prefix`` starts the
-    line) and gives False; the next statement runs as if nothing happened.
+    line) and gives False; the next statement runs as if nothing happened. ``line_offset``
+    is the number of lines before the statement in its script (errors give the script's line).
+    The statement runs in a worker thread: Ctrl-C cancels its engine query and raises
+    :class:`KeyboardInterrupt` once the mission is usable again (:func:`run_interruptibly`).
 
     >>> handle = MissionHandle(store.path)
     >>> run_statement(handle, "count poses of car-1", out=sys.stdout, err=sys.stdout,
@@ -250,19 +304,21 @@ def run_statement(handle: MissionHandle, text: str, *, out: IO[str], err: IO[str
     False
     >>> handle.close()
     """
-    line = text.strip()
-    if not line:
+    line = text.rstrip()  # leading blanks stay: columns count from the line's start
+    if not line.strip():
         return True
     try:
-        if line.startswith("."):
-            return _dot(handle, line, out=out, err=err)
+        if line.lstrip().startswith("."):
+            return _dot(handle, line.strip(), out=out, err=err)
         session = handle.session()
-        result = session.run(line)
+        result = run_interruptibly(handle, lambda: session.run(line))
         if isinstance(result.statement, dsl.Cypher) and dsl.is_write(result.statement.text):
             handle.refresh()  # the in-memory graph no longer matches the database
         print_result(result, out, as_json=as_json)
         return True
     except LSGError as exc:
+        if isinstance(exc, dsl.QueryError):
+            exc.line_offset = line_offset
         print_error(exc, err if not as_json else out, as_json=as_json, prefix=prefix)
         return False
 
@@ -292,10 +348,17 @@ def _dot(handle: MissionHandle, line: str, *, out: IO[str], err: IO[str]) -> boo
 
 def iter_statements(stream: Iterable[str]) -> Iterator[str]:
     """Statements from a script: one a line; blank lines and ``#`` comments are skipped."""
-    for raw in stream:
-        line = raw.strip()
-        if line and not line.startswith("#"):
-            yield line
+    for _, line in numbered_statements(stream):
+        yield line.strip()
+
+
+def numbered_statements(stream: Iterable[str]) -> Iterator[tuple[int, str]]:
+    """Statements from a script with their 1-based line numbers; blank lines and ``#``
+    comments are skipped, leading blanks kept (so error columns are the script's)."""
+    for number, raw in enumerate(stream, start=1):
+        line = raw.rstrip("\r\n")
+        if line.strip() and not line.lstrip().startswith("#"):
+            yield number, line
 
 
 # ----------------------------------------------------------------------------- the console
@@ -367,7 +430,7 @@ def run_console(handle: MissionHandle) -> int:
             run_statement(handle, text, out=sys.stdout, err=sys.stdout)
         except EOFError:
             break
-        except KeyboardInterrupt:  # Ctrl-C while a statement ran: drop it, keep the session
-            sys.stdout.write("interrupted\n")
+        except KeyboardInterrupt:  # Ctrl-C while a statement ran: cancelled, the session stays
+            sys.stdout.write("interrupted: the statement was cancelled (Ctrl-D quits)\n")
         sys.stdout.flush()
     return 0

@@ -83,9 +83,11 @@ class PlannedRoute(Protocol):
 class PathPlanner(Protocol):
     """What answers ``path to``: plans from the robot (at ``robot``, x y z) to the terminal
     nodes over ``view`` without moving, and returns the route (``route.to_json()`` is
-    ``{"length": metres, "segments": [{"layer", "parent", "nodes", "length", "time_ms",
-    "edges", "order"}, ...], "waypoints": [[x, y, z, qx, qy, qz, qw], ...], "handover",
-    "handover_length"}``)."""
+    ``{"length": metres along the graph, "total_length": metres driven, "approach": {"from",
+    "to", "node", "length", "planned": false} or null, "segments": [{"layer", "parent",
+    "nodes", "length", "time_ms", "edges", "order"}, ...], "waypoints": [[x, y, z, qx, qy,
+    qz, qw], ...], "handover", "handover_length"}``; ``approach`` and ``total_length`` may be
+    missing from other planners' routes)."""
 
     def __call__(
         self, view: LSGView, terminal: Terminal, robot: Sequence[float]
@@ -120,21 +122,49 @@ class RowsResult:
 
 @dataclass(frozen=True, slots=True)
 class RouteResult:
-    """The answer to ``path to``: the planned route (not driven), one row per segment."""
+    """The answer to ``path to``: the planned route (not driven), one row per leg: the
+    straight approach from the robot to the first view pose (unplanned), each per-layer
+    segment, the straight hand-over at the end (unplanned)."""
 
     statement: Statement
     terminal: Terminal
     route: PlannedRoute
     columns: tuple[str, ...] = ("layer", "parent", "nodes", "length", "time_ms", "edges",
-                                "order")
+                                "order", "planned")
 
     @property
     def rows(self) -> tuple[dict[str, Any], ...]:
-        return tuple({**seg.to_json(), "nodes": " > ".join(seg.nodes)}
-                     for seg in self.route.segments)
+        body = self.route.to_json()
+        rows: list[dict[str, Any]] = []
+        empty = {"parent": None, "time_ms": None, "edges": None, "order": None,
+                 "planned": False}
+        approach = body.get("approach")
+        if approach:
+            end = approach["node"] or _point(approach["to"])
+            rows.append({**empty, "layer": "approach", "nodes": f"robot > {end}",
+                         "length": approach["length"]})
+        rows.extend({**seg.to_json(), "nodes": " > ".join(seg.nodes), "planned": True}
+                    for seg in self.route.segments)
+        if body.get("handover"):
+            segments = self.route.segments
+            last = segments[-1].nodes[-1] if segments else \
+                (approach["node"] or "robot") if approach else "robot"
+            rows.append({**empty, "layer": "handover", "nodes": f"{last} > {body['handover']}",
+                         "length": body.get("handover_length", 0.0)})
+        return tuple(rows)
+
+    @property
+    def total_length(self) -> float:
+        """Metres driven, straight legs included (``route.to_json()["total_length"]``)."""
+        body = self.route.to_json()
+        return float(body.get("total_length", self.route.length))
 
     def to_json(self) -> dict[str, Any]:
         return {"route": self.route.to_json()}
+
+
+def _point(xyz: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{v:.2f}" for v in xyz) + ")"
 
 
 Result = TerminalResult | RowsResult | RouteResult

@@ -172,6 +172,11 @@ class Engine:
             if "No active transaction" not in str(exc):
                 raise engine_error(exc, context="rolling back") from exc
 
+    def interrupt(self) -> None:
+        """Interrupt the statement running on the connection (call it from another thread:
+        it does not wait for the lock); it then fails with "Interrupted". No-op when idle."""
+        self._conn.interrupt()
+
     def close(self) -> None:
         with self.lock:
             self._conn.close()

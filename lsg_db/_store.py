@@ -334,6 +334,13 @@ class MissionStore(LSGView):
         """
         return self._engine.arrow(cypher, params, context="running a query")
 
+    def interrupt(self) -> None:
+        """Interrupt the query this store is running (from another thread, e.g. on Ctrl-C):
+        that query raises :class:`QueryTimeoutError`; the store stays usable. No-op when no
+        query runs."""
+        if not self._closed:
+            self._engine.interrupt()
+
     # ------------------------------------------------------------- writing
     @contextmanager
     def transaction(self, *, t: float) -> Iterator[Transaction]:

@@ -14,7 +14,7 @@ import numpy.typing as npt
 
 from lsg_db import Layer, LSGError, Terminal
 
-__all__ = ["NoRouteError", "Place", "PlanningError", "Route", "Segment"]
+__all__ = ["Leg", "NoRouteError", "Place", "PlanningError", "Route", "Segment"]
 
 
 class PlanningError(LSGError, RuntimeError):
@@ -87,12 +87,40 @@ class Segment:
                 "order": self.order}
 
 
+@dataclass(frozen=True, slots=True)
+class Leg:
+    """A straight leg off the graph that no planner searched: the robot drives it directly.
+
+    Attributes
+    ----------
+    start, end
+        Where it starts and ends (x, y, z, metres).
+    node
+        The view pose it ends at, when known.
+    length
+        Metres, straight.
+    """
+
+    start: tuple[float, float, float]
+    end: tuple[float, float, float]
+    node: str | None
+    length: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {"from": list(self.start), "to": list(self.end), "node": self.node,
+                "length": self.length, "planned": False}
+
+
 @dataclass(frozen=True)
 class Route:
     """A hierarchical route: per-layer segments and the waypoint poses to drive through.
 
-    ``handover`` names the node reached off the graph at the end (a detected target or the
-    base), with ``handover_length`` the straight distance to it from the last view pose.
+    ``approach`` is the straight, unplanned leg from the robot to the first view pose of the
+    route (the robot is rarely exactly at a pose; far from every pose it is all of the way
+    there); ``handover`` names the node reached off the graph at the end (a detected target
+    or the base), with ``handover_length`` the straight distance to it from the last view
+    pose (from the robot, when the route has no view pose). ``length`` counts graph edges
+    only; ``total_length`` adds both straight legs.
     """
 
     start: Place
@@ -102,12 +130,40 @@ class Route:
     handover: str | None = None
     handover_length: float = 0.0
     landmarks: tuple[str, ...] = field(default=())
+    #: The view pose the approach leg ends at, when the planner names it (else it is read
+    #: from the start place or the first pose segment).
+    approach_node: str | None = None
 
     @property
     def length(self) -> float:
         """Metres along graph edges (all segments; the Target layer's landmark route counts
         its own traversal edges)."""
         return float(sum(s.length for s in self.segments))
+
+    @property
+    def approach(self) -> Leg | None:
+        """The straight leg from the robot to the route's first view pose; None when the
+        robot stands on it, when there is nothing to drive, or when the first leg is the
+        hand-over itself (a detected target or the base, straight from the robot)."""
+        if len(self.waypoints) == 0 or (self.start.pose is None and self.handover is not None):
+            return None
+        here = np.asarray(self.start.position, dtype=np.float64)
+        end = np.asarray(self.waypoints[0, :3], dtype=np.float64)
+        length = float(np.linalg.norm(end - here))
+        if length == 0.0:
+            return None
+        node = self.approach_node or self.start.pose
+        if node is None and self.segments and self.segments[0].layer is Layer.POSE:
+            node = self.segments[0].nodes[0]
+        return Leg((float(here[0]), float(here[1]), float(here[2])),
+                   (float(end[0]), float(end[1]), float(end[2])), node, length)
+
+    @property
+    def total_length(self) -> float:
+        """Metres driven: the approach leg, the graph edges and the hand-over leg."""
+        approach = self.approach
+        return (approach.length if approach is not None else 0.0) + self.length + \
+            self.handover_length
 
     @property
     def time_ms(self) -> float:
@@ -143,8 +199,11 @@ class Route:
         return f"{query:<48} " + " | ".join(cells)
 
     def to_json(self) -> dict[str, Any]:
+        approach = self.approach
         return {
             "length": self.length,
+            "total_length": self.total_length,
+            "approach": approach.to_json() if approach is not None else None,
             "segments": [s.to_json() for s in self.segments],
             "waypoints": self.waypoints.tolist(),
             "handover": self.handover,

@@ -57,7 +57,8 @@ def test_statements_from_stdin_one_json_object_each(two_car_path: Path) -> None:
         "car-1", props["status"], props["confidence"], props["mask_area"])
     err = lines[1]["error"]
     assert err["type"] == err["kind"] == "UnknownNameError"
-    assert (err["line"], err["column"]) == (1, 7) and "car-7" in err["message"]
+    # line 4 of stdin (the script's line, not the statement's), column 7
+    assert (err["line"], err["column"]) == (4, 7) and "car-7" in err["message"]
     assert "car-1" in err["suggestions"]
     assert lines[2] == {"rows": [{"count": 22}]}
 

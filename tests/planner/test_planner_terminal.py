@@ -61,7 +61,8 @@ def test_session_resolves_and_plans_with_the_same_terminal(two_car: MissionStore
     assert [s.layer for s in result.route.segments] == [Layer.POSE, Layer.TARGET, Layer.POSE]
     # the JSON keeps its shape; table rows join the nodes
     body = result.to_json()["route"]
-    assert set(body) == {"length", "segments", "waypoints", "handover", "handover_length"}
+    assert set(body) == {"length", "total_length", "approach", "segments", "waypoints",
+                         "handover", "handover_length"}
     assert body["segments"][1]["nodes"] == ["car-0", "car-1"]
     assert result.rows[1]["nodes"] == "car-0 > car-1"
     # the pose-graph leg is a shortest path of that graph (networkx as the reference)

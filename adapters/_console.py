@@ -257,8 +257,8 @@ def print_error(exc: LSGError, out: IO[str] | None = None, *, as_json: bool = Fa
         return
     if isinstance(exc, dsl.QueryError):
         out.write(f"{prefix}{exc.render()}\n")
-    else:
-        out.write(f"{prefix}{exc}\n")
+    else:  # the engine's messages may quote the statement: cut what is long
+        out.write(f"{prefix}{dsl.clip_words(str(exc))}\n")
 
 
 def print_schema(store: MissionStore, out: IO[str] | None = None) -> None:

@@ -67,6 +67,7 @@ from ._errors import (
     StatusMismatchError,
     UnknownNameError,
     WriteRefusedError,
+    clip_words,
 )
 from ._grammar import grammar_text, keywords
 from ._guard import CypherCheck, Refusal, check_cypher, tokenize_cypher
@@ -139,6 +140,7 @@ __all__ = [
     "Visit",
     "WriteRefusedError",
     "check_cypher",
+    "clip_words",
     "complete",
     "error_to_json",
     "expected_at",

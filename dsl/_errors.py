@@ -6,6 +6,7 @@ place, and renders the caret block the console prints (:meth:`QueryError.render`
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 
 from lsg_db import LSGError, ReadOnlyError
@@ -24,6 +25,7 @@ __all__ = [
     "WriteRefusedError",
     "caret_block",
     "clip",
+    "clip_words",
 ]
 
 #: Characters of a statement's line shown around an error (before, and in all).
@@ -33,6 +35,19 @@ _BEFORE, _WINDOW = 30, 100
 def clip(text: str, width: int = 60) -> str:
     """``text`` cut to ``width`` characters (an ellipsis marks the cut), for echoing input."""
     return text if len(text) <= width else text[: width - 1] + "\u2026"
+
+
+_LONG_WORD = re.compile(rf"\S{{{_WINDOW + 1},}}")
+
+
+def clip_words(message: str) -> str:
+    """``message`` with every run of more than 100 non-blank characters cut to its first
+    70 and last 20 (an ellipsis between): an error never echoes a huge label or statement.
+
+    >>> clip_words("no node labelled '" + "a" * 500 + "'").count("a") < 100
+    True
+    """
+    return _LONG_WORD.sub(lambda m: f"{m.group(0)[:70]}\u2026{m.group(0)[-20:]}", message)
 
 
 def caret_block(text: str, span: Span) -> str:
@@ -96,7 +111,7 @@ class QueryError(LSGError):
 
     def __str__(self) -> str:
         where = f"line {self.line}, column {self.column}: " if self.span is not None else ""
-        return where + LSGError.__str__(self)
+        return where + clip_words(LSGError.__str__(self))
 
     def render(self) -> str:
         """The one-line message, then (when the error has a place) the line with a caret."""

@@ -4,8 +4,9 @@ A statement is split into tokens as the engine's lexer splits it (strings with b
 escapes, ```quoted``` names with doubled back-quotes, ``//`` and ``/* */`` comments, Unicode
 white space), so a keyword inside a string, a comment or a quoted name is no keyword. Each word
 then gets a role: it is a *name* where a clause cannot start (after ``.``, ``:``, ``$``, ``(``,
-``[``, ``,``, after ``AS`` and the other keywords that an expression must follow, before a
-``:``); anywhere else it is a *keyword*. Only keywords are judged:
+``[``, ``,``, after ``AS`` and the other keywords that an operand must follow, before a ``:``;
+the engine lets ``AS``, ``RETURN``, ``MATCH`` ... be names too, so they count only where they
+are certainly keywords); anywhere else it is a *keyword*. Only keywords are judged:
 
 - read-only (the default) allows statements made of reading clauses: ``MATCH``, ``OPTIONAL
   MATCH``, ``WITH``, ``UNWIND``, ``RETURN``, ``WHERE``, ``ORDER BY``, ``SKIP``, ``LIMIT``,
@@ -20,7 +21,7 @@ then gets a role: it is a *name* where a clause cannot start (after ``.``, ``:``
   break the store's own transactions.
 
 The guard errs on the side of refusing: a name spelled like a refused keyword where a clause
-could start (``ORDER BY set`` after ``AS set``) is refused with a hint to back-quote it.
+could start (``WHERE n.x = set`` after ``AS set``) is refused with a hint to back-quote it.
 One statement per ``cypher`` line (a trailing ``;`` is dropped); ``as of`` belongs to the query
 language's questions, not to Cypher.
 """
@@ -91,14 +92,21 @@ _CALL = frozenset({"CALL"})
 _DDL_AFTER_CREATE = frozenset({"NODE", "REL", "MACRO", "SEQUENCE", "TYPE", "GRAPH", "TABLE"})
 #: Words shown after a refused keyword in its message (``LOAD FROM``, ``CREATE NODE``).
 _SHOWN_AFTER = _DDL_AFTER_CREATE | {"FROM", "EXTENSION", "DATABASE", "ON", "WITH"}
-#: Keywords after which an expression or pattern must come, so the next word is a name.
-_EXPRESSION_BEFORE = frozenset({
-    "AS", "RETURN", "WITH", "DISTINCT", "WHERE", "AND", "OR", "XOR", "NOT", "IN", "IS", "BY",
-    "SKIP", "LIMIT", "UNWIND", "MATCH", "CASE", "WHEN", "THEN", "ELSE", "ASC", "DESC",
-    "ASCENDING", "DESCENDING", "STARTS", "ENDS", "CONTAINS",
+#: Reserved keywords (never a name in the engine's grammar) after which an expression or a
+#: pattern must come, so the next word is a name. ASC and DESC are not among them: a clause
+#: may follow them (``WITH n ORDER BY n.id DESC SET ...``).
+_RESERVED_BEFORE_OPERAND = frozenset({
+    "WITH", "DISTINCT", "WHERE", "AND", "OR", "XOR", "NOT", "IN", "UNWIND", "CASE", "WHEN",
+    "THEN", "ELSE", "STARTS", "ENDS",
 })
+#: Keywords that may also be names (``WITH 1 AS as``, ``WITH 1 AS return RETURN return``):
+#: the next word is a name only where the keyword is certainly the keyword (see
+#: :func:`_keyword_flags`).
+_AMBIGUOUS_BEFORE_NAME = frozenset({"AS", "RETURN", "MATCH", "BY"})
 #: Punctuation after which no clause can start (the next word is a name or an expression).
 _NAME_AFTER = frozenset({".", ":", "$", "(", "[", ","})
+#: Punctuation that ends an operand (after it, a word cannot be another operand).
+_OPERAND_END = frozenset({")", "]", "}"})
 
 #: Which refusal each judged keyword falls under (data writes and maintenance are WRITE).
 _ROLE: dict[str, Refusal] = {
@@ -189,20 +197,45 @@ def tokenize_cypher(text: str) -> list[CypherToken]:
 
 
 def _keyword_flags(tokens: list[CypherToken]) -> list[bool]:
-    """For each token: is it a word in keyword position (where a clause could start)?"""
+    """For each token: is it a word in keyword position (where a clause could start)?
+
+    A word is a *name* (False) after ``.``, ``:``, ``$``, ``(``, ``[`` or ``,``, before
+    ``:``, after a reserved keyword that an operand must follow (``WITH``, ``WHERE``, ...),
+    or after ``AS``, ``RETURN``, ``MATCH`` or ``BY`` where that word is certainly the
+    keyword: the statement's first word, or right after the end of an operand (a name, a
+    literal, ``)``, ``]``, ``}``), where a name could not stand; ``BY`` after ``ORDER``.
+    Anywhere else a word may start a clause (True) and is judged.
+    """
     flags = [False] * len(tokens)
+
+    def ends_operand(j: int) -> bool:
+        if j < 0:
+            return False
+        tok = tokens[j]
+        if tok.kind in ("string", "number", "name"):
+            return True
+        if tok.kind == "word":
+            return not flags[j]
+        return tok.kind == "punct" and tok.text in _OPERAND_END
+
     for k, tok in enumerate(tokens):
         if tok.kind != "word":
             continue
         prev = tokens[k - 1] if k else None
         nxt = tokens[k + 1] if k + 1 < len(tokens) else None
         if nxt is not None and nxt.kind == "punct" and nxt.text == ":":
-            continue  # a map key or a property name
+            continue  # a map key or a variable with its label
         if prev is not None:
             if prev.kind == "punct" and prev.text in _NAME_AFTER:
                 continue
-            if prev.kind == "word" and flags[k - 1] and prev.text.upper() in _EXPRESSION_BEFORE:
-                continue
+            if prev.kind == "word" and flags[k - 1]:
+                word = prev.text.upper()
+                if word in _RESERVED_BEFORE_OPERAND:
+                    continue
+                if word in _AMBIGUOUS_BEFORE_NAME and (
+                        k - 1 == 0 or ends_operand(k - 2)
+                        or (word == "BY" and tokens[k - 2].text.upper() == "ORDER")):
+                    continue
         flags[k] = True
     return flags
 
@@ -281,7 +314,6 @@ def check_cypher(text: str, *, writable: bool = False) -> CypherCheck:
             "nearest, path to, visit ...), not to Cypher; in Cypher, read the mission at time "
             "t with WHERE n.t_created <= t AND (n.t_removed IS NULL OR n.t_removed > t)",
             tail[0].start, tail[2].end)
-    flags = _keyword_flags(tokens)
     starts = _READ_STARTS | (_DATA_WRITES | _MAINTENANCE if writable else frozenset())
     lead = 0
     while lead < len(tokens) - 1 and tokens[lead].kind == "word" and \
@@ -295,6 +327,7 @@ def check_cypher(text: str, *, writable: bool = False) -> CypherCheck:
                            f"UNWIND or RETURN, not {_clip(first.text)!r}",
                            first.start, first.end,
                            suggestions=tuple(suggest(first.text.upper(), sorted(starts))))
+    flags = [True] * lead + _keyword_flags(tokens[lead:])
     flags[lead] = True  # the first word is a clause keyword whatever follows it
     writes: str | None = None
     for k, tok in enumerate(tokens):

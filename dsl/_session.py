@@ -36,6 +36,7 @@ from ._errors import (
     PlanningUnavailableError,
     QueryError,
     WriteRefusedError,
+    clip_words,
 )
 from ._guard import Refusal, check_cypher
 from ._parser import parse
@@ -208,7 +209,7 @@ def error_to_json(exc: LSGError) -> dict[str, Any]:
     """``{"error": {"kind", "message", "line", "column", ...}}`` for ``--json`` output."""
     body: dict[str, Any] = {
         "kind": type(exc).__name__,
-        "message": LSGError.__str__(exc),
+        "message": clip_words(LSGError.__str__(exc)),
         "line": getattr(exc, "line", None),
         "column": getattr(exc, "column", None),
     }

@@ -315,6 +315,7 @@ def run_statement(handle: MissionHandle, text: str, *, out: IO[str], err: IO[str
         if isinstance(result.statement, dsl.Cypher) and dsl.is_write(result.statement.text):
             handle.refresh()  # the in-memory graph no longer matches the database
         print_result(result, out, as_json=as_json)
+        out.flush()  # each statement's answer as soon as it is there (``lsg query | jq``)
         return True
     except LSGError as exc:
         if isinstance(exc, dsl.QueryError):

@@ -182,9 +182,10 @@ class WriteRefusedError(QueryError, ReadOnlyError):
     """``cypher`` with a writing clause in a console that was not started writable."""
 
 
-class CypherRefusedError(QueryError, PermissionError):
+class CypherRefusedError(WriteRefusedError):
     """``cypher`` that the pass-through never runs, writable or not: file access (``LOAD
-    FROM``, ``COPY``, ``ATTACH`` ...), ``CALL``, schema changes, transactions."""
+    FROM``, ``COPY``, ``ATTACH`` ...), ``CALL``, schema changes, transactions. A
+    :class:`WriteRefusedError`, so one ``except`` catches every refusal."""
 
 
 class PlanningUnavailableError(QueryError, NotImplementedError):

@@ -244,8 +244,8 @@ def _refusal_message(word: str, refusal: Refusal, *, after: str | None) -> str:
     w = word.upper()
     after = after if after in _SHOWN_AFTER else None
     if refusal is Refusal.WRITE:
-        return (f"cypher: {w} writes; this session is read-only (start the console or "
-                "lsg query with --writable to write)")
+        return (f"cypher: {w} writes; this session is read-only (start it with --writable "
+                "to write: lsg console/lsg query --writable)")
     if refusal is Refusal.FILES:
         what = f"{w} {after}" if after else w
         return (f"cypher: {what} reads or writes files outside the mission (or loads code or "

@@ -6,9 +6,10 @@
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Mapping
 
-__all__ = ["add_mission_arguments", "register", "robot_position"]
+__all__ = ["add_mission_arguments", "register", "robot_position", "timeout_seconds"]
 
 
 def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
@@ -35,6 +36,26 @@ def robot_position(text: str) -> tuple[float, float, float]:
     return x, y, z
 
 
+#: The longest ``--timeout``: a week.
+MAX_TIMEOUT_S = 604_800
+
+
+def timeout_seconds(text: str) -> float:
+    """``--timeout SECONDS``: a positive, finite number (an argparse ``type``).
+
+    >>> timeout_seconds("2.5")
+    2.5
+    """
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and 0 < value <= MAX_TIMEOUT_S):
+        raise argparse.ArgumentTypeError(f"--timeout takes a number of seconds above 0 and at "
+                                         f"most {MAX_TIMEOUT_S} (a week), got {text[:40]!r}")
+    return value
+
+
 def add_mission_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments ``lsg console`` and ``lsg query`` share: the mission and how to open it."""
     parser.add_argument("mission", metavar="MISSION", help="mission directory")
@@ -43,6 +64,9 @@ def add_mission_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", type=robot_position, default=None, metavar="X,Y,Z",
                         help="the robot's position for 'to robot', distances and 'path to' "
                              "(default: the base)")
+    parser.add_argument("--timeout", type=timeout_seconds, default=None, metavar="SECONDS",
+                        help="interrupt a statement's engine query after this many seconds "
+                             "(default: the engine configuration's, 60)")
 
 
 def run(args: argparse.Namespace) -> int:

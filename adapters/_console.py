@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any, TypeVar
 
 import dsl
-from lsg_db import LSGError, MissionLockedError, MissionStore
+from lsg_db import EngineConfig, LSGError, MissionLockedError, MissionStore
 
 from ._planning import HierarchicalPathPlanner
 
@@ -77,11 +77,14 @@ class MissionHandle:
     """
 
     def __init__(self, path: str | os.PathLike[str], *, engine: str | None = None,
-                 writable: bool = False, robot: Sequence[float] | None = None) -> None:
+                 writable: bool = False, robot: Sequence[float] | None = None,
+                 timeout: float | None = None) -> None:
         self.path = Path(path)
         self.engine = engine
         self.writable = writable
         self.robot = robot
+        #: Seconds a query may run (``--timeout``); None keeps the engine configuration's.
+        self.timeout = timeout
         self._store: MissionStore | None = None
         self._session: dsl.Session | None = None
         self._signature: tuple[tuple[str, int, int], ...] = ()
@@ -104,7 +107,10 @@ class MissionHandle:
     def _open(self) -> MissionStore:
         signature = self._files_signature()
         try:
-            store = MissionStore.open(self.path, read_only=not self.writable, engine=self.engine)
+            config = None if self.timeout is None else EngineConfig(
+                query_timeout_s=self.timeout)
+            store = MissionStore.open(self.path, read_only=not self.writable, engine=self.engine,
+                                      config=config)
         except MissionLockedError as exc:
             if not self.writable and (self.engine or os.environ.get("LSG_ENGINE", "")).lower() \
                     == "kuzu":
@@ -185,7 +191,8 @@ def open_handle(args: argparse.Namespace) -> MissionHandle:
     """The mission that ``lsg console``'s or ``lsg query``'s arguments name, opened: an error
     opening it raises here, before any statement runs."""
     handle = MissionHandle(args.mission, engine=getattr(args, "engine", None),
-                           writable=args.writable, robot=args.robot)
+                           writable=args.writable, robot=args.robot,
+                           timeout=getattr(args, "timeout", None))
     handle.session()
     return handle
 

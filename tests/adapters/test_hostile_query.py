@@ -126,6 +126,18 @@ def test_ctrl_c_in_lsg_query_exits_130_with_one_line(engine_mission: tuple[str, 
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
 
 
+def test_timeout_flag_stops_a_long_query(two_car_path: Path) -> None:
+    started = time.monotonic()
+    out = query(str(two_car_path), "--timeout", "1", "--json", LONG, "count targets")
+    assert time.monotonic() - started < 30  # not the default 60 s
+    first, second = (json.loads(line) for line in out.stdout.splitlines())
+    assert first["error"]["type"] == "QueryTimeoutError"
+    assert second == {"rows": [{"count": 2}]}  # the next statement runs
+    for bad in ("0", "-1", "nan", "1e9", "soon"):
+        refused = query(str(two_car_path), "--timeout", bad, "count targets")
+        assert refused.returncode == 2 and "--timeout takes a number" in refused.stderr
+
+
 # ----------------------------------------------------------------------------- major 8
 def test_path_to_from_far_away_reports_the_straight_approach(two_car_path: Path) -> None:
     robot = np.array([100.0, 100.0, 0.0])

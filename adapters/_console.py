@@ -50,13 +50,17 @@ Statements (keywords in any case; labels as the mission spells them):
   list targets [where class = car and confidence > 0.8] [limit N]
   list levels|poses|features of <ref> [where …]     count … (same forms)
   show <ref> | nearest <class> [to <ref>|to robot] [where …]
-  path to <ref>                                plan without moving
-  … as of <t>                                  any statement, at mission time t
-  cypher <text>                                read-only Cypher pass-through
+  path to <ref>                                plan without moving (with the straight,
+                                               unplanned approach from the robot)
+  … as of <t>                                  any statement but cypher, at mission time t
+  cypher <text>                                one Cypher statement: reads (MATCH, WITH,
+                                               UNWIND, RETURN ...); writes with --writable;
+                                               never LOAD FROM, COPY, CALL, schema changes
 Filters: class, status, confidence, area, label, utility (=, !=, <, <=, >, >=, in (…)),
   distance [to <ref>|to robot] < metres; combine with and, or, not, ( ).
   'robot' is the base unless the console was given --robot X,Y,Z.
-Console: .help  .schema  .cypher <question>  .refresh  .quit (or Ctrl-D)"""
+Console: .help  .schema  .cypher <question>  .refresh  .quit (or Ctrl-D);
+  Ctrl-C cancels the running statement and keeps the console."""
 
 
 def history_path() -> Path:

@@ -299,7 +299,7 @@ def test_hidden_keywords_never_refuse_a_read(writable: MissionStore, alias: str,
     """Keywords as aliases, inside strings, block comments and back-quoted names are no
     clauses: the read passes the guard and the engine returns what it was asked."""
     comment = comment.replace("*/", "* /")
-    name = name or "n"
+    name = name.replace("`", "") or "n"  # kuzu keeps a doubled `` in the name, ladybug one `
     text = (f"MATCH (t:Target) /* {comment} */ RETURN {_quote_string(body)} AS {alias}, "
             f"t.id AS {_quote_name(name)} ORDER BY t.id LIMIT 1")
     check = check_cypher(text)

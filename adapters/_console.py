@@ -18,6 +18,7 @@ import json
 import os
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any, TypeVar
@@ -156,6 +157,9 @@ class MissionHandle:
 
 _T = TypeVar("_T")
 
+#: Seconds to wait, after Ctrl-C, for the interrupted statement to stop before giving up on it.
+INTERRUPT_GRACE_S = 10.0
+
 
 def run_interruptibly(handle: MissionHandle, work: Callable[[], _T]) -> _T:
     """``work()`` in a worker thread, so that Ctrl-C can cancel the engine query it runs.
@@ -163,7 +167,8 @@ def run_interruptibly(handle: MissionHandle, work: Callable[[], _T]) -> _T:
     The main thread waits; on Ctrl-C it interrupts the engine (``MissionStore.interrupt``),
     waits until the worker has stopped (the store is usable again) and raises
     :class:`KeyboardInterrupt`. Work in Python (resolving, planning) is not cut short: its
-    result is dropped when it ends.
+    result is dropped when it ends; after :data:`INTERRUPT_GRACE_S` seconds the wait is
+    given up (the worker is a daemon thread: ``lsg query`` exits regardless).
     """
     box: dict[str, Any] = {}
 
@@ -175,15 +180,20 @@ def run_interruptibly(handle: MissionHandle, work: Callable[[], _T]) -> _T:
 
     worker = threading.Thread(target=target, name="lsg-statement", daemon=True)
     worker.start()
-    interrupted = False
+    give_up: float | None = None  # when to stop waiting for an interrupted worker
     while worker.is_alive():
         try:
             worker.join(0.05)
         except KeyboardInterrupt:
-            interrupted = True
-        if interrupted:  # again and again: the engine drops an interrupt that comes while
-            handle.interrupt()  # the query is still compiling, and a statement may run several
-    if interrupted:
+            if give_up is None:
+                give_up = time.monotonic() + INTERRUPT_GRACE_S
+        if give_up is not None:
+            if time.monotonic() > give_up:
+                break  # it does not stop (Python work, or stuck): leave it, do not hang
+            # again and again: the engine drops an interrupt that comes while the query is
+            # still compiling, and a statement may run several queries
+            handle.interrupt()
+    if give_up is not None:
         raise KeyboardInterrupt
     if "error" in box:
         raise box["error"]

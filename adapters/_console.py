@@ -17,12 +17,14 @@ from __future__ import annotations
 import json
 import os
 import sys
-from collections.abc import Iterable, Iterator, Sequence
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any, TypeVar
 
 import dsl
-from lsg_db import LSGError, MissionLockedError, MissionStore
+from lsg_db import EngineConfig, LSGError, MissionLockedError, MissionStore
 
 from ._planning import HierarchicalPathPlanner
 
@@ -33,6 +35,7 @@ __all__ = [
     "MissionHandle",
     "history_path",
     "iter_statements",
+    "numbered_statements",
     "open_handle",
     "print_error",
     "print_result",
@@ -48,13 +51,17 @@ Statements (keywords in any case; labels as the mission spells them):
   list targets [where class = car and confidence > 0.8] [limit N]
   list levels|poses|features of <ref> [where …]     count … (same forms)
   show <ref> | nearest <class> [to <ref>|to robot] [where …]
-  path to <ref>                                plan without moving
-  … as of <t>                                  any statement, at mission time t
-  cypher <text>                                read-only Cypher pass-through
+  path to <ref>                                plan without moving (with the straight,
+                                               unplanned approach from the robot)
+  … as of <t>                                  any statement but cypher, at mission time t
+  cypher <text>                                one Cypher statement: reads (MATCH, WITH,
+                                               UNWIND, RETURN ...); writes with --writable;
+                                               never LOAD FROM, COPY, CALL, schema changes
 Filters: class, status, confidence, area, label, utility (=, !=, <, <=, >, >=, in (…)),
   distance [to <ref>|to robot] < metres; combine with and, or, not, ( ).
   'robot' is the base unless the console was given --robot X,Y,Z.
-Console: .help  .schema  .cypher <question>  .refresh  .quit (or Ctrl-D)"""
+Console: .help  .schema  .cypher <question>  .refresh  .quit (or Ctrl-D);
+  Ctrl-C cancels the running statement and keeps the console."""
 
 
 def history_path() -> Path:
@@ -75,11 +82,14 @@ class MissionHandle:
     """
 
     def __init__(self, path: str | os.PathLike[str], *, engine: str | None = None,
-                 writable: bool = False, robot: Sequence[float] | None = None) -> None:
+                 writable: bool = False, robot: Sequence[float] | None = None,
+                 timeout: float | None = None) -> None:
         self.path = Path(path)
         self.engine = engine
         self.writable = writable
         self.robot = robot
+        #: Seconds a query may run (``--timeout``); None keeps the engine configuration's.
+        self.timeout = timeout
         self._store: MissionStore | None = None
         self._session: dsl.Session | None = None
         self._signature: tuple[tuple[str, int, int], ...] = ()
@@ -102,7 +112,10 @@ class MissionHandle:
     def _open(self) -> MissionStore:
         signature = self._files_signature()
         try:
-            store = MissionStore.open(self.path, read_only=not self.writable, engine=self.engine)
+            config = None if self.timeout is None else EngineConfig(
+                query_timeout_s=self.timeout)
+            store = MissionStore.open(self.path, read_only=not self.writable, engine=self.engine,
+                                      config=config)
         except MissionLockedError as exc:
             if not self.writable and (self.engine or os.environ.get("LSG_ENGINE", "")).lower() \
                     == "kuzu":
@@ -136,12 +149,64 @@ class MissionHandle:
     def close(self) -> None:
         self.refresh()
 
+    def interrupt(self) -> None:
+        """Interrupt the engine query running on the mission (from another thread)."""
+        if self._store is not None:
+            self._store.interrupt()
+
+
+_T = TypeVar("_T")
+
+#: Seconds to wait, after Ctrl-C, for the interrupted statement to stop before giving up on it.
+INTERRUPT_GRACE_S = 10.0
+
+
+def run_interruptibly(handle: MissionHandle, work: Callable[[], _T]) -> _T:
+    """``work()`` in a worker thread, so that Ctrl-C can cancel the engine query it runs.
+
+    The main thread waits; on Ctrl-C it interrupts the engine (``MissionStore.interrupt``),
+    waits until the worker has stopped (the store is usable again) and raises
+    :class:`KeyboardInterrupt`. Work in Python (resolving, planning) is not cut short: its
+    result is dropped when it ends; after :data:`INTERRUPT_GRACE_S` seconds the wait is
+    given up (the worker is a daemon thread: ``lsg query`` exits regardless).
+    """
+    box: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            box["value"] = work()
+        except BaseException as exc:  # handed to the main thread below
+            box["error"] = exc
+
+    worker = threading.Thread(target=target, name="lsg-statement", daemon=True)
+    worker.start()
+    give_up: float | None = None  # when to stop waiting for an interrupted worker
+    while worker.is_alive():
+        try:
+            worker.join(0.05)
+        except KeyboardInterrupt:
+            if give_up is None:
+                give_up = time.monotonic() + INTERRUPT_GRACE_S
+        if give_up is not None:
+            if time.monotonic() > give_up:
+                break  # it does not stop (Python work, or stuck): leave it, do not hang
+            # again and again: the engine drops an interrupt that comes while the query is
+            # still compiling, and a statement may run several queries
+            handle.interrupt()
+    if give_up is not None:
+        raise KeyboardInterrupt
+    if "error" in box:
+        raise box["error"]
+    value: _T = box["value"]
+    return value
+
 
 def open_handle(args: argparse.Namespace) -> MissionHandle:
     """The mission that ``lsg console``'s or ``lsg query``'s arguments name, opened: an error
     opening it raises here, before any statement runs."""
     handle = MissionHandle(args.mission, engine=getattr(args, "engine", None),
-                           writable=args.writable, robot=args.robot)
+                           writable=args.writable, robot=args.robot,
+                           timeout=getattr(args, "timeout", None))
     handle.session()
     return handle
 
@@ -150,6 +215,8 @@ def open_handle(args: argparse.Namespace) -> MissionHandle:
 def _fmt(value: Any) -> str:
     if value is None:
         return "–"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
     if isinstance(value, float):
         return f"{value:.6g}"
     if isinstance(value, (list, tuple)):
@@ -178,11 +245,16 @@ def print_result(result: dsl.Result, out: IO[str] | None = None, *, as_json: boo
             table.add_row(layer, node or "–")
         console.print(table)
         return
-    table = Table(show_header=True, caption=f"{len(result.rows)} row"
-                  f"{'' if len(result.rows) == 1 else 's'}", caption_justify="left")
+    rows = result.rows
+    caption = f"{len(rows)} row{'' if len(rows) == 1 else 's'}"
+    if isinstance(result, dsl.RouteResult):
+        straight = sum(r["length"] for r in rows if not r["planned"])
+        caption = (f"{result.total_length:.2f} m in all: {result.route.length:.2f} m planned "
+                   f"along the graph, {straight:.2f} m straight (unplanned)")
+    table = Table(show_header=True, caption=caption, caption_justify="left")
     for column in result.columns:
         table.add_column(column, overflow="fold")
-    for row in result.rows:
+    for row in rows:
         table.add_row(*(_fmt(row.get(c)) for c in result.columns))
     console.print(table)
 
@@ -206,8 +278,8 @@ def print_error(exc: LSGError, out: IO[str] | None = None, *, as_json: bool = Fa
         return
     if isinstance(exc, dsl.QueryError):
         out.write(f"{prefix}{exc.render()}\n")
-    else:
-        out.write(f"{prefix}{exc}\n")
+    else:  # the engine's messages may quote the statement: cut what is long
+        out.write(f"{prefix}{dsl.clip_words(str(exc))}\n")
 
 
 def print_schema(store: MissionStore, out: IO[str] | None = None) -> None:
@@ -231,11 +303,14 @@ def print_schema(store: MissionStore, out: IO[str] | None = None) -> None:
 
 # ----------------------------------------------------------------------------- statements
 def run_statement(handle: MissionHandle, text: str, *, out: IO[str], err: IO[str],
-                  as_json: bool = False, prefix: str = "error: ") -> bool:
+                  as_json: bool = False, prefix: str = "error: ", line_offset: int = 0) -> bool:
     """Run one statement or console command; True when it succeeded.
 
     A statement's error is printed (to ``err``, or as JSON to ``out``; ``prefix`` starts the
-    line) and gives False; the next statement runs as if nothing happened.
+    line) and gives False; the next statement runs as if nothing happened. ``line_offset``
+    is the number of lines before the statement in its script (errors give the script's line).
+    The statement runs in a worker thread: Ctrl-C cancels its engine query and raises
+    :class:`KeyboardInterrupt` once the mission is usable again (:func:`run_interruptibly`).
 
     >>> handle = MissionHandle(store.path)
     >>> run_statement(handle, "count poses of car-1", out=sys.stdout, err=sys.stdout,
@@ -250,19 +325,22 @@ def run_statement(handle: MissionHandle, text: str, *, out: IO[str], err: IO[str
     False
     >>> handle.close()
     """
-    line = text.strip()
-    if not line:
+    line = text.rstrip()  # leading blanks stay: columns count from the line's start
+    if not line.strip():
         return True
     try:
-        if line.startswith("."):
-            return _dot(handle, line, out=out, err=err)
+        if line.lstrip().startswith("."):
+            return _dot(handle, line.strip(), out=out, err=err)
         session = handle.session()
-        result = session.run(line)
+        result = run_interruptibly(handle, lambda: session.run(line))
         if isinstance(result.statement, dsl.Cypher) and dsl.is_write(result.statement.text):
             handle.refresh()  # the in-memory graph no longer matches the database
         print_result(result, out, as_json=as_json)
+        out.flush()  # each statement's answer as soon as it is there (``lsg query | jq``)
         return True
     except LSGError as exc:
+        if isinstance(exc, dsl.QueryError):
+            exc.line_offset = line_offset
         print_error(exc, err if not as_json else out, as_json=as_json, prefix=prefix)
         return False
 
@@ -292,10 +370,17 @@ def _dot(handle: MissionHandle, line: str, *, out: IO[str], err: IO[str]) -> boo
 
 def iter_statements(stream: Iterable[str]) -> Iterator[str]:
     """Statements from a script: one a line; blank lines and ``#`` comments are skipped."""
-    for raw in stream:
-        line = raw.strip()
-        if line and not line.startswith("#"):
-            yield line
+    for _, line in numbered_statements(stream):
+        yield line.strip()
+
+
+def numbered_statements(stream: Iterable[str]) -> Iterator[tuple[int, str]]:
+    """Statements from a script with their 1-based line numbers; blank lines and ``#``
+    comments are skipped, leading blanks kept (so error columns are the script's)."""
+    for number, raw in enumerate(stream, start=1):
+        line = raw.rstrip("\r\n")
+        if line.strip() and not line.lstrip().startswith("#"):
+            yield number, line
 
 
 # ----------------------------------------------------------------------------- the console
@@ -367,7 +452,7 @@ def run_console(handle: MissionHandle) -> int:
             run_statement(handle, text, out=sys.stdout, err=sys.stdout)
         except EOFError:
             break
-        except KeyboardInterrupt:  # Ctrl-C while a statement ran: drop it, keep the session
-            sys.stdout.write("interrupted\n")
+        except KeyboardInterrupt:  # Ctrl-C while a statement ran: cancelled, the session stays
+            sys.stdout.write("interrupted: the statement was cancelled (Ctrl-D quits)\n")
         sys.stdout.flush()
     return 0

@@ -54,10 +54,12 @@ from ._ast import (
     Statement,
     Visit,
 )
+from ._build import MAX_LIMIT
 from ._complete import Completion, complete, highlight
 from ._cypher import CypherQuery, to_cypher
 from ._errors import (
     AmbiguousReferenceError,
+    CypherRefusedError,
     InvalidQueryError,
     PlanningUnavailableError,
     QueryError,
@@ -65,8 +67,10 @@ from ._errors import (
     StatusMismatchError,
     UnknownNameError,
     WriteRefusedError,
+    clip_words,
 )
 from ._grammar import grammar_text, keywords
+from ._guard import CypherCheck, Refusal, check_cypher, tokenize_cypher
 from ._parser import expected_at, parse
 from ._resolver import Resolver
 from ._session import (
@@ -83,6 +87,7 @@ from ._session import (
 )
 
 __all__ = [
+    "MAX_LIMIT",
     "AmbiguousReferenceError",
     "And",
     "Base",
@@ -92,7 +97,9 @@ __all__ = [
     "Condition",
     "CountNodes",
     "Cypher",
+    "CypherCheck",
     "CypherQuery",
+    "CypherRefusedError",
     "Distance",
     "Field",
     "GoTo",
@@ -114,6 +121,7 @@ __all__ = [
     "QuerySyntaxError",
     "Question",
     "Ref",
+    "Refusal",
     "Resolver",
     "Result",
     "ReturnToBase",
@@ -131,6 +139,8 @@ __all__ = [
     "UnknownNameError",
     "Visit",
     "WriteRefusedError",
+    "check_cypher",
+    "clip_words",
     "complete",
     "error_to_json",
     "expected_at",
@@ -140,4 +150,5 @@ __all__ = [
     "keywords",
     "parse",
     "to_cypher",
+    "tokenize_cypher",
 ]

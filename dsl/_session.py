@@ -9,7 +9,6 @@ Navigation statements resolve to :class:`~dsl.Terminal` nodes; questions run as 
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -26,16 +25,20 @@ from ._ast import (
     PathTo,
     ReturnToBase,
     Show,
+    Span,
     Statement,
     Visit,
 )
 from ._cypher import CypherQuery, to_cypher
 from ._errors import (
+    CypherRefusedError,
     InvalidQueryError,
     PlanningUnavailableError,
     QueryError,
     WriteRefusedError,
+    clip_words,
 )
+from ._guard import Refusal, check_cypher
 from ._parser import parse
 from ._resolver import Resolver
 
@@ -81,9 +84,11 @@ class PlannedRoute(Protocol):
 class PathPlanner(Protocol):
     """What answers ``path to``: plans from the robot (at ``robot``, x y z) to the terminal
     nodes over ``view`` without moving, and returns the route (``route.to_json()`` is
-    ``{"length": metres, "segments": [{"layer", "parent", "nodes", "length", "time_ms",
-    "edges", "order"}, ...], "waypoints": [[x, y, z, qx, qy, qz, qw], ...], "handover",
-    "handover_length"}``)."""
+    ``{"length": metres along the graph, "total_length": metres driven, "approach": {"from",
+    "to", "node", "length", "planned": false} or null, "segments": [{"layer", "parent",
+    "nodes", "length", "time_ms", "edges", "order"}, ...], "waypoints": [[x, y, z, qx, qy,
+    qz, qw], ...], "handover", "handover_length"}``; ``approach`` and ``total_length`` may be
+    missing from other planners' routes)."""
 
     def __call__(
         self, view: LSGView, terminal: Terminal, robot: Sequence[float]
@@ -118,21 +123,49 @@ class RowsResult:
 
 @dataclass(frozen=True, slots=True)
 class RouteResult:
-    """The answer to ``path to``: the planned route (not driven), one row per segment."""
+    """The answer to ``path to``: the planned route (not driven), one row per leg: the
+    straight approach from the robot to the first view pose (unplanned), each per-layer
+    segment, the straight hand-over at the end (unplanned)."""
 
     statement: Statement
     terminal: Terminal
     route: PlannedRoute
     columns: tuple[str, ...] = ("layer", "parent", "nodes", "length", "time_ms", "edges",
-                                "order")
+                                "order", "planned")
 
     @property
     def rows(self) -> tuple[dict[str, Any], ...]:
-        return tuple({**seg.to_json(), "nodes": " > ".join(seg.nodes)}
-                     for seg in self.route.segments)
+        body = self.route.to_json()
+        rows: list[dict[str, Any]] = []
+        empty = {"parent": None, "time_ms": None, "edges": None, "order": None,
+                 "planned": False}
+        approach = body.get("approach")
+        if approach:
+            end = approach["node"] or _point(approach["to"])
+            rows.append({**empty, "layer": "approach", "nodes": f"robot > {end}",
+                         "length": approach["length"]})
+        rows.extend({**seg.to_json(), "nodes": " > ".join(seg.nodes), "planned": True}
+                    for seg in self.route.segments)
+        if body.get("handover"):
+            segments = self.route.segments
+            last = segments[-1].nodes[-1] if segments else \
+                (approach["node"] or "robot") if approach else "robot"
+            rows.append({**empty, "layer": "handover", "nodes": f"{last} > {body['handover']}",
+                         "length": body.get("handover_length", 0.0)})
+        return tuple(rows)
+
+    @property
+    def total_length(self) -> float:
+        """Metres driven, straight legs included (``route.to_json()["total_length"]``)."""
+        body = self.route.to_json()
+        return float(body.get("total_length", self.route.length))
 
     def to_json(self) -> dict[str, Any]:
         return {"route": self.route.to_json()}
+
+
+def _point(xyz: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{v:.2f}" for v in xyz) + ")"
 
 
 Result = TerminalResult | RowsResult | RouteResult
@@ -151,20 +184,24 @@ def _jsonable(value: Any) -> Any:
 
 
 # ----------------------------------------------------------------------------- cypher writes
-_STRIP = re.compile(
-    r"'(?:[^'\\]|\\.)*'|\"(?:[^\"\\]|\\.)*\"|`[^`]*`|//[^\n]*|/\*[\s\S]*?\*/", re.DOTALL)
-_WRITES = re.compile(
-    r"\b(CREATE|MERGE|SET|DELETE|DETACH|REMOVE|DROP|ALTER|COPY|INSTALL|UNINSTALL|ATTACH|"
-    r"IMPORT|EXPORT|CHECKPOINT|BEGIN|COMMIT|ROLLBACK|USE)\b", re.IGNORECASE)
-
-
 def is_write(cypher: str) -> str | None:
-    """The first clause of ``cypher`` that writes (or changes the session), or None.
+    """The first clause of ``cypher`` that writes data (``CREATE``, ``SET``, ``CHECKPOINT``
+    ...), or None (:func:`dsl.check_cypher` judges it).
 
-    String literals, quoted names and comments are skipped, so ``RETURN 'CREATE'`` reads.
+    String literals, quoted names, comments and names such as ``AS set`` are skipped, so
+    ``RETURN 'CREATE'`` reads.
     """
-    m = _WRITES.search(_STRIP.sub(" ", cypher))
-    return m.group(1).upper() if m else None
+    return check_cypher(cypher, writable=True).writes
+
+
+def _span_in(statement: Cypher, start: int, end: int) -> Span:
+    """The span of ``statement.text[start:end]`` in the whole statement."""
+    base = statement.text_span
+    before = statement.text[:start]
+    newlines = before.count("\n")
+    column = start - (before.rfind("\n") + 1) + 1 if newlines else base.column + start
+    return Span(base.start + start, base.start + max(end, start + 1), base.line + newlines,
+                column)
 
 
 # ----------------------------------------------------------------------------- errors as JSON
@@ -172,7 +209,7 @@ def error_to_json(exc: LSGError) -> dict[str, Any]:
     """``{"error": {"kind", "message", "line", "column", ...}}`` for ``--json`` output."""
     body: dict[str, Any] = {
         "kind": type(exc).__name__,
-        "message": LSGError.__str__(exc),
+        "message": clip_words(LSGError.__str__(exc)),
         "line": getattr(exc, "line", None),
         "column": getattr(exc, "column", None),
     }
@@ -306,15 +343,19 @@ class Session:
         return RowsResult(statement, columns, rows, query)
 
     def _cypher(self, statement: Cypher) -> RowsResult:
-        clause = is_write(statement.text)
-        if clause is not None and not self.writable:
+        check = check_cypher(statement.text, writable=self.writable)
+        if check.refusal is not None:
+            span = _span_in(statement, check.start, check.end)
+            if check.refusal is Refusal.WRITE:
+                raise WriteRefusedError(check.message, span=span)
+            if check.refusal is Refusal.SHAPE:
+                raise InvalidQueryError(check.message, span=span, suggestions=check.suggestions)
+            raise CypherRefusedError(check.message, span=span)
+        if check.writes is not None and self.store.read_only:
             raise WriteRefusedError(
-                f"cypher: {clause} writes; this console is read-only (start it with "
-                "--writable to write)", span=statement.span)
-        if clause is not None and self.store.read_only:
-            raise WriteRefusedError(
-                f"cypher: {clause} writes, but the mission is open read-only", span=statement.span)
-        return self._rows(statement, CypherQuery(statement.text))
+                f"cypher: {check.writes} writes, but the mission is open read-only",
+                span=statement.span)
+        return self._rows(statement, CypherQuery(check.text))
 
 
 def _kind(statement: Statement) -> str:

@@ -15,7 +15,7 @@ targets are left out unless the filter asks about ``status``.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -175,10 +175,10 @@ class _Builder:
             return folded
         if f is Field.CLASS and self.classes is not None:
             known = self.classes(layer)
+            fit = _fit_class(value, known, layer)
+            if fit is not None:
+                return fit
             if text not in known:
-                folded_map = {k.casefold(): k for k in known}
-                if text.casefold() in folded_map:
-                    return folded_map[text.casefold()]
                 raise UnknownNameError(
                     f"no {layer.name.lower()} of class {text!r} in this mission",
                     span=value.span, suggestions=suggest(text, sorted(known)))
@@ -309,5 +309,22 @@ def _class_layer(name: Name, classes: ClassCatalog | None) -> Layer:
 
 def _class_name(name: Name, layer: Layer, classes: ClassCatalog | None) -> str:
     assert classes is not None
-    exact = {c.casefold(): c for c in classes(layer)}
-    return exact.get(name.text.casefold(), name.text)
+    fit = _fit_class(name, classes(layer), layer)
+    return name.text if fit is None else fit
+
+
+def _fit_class(name: Name, known: Collection[str], layer: Layer) -> str | None:
+    """The class ``name`` means: its exact spelling, else the one class equal ignoring case.
+
+    ``None`` when no class fits; a spelling that fits several classes only ignoring case
+    (``Car`` for ``car`` and ``CAR``) is ambiguous and names them all.
+    """
+    if name.text in known:
+        return name.text
+    folded = name.text.casefold()
+    fits = sorted(k for k in known if k.casefold() == folded)
+    if len(fits) > 1:
+        raise AmbiguousReferenceError(
+            f"{layer.name.lower()} class {name.text!r} fits {', '.join(map(repr, fits))} "
+            "only ignoring case; spell it exactly", candidates=fits, span=name.span)
+    return fits[0] if fits else None

@@ -51,6 +51,13 @@ class Labels:
         keys = self._folded.get(label.casefold(), [])
         return keys[0] if len(keys) == 1 else None
 
+    def twins(self, label: str) -> list[str]:
+        """The labels equal to ``label`` only ignoring case, when there are several (else [])."""
+        if label in self.by_label or self.key(label) is not None:
+            return []
+        assert self._folded is not None  # built by key()
+        return sorted(self._folded.get(label.casefold(), []))
+
     def labels(self) -> list[str]:
         return list(self.by_label)
 

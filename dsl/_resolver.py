@@ -232,6 +232,7 @@ class Resolver:
             levels = idx.levels_of(target)
             found = [Terminal(target, lv) for lv in levels.get(node.text)]
             if not found:
+                _refuse_twins(node, levels.twins(node.text), f"target {target!r}")
                 raise UnknownNameError(
                     f"no level {node.text!r} in target {target!r}"
                     + ("" if levels.by_label else f" ({target} has no levels: "
@@ -241,6 +242,7 @@ class Resolver:
         every = idx.all_levels()
         found = list(every.get(node.text))
         if not found:
+            _refuse_twins(node, every.twins(node.text), "this mission")
             raise UnknownNameError(f"no level {node.text!r} in this mission", span=node.span,
                                    suggestions=suggest(node.text, every.labels()))
         return found
@@ -301,6 +303,12 @@ class Resolver:
                 feature_labels += contents.features.labels()
         hits = pose_hits or feature_hits
         if not hits:
+            twins: set[str] = set()
+            for lv in levels:
+                assert lv.level is not None
+                contents = idx.contents(lv.level)
+                twins.update(contents.poses.twins(name.text), contents.features.twins(name.text))
+            _refuse_twins(name, sorted(twins), where)
             raise UnknownNameError(
                 f"no feature or pose {name.text!r} in {where}", span=name.span,
                 suggestions=suggest(name.text, feature_labels + pose_labels))
@@ -431,3 +439,11 @@ def _hint(hits: Sequence[Terminal]) -> str:
     if len(levels) > 1:
         return "; name the level with 'in <level>'"
     return "; use the node's path"
+
+
+def _refuse_twins(name: Name | Path, twins: Sequence[str], where: str) -> None:
+    """A spelling that fits several labels only ignoring case names them all."""
+    if len(twins) > 1:
+        raise AmbiguousReferenceError(
+            f"{name.text!r} fits {', '.join(map(repr, twins))} in {where} only ignoring case; "
+            "spell it exactly", candidates=list(twins), span=name.span)

@@ -105,11 +105,6 @@ def test_a_spelling_fitting_two_targets_only_ignoring_case_names_both(
         assert twin in told, (text, told)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: dsl/_resolver.py _in_level and _levels (with "
-                   "dsl/_suggest.py suggest): a level, pose or feature spelling that fits two "
-                   "labels only ignoring case ('Hood-0' for hood-0 and HOOD-0) is reported as "
-                   "unknown with a did-you-mean naming one of them or none (difflib compares "
-                   "case-sensitively), not as ambiguous between both")
 @pytest.mark.parametrize(("text", "twins"), [
     ("visit Hood-0 of CAR-0", ("hood-0", "HOOD-0")),
     ("visit Pose-0 of car-0", ("pose-0", "POSE-0")),
@@ -125,10 +120,6 @@ def test_a_spelling_fitting_two_nodes_below_targets_only_ignoring_case_names_bot
 
 
 # ----------------------------------------------------------------------------- classes
-@pytest.mark.xfail(strict=True, reason="bug: dsl/_cypher.py _class_name ({c.casefold(): c} "
-                   "keeps one of 'car'/'CAR') ignores the exact spelling: 'nearest car' can "
-                   "answer a CAR target (and 'nearest CAR' a car one), whichever the set "
-                   "iterates last")
 def test_nearest_follows_the_exact_class_spelling(session: Session) -> None:
     nearest = {cls: session.run(f"nearest {cls}").rows[0]["id"]  # type: ignore[union-attr]
                for cls in ("car", "CAR", "hood", "HOOD")}
@@ -138,9 +129,6 @@ def test_nearest_follows_the_exact_class_spelling(session: Session) -> None:
                        "HOOD": "CAR-0/Level-0/POSE-0/HOOD-0"}
 
 
-@pytest.mark.xfail(strict=True, reason="bug: dsl/_cypher.py _Builder.value (class fallback "
-                   "{k.casefold(): k}) takes 'class = Car' to mean one of 'car' and 'CAR', "
-                   "silently: it should name both (or match both)")
 def test_a_class_fitting_two_classes_only_ignoring_case_is_not_silently_one(
         session: Session) -> None:
     try:

@@ -46,6 +46,7 @@ COMMANDS: tuple[str, ...] = (
     "export",
     "import",
     "migrate",
+    "verify",
     "query",
     "console",
     "sim",

@@ -31,12 +31,15 @@ from ._errors import (
     EngineError,
     EngineMismatchError,
     LSGError,
+    MemoryLimitError,
     MissingExtraError,
     MissionExistsError,
     MissionLockedError,
     MissionNotFoundError,
+    QueryLimitError,
     QueryTimeoutError,
     ReadOnlyError,
+    RecoveryPendingError,
     SchemaVersionError,
     StatusTransitionError,
     TransactionError,
@@ -71,6 +74,7 @@ from ._synthetic import synthetic_lsg
 from ._terminal import Terminal
 from ._transaction import Transaction
 from ._validate import as_pose
+from ._verify import Invariant, Violation, repair_mission, verify_mission
 from ._view import LSGView
 from .construction import (
     Candidate,
@@ -110,6 +114,7 @@ __all__ = [
     "Feature",
     "FeatureEdge",
     "Inspection",
+    "Invariant",
     "LSGConstructor",
     "LSGError",
     "LSGView",
@@ -119,6 +124,7 @@ __all__ = [
     "LevelEdge",
     "LocalGraph",
     "Manifest",
+    "MemoryLimitError",
     "MissingExtraError",
     "MissionEvent",
     "MissionExistsError",
@@ -133,8 +139,10 @@ __all__ = [
     "PoseEdge",
     "PruneDecision",
     "PruneRule",
+    "QueryLimitError",
     "QueryTimeoutError",
     "ReadOnlyError",
+    "RecoveryPendingError",
     "Registration",
     "RelTable",
     "Schema",
@@ -151,6 +159,7 @@ __all__ = [
     "UtilityWeights",
     "ValidationError",
     "ViewPose",
+    "Violation",
     "as_pose",
     "build_two_car_example",
     "catalogue_of",
@@ -161,5 +170,7 @@ __all__ = [
     "import_parquet",
     "migrate_mission",
     "remove_mission",
+    "repair_mission",
     "synthetic_lsg",
+    "verify_mission",
 ]

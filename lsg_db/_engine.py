@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import shlex
 import sys
 import threading
 from collections.abc import Mapping
@@ -21,9 +22,21 @@ from typing import Any
 
 import pyarrow as pa
 
-from ._errors import EngineError, LSGError, MissingExtraError, engine_error
+from ._errors import (
+    EngineError,
+    LSGError,
+    MemoryLimitError,
+    MissingExtraError,
+    QueryTimeoutError,
+    ReadOnlyError,
+    RecoveryPendingError,
+    ValidationError,
+    engine_error,
+    recovery_message,
+)
 
-__all__ = ["ENGINES", "Engine", "EngineConfig", "engine_name", "load_engine"]
+__all__ = ["ENGINES", "Engine", "EngineConfig", "engine_name", "load_engine",
+           "writing_statement"]
 
 ENGINES = ("ladybug", "kuzu")
 _EXTRA = {"ladybug": "lsg-db", "kuzu": "lsg-db[kuzu]"}
@@ -43,20 +56,133 @@ class EngineConfig:
     threads
         Threads a query may use.
     query_timeout_s
-        A query running longer is interrupted and raises ``QueryTimeoutError``.
+        Every statement running longer is interrupted and raises ``QueryTimeoutError``.
+    var_length_max_depth
+        The most hops a variable-length pattern (``-[*1..n]-``) may take.
+
+    :meth:`from_env` reads the defaults from ``LSG_QUERY_TIMEOUT_S``, ``LSG_BUFFER_POOL_MB``,
+    ``LSG_THREADS`` and ``LSG_VAR_LENGTH_MAX_DEPTH``; a store opened without ``config=`` uses
+    it.
     """
 
     buffer_pool_mb: int = 512
     max_db_size_gb: int = 64
     threads: int = 2
     query_timeout_s: float = 60.0
+    var_length_max_depth: int = 30
 
     def __post_init__(self) -> None:
         gb = self.max_db_size_gb
-        if gb <= 0 or gb & (gb - 1):
-            raise ValueError(f"max_db_size_gb must be a power of two, got {gb}")
-        if self.buffer_pool_mb < 16 or self.threads < 1 or self.query_timeout_s <= 0:
-            raise ValueError(f"invalid engine configuration {self}")
+        if isinstance(gb, bool) or not isinstance(gb, int) or gb <= 0 or gb & (gb - 1):
+            raise ValidationError(f"max_db_size_gb must be a power of two, got {gb!r}",
+                                  record="EngineConfig", field="max_db_size_gb")
+        for name, low in (("buffer_pool_mb", 16), ("threads", 1), ("var_length_max_depth", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValidationError(f"must be an integer of at least {low}, got {value!r}",
+                                      record="EngineConfig", field=name)
+        timeout = self.query_timeout_s
+        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not (
+                0.001 <= timeout <= 86400 * 7):
+            raise ValidationError(f"must be a number of seconds in [0.001, 604800], got "
+                                  f"{timeout!r}", record="EngineConfig", field="query_timeout_s")
+
+    @classmethod
+    def from_env(cls, environ: Mapping[str, str] | None = None, **overrides: Any
+                 ) -> EngineConfig:
+        """The configuration from ``LSG_*`` environment variables (unset ones keep the
+        defaults), then ``overrides`` (e.g. a command's ``--timeout``)."""
+        env = os.environ if environ is None else environ
+        values: dict[str, Any] = {}
+        for name, var, kind in _ENV:
+            raw = env.get(var)
+            if raw is None or not raw.strip():
+                continue
+            try:
+                values[name] = kind(raw.strip())
+            except ValueError:
+                what = "an integer" if kind is int else "a number"
+                raise ValidationError(f"{var}={raw[:40]!r} is not {what}", field=var) from None
+        values.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(**values)
+
+
+_ENV: tuple[tuple[str, str, type[int] | type[float]], ...] = (
+    ("query_timeout_s", "LSG_QUERY_TIMEOUT_S", float),
+    ("buffer_pool_mb", "LSG_BUFFER_POOL_MB", int),
+    ("threads", "LSG_THREADS", int),
+    ("var_length_max_depth", "LSG_VAR_LENGTH_MAX_DEPTH", int),
+)
+
+#: Statements a read-only database must never run: they write its files (CHECKPOINT leaves an
+#: unfinished checkpoint behind, after which no read-only open works) or write or load files
+#: elsewhere (COPY ... TO, EXPORT/IMPORT DATABASE, extensions, attached databases).
+_WRITING = frozenset({"CHECKPOINT", "COPY", "EXPORT", "IMPORT", "INSTALL", "UNINSTALL",
+                      "ATTACH", "DETACH", "USE", "CREATE", "DROP", "ALTER", "MERGE",
+                      "SET", "DELETE"})
+_PREFIX_WORDS = frozenset({"EXPLAIN", "PROFILE"})
+
+
+def _statement_heads(query: str) -> list[tuple[str, str]]:
+    """(first keyword, second keyword) of each ``;``-separated statement of ``query``, upper
+    case; strings, quoted names and comments are skipped, never split."""
+    heads: list[tuple[str, str]] = []
+    words: list[str] = []
+    i, n = 0, len(query)
+    while i < n:
+        c = query[i]
+        if c in "'\"`":
+            j = i + 1
+            while j < n and query[j] != c:
+                j += 2 if query[j] == "\\" and c != "`" else 1
+            i = j + 1
+            words.append("")  # a literal or quoted name is never a keyword
+        elif query.startswith("//", i):
+            j = query.find("\n", i)
+            i = n if j < 0 else j + 1
+        elif query.startswith("/*", i):
+            j = query.find("*/", i + 2)
+            i = n if j < 0 else j + 2
+        elif c == ";":
+            heads.append(_head(words))
+            words = []
+            i += 1
+        elif c.isalpha() or c == "_":
+            j = i
+            while j < n and (query[j].isalnum() or query[j] == "_"):
+                j += 1
+            words.append(query[i:j].upper())
+            i = j
+        else:
+            i += 1
+    heads.append(_head(words))
+    return heads
+
+
+def _head(words: list[str]) -> tuple[str, str]:
+    words = [w for w in words if w]  # the first words, whatever punctuation is before them
+    while words and words[0] in _PREFIX_WORDS:
+        words = words[1:]
+    return (words[0] if words else "", words[1] if len(words) > 1 else "")
+
+
+def writing_statement(query: str) -> str | None:
+    """The keyword of the first statement in ``query`` that writes files (the database's or
+    others'), or None when every statement only reads.
+
+    Examples
+    --------
+    >>> writing_statement("MATCH (n) RETURN n.id AS checkpoint; CHECKPOINT")
+    'CHECKPOINT'
+    >>> writing_statement("COPY (MATCH (n) RETURN n) TO '/tmp/x.csv'")
+    'COPY'
+    >>> writing_statement("MATCH (n:Target) RETURN n.label // CHECKPOINT") is None
+    True
+    """
+    for first, second in _statement_heads(query):
+        if first in _WRITING or (first == "LOAD" and second == "EXTENSION"):
+            return first if first != "LOAD" else "LOAD EXTENSION"
+    return None
 
 
 def engine_name(engine: str | None = None) -> str:
@@ -105,6 +231,7 @@ class Engine:
         self.version: str = getattr(self.module, "__version__", "unknown")
         self.path = path
         self.read_only = read_only
+        self.config = config
         self.lock = threading.RLock()
         try:
             self._db = self.module.Database(
@@ -115,21 +242,64 @@ class Engine:
                 read_only=read_only,
             )
             self._conn = self.module.Connection(self._db, num_threads=config.threads)
-            self._conn.set_query_timeout(int(config.query_timeout_s * 1000))
+            self._conn.set_query_timeout(max(1, int(config.query_timeout_s * 1000)))
+            self._conn.execute(f"CALL var_length_extend_max_depth={config.var_length_max_depth}")
         except RuntimeError as exc:
-            raise engine_error(exc, context=f"opening {path} with {name}") from exc
+            error = engine_error(exc, context=f"opening {path} with {name}")
+            if isinstance(error, RecoveryPendingError):
+                error = RecoveryPendingError(
+                    recovery_message(f"opening {path} with {name}", shlex.quote(str(path.parent))),
+                    engine_message=error.engine_message)
+            raise error from exc
 
     def execute(
         self, query: str, params: Mapping[str, Any] | None = None, *, context: str
     ) -> Any:
-        """Run one statement; engine errors become :class:`LSGError`."""
+        """Run one statement (or several, ``;``-separated) under the configured limits; engine
+        errors become :class:`LSGError`.
+
+        Raises
+        ------
+        ReadOnlyError
+            The database is open read-only and a statement would write files
+            (:func:`writing_statement`); nothing ran.
+        QueryTimeoutError, MemoryLimitError
+            A statement hit the timeout or the buffer pool; the message names the limit.
+        """
+        if self.read_only:
+            keyword = writing_statement(query)
+            if keyword is not None:
+                raise ReadOnlyError(
+                    f"{context}: {self.path.parent} is open read-only and {keyword} writes "
+                    "files; nothing ran (open the mission writable to run it, e.g. "
+                    "`lsg query --writable`)")
         with self.lock:
             try:
                 if params:
                     return self._conn.execute(query, dict(params))
                 return self._conn.execute(query)
             except RuntimeError as exc:
-                raise engine_error(exc, context=context) from exc
+                raise self._limit_error(engine_error(exc, context=context), context) from exc
+
+    def _limit_error(self, error: LSGError, context: str) -> LSGError:
+        """Name the limit a statement hit, and how to raise it."""
+        cfg = self.config
+        if not isinstance(error, EngineError):
+            return error
+        text = error.engine_message
+        if "buffer pool is full" in text or "Unable to allocate memory" in text:
+            return MemoryLimitError(
+                f"{context}: the statement needed more memory than the "
+                f"buffer pool of {cfg.buffer_pool_mb} MiB (raise it with "
+                "EngineConfig(buffer_pool_mb=...) or LSG_BUFFER_POOL_MB, or narrow the query)",
+                engine_message=text)
+        if isinstance(error, QueryTimeoutError):
+            return QueryTimeoutError(
+                f"{context}: the statement ran past the query timeout of "
+                f"{cfg.query_timeout_s:g} s and was interrupted (raise it with "
+                "EngineConfig(query_timeout_s=...) or LSG_QUERY_TIMEOUT_S, or narrow the "
+                "query)", engine_message=text)
+        return error
 
     def arrow(
         self, query: str, params: Mapping[str, Any] | None = None, *, context: str

@@ -17,12 +17,15 @@ __all__ = [
     "EngineError",
     "EngineMismatchError",
     "LSGError",
+    "MemoryLimitError",
     "MissingExtraError",
     "MissionExistsError",
     "MissionLockedError",
     "MissionNotFoundError",
+    "QueryLimitError",
     "QueryTimeoutError",
     "ReadOnlyError",
+    "RecoveryPendingError",
     "SchemaVersionError",
     "StatusTransitionError",
     "TransactionError",
@@ -30,6 +33,7 @@ __all__ = [
     "ValidationError",
     "close_matches",
     "engine_error",
+    "recovery_message",
 ]
 
 
@@ -143,8 +147,22 @@ class CypherSyntaxError(CypherError, ValueError):
     """The engine could not parse a Cypher statement."""
 
 
-class QueryTimeoutError(EngineError, TimeoutError):
+class QueryLimitError(EngineError):
+    """A statement hit one of the resource limits the database was opened with
+    (:class:`~lsg_db.EngineConfig`); the message names the limit and how to raise it."""
+
+
+class QueryTimeoutError(QueryLimitError, TimeoutError):
     """A query ran past the configured timeout and was interrupted."""
+
+
+class MemoryLimitError(QueryLimitError, MemoryError):
+    """A query needed more memory than the configured buffer pool."""
+
+
+class RecoveryPendingError(EngineError):
+    """The database holds an unfinished checkpoint (``lsg.db.wal`` / ``lsg.db.shadow`` beside
+    it) that only a read-write open completes; ``lsg verify --repair MISSION`` does it."""
 
 
 _PREFIXES: tuple[tuple[str, type[EngineError]], ...] = (
@@ -152,6 +170,18 @@ _PREFIXES: tuple[tuple[str, type[EngineError]], ...] = (
     ("Binder exception", CypherError),
     ("Interrupted", QueryTimeoutError),
 )
+#: What the engines say when a read-only open finds an unfinished checkpoint (ladybug, kuzu).
+_RECOVERY = ("checkpoint recovery is pending", "replay shadow pages")
+#: What they say for a database file that is cut short or not a database.
+_DAMAGED = ("outside the database file", "Cannot read checkpoint")
+
+
+def recovery_message(context: str, mission: str = "MISSION") -> str:
+    """What :class:`RecoveryPendingError` says: what happened, and the command that fixes it."""
+    return (f"{context}: the database has an unfinished checkpoint (lsg.db.wal / lsg.db.shadow "
+            "beside it, left by a session that was killed while checkpointing or that ran "
+            "CHECKPOINT on a read-only connection); no read-only open works until it is "
+            f"completed: run `lsg verify --repair {mission}`")
 
 
 def engine_error(exc: BaseException, *, context: str) -> LSGError:
@@ -170,6 +200,15 @@ def engine_error(exc: BaseException, *, context: str) -> LSGError:
         return MissionLockedError(
             f"{context}: the database file is locked by another process ({first_line})"
         )
+    if any(marker in text for marker in _RECOVERY):
+        return RecoveryPendingError(recovery_message(context), engine_message=text)
+    if any(marker in text for marker in _DAMAGED):
+        first_line = first_line.replace(
+            " The database may be checkpointing; please retry later.", "")
+        return EngineError(
+            f"{context}: the database file is damaged (cut short, overwritten or not a "
+            f"database): {first_line}; restore the mission from a copy or an export",
+            engine_message=text)
     for prefix, cls in _PREFIXES:
         if text.startswith(prefix) or f"\n{prefix}" in text:
             return cls(f"{context}: {first_line}", engine_message=text)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import shutil
 import stat
+from collections.abc import Callable
 from pathlib import Path, PurePosixPath
 from typing import Any
 
@@ -21,13 +22,17 @@ import numpy as np
 
 from ._errors import ValidationError
 
-__all__ = ["IMAGES_DIR", "MAX_IMAGE_PATH", "check_image_path", "image_file", "write_image",
+__all__ = ["IMAGES_DIR", "MAX_IMAGE_PATH", "PENDING_SUFFIX", "check_image_path", "image_file",
+           "leftover_files", "pending_path", "sweep_pending_images", "write_image",
            "write_image_bytes"]
 
 #: The folder of a mission that holds every image file.
 IMAGES_DIR = "images"
 #: The longest image path accepted (characters).
 MAX_IMAGE_PATH = 1024
+#: A frame writes its images as ``.<name>.pending`` before its commit and renames them after.
+PENDING_SUFFIX = ".pending"
+_TMP_SUFFIX = ".tmp"
 
 
 def check_image_path(value: object, *, record: str | None = None, field: str = "image") -> str:
@@ -100,8 +105,53 @@ def image_file(root: Path, rel: object, *, record: str | None = None,
                          record=record, field=field)
 
 
-def write_image(path: Path, image: Any) -> None:
-    """Write a uint8 array as PNG (fast compression) or copy an image file, atomically.
+def pending_path(path: Path) -> Path:
+    """Where a frame writes image ``path`` before its commit (renamed to ``path`` after)."""
+    return path.with_name(f".{path.name}{PENDING_SUFFIX}")
+
+
+def leftover_files(root: Path) -> list[Path]:
+    """Files under ``root/images`` that a killed writer left: a frame's ``.*.pending`` images
+    and half-written ``.*.tmp`` files (links are listed, never followed)."""
+    found = []
+    for here, _dirs, files in os.walk(root / IMAGES_DIR, followlinks=False):
+        for name in files:
+            if name.startswith(".") and name.endswith((PENDING_SUFFIX, _TMP_SUFFIX)):
+                found.append(Path(here) / name)
+    return sorted(found)
+
+
+def sweep_pending_images(root: Path, referenced: Callable[[list[str]], set[str]]) -> list[str]:
+    """Finish or undo the image writes of frames a killed writer left, under the mission's
+    writer lock: a pending image whose node the database holds (killed after its commit) is
+    renamed into place, any other pending or temporary file removed. Returns what it did.
+
+    ``referenced`` maps image paths (``images/...``) to those the database's nodes hold.
+    """
+    leftovers = leftover_files(root)
+    if not leftovers:
+        return []
+    finals: dict[Path, str] = {}
+    for file in leftovers:
+        if file.name.endswith(PENDING_SUFFIX) and not file.is_symlink():
+            final = file.with_name(file.name[1:-len(PENDING_SUFFIX)])
+            finals[file] = final.relative_to(root).as_posix()
+    keep = referenced(sorted(set(finals.values())))
+    done = []
+    for file in leftovers:
+        rel = finals.get(file)
+        if rel is not None and rel in keep and not os.path.lexists(root / rel):
+            os.replace(file, root / rel)
+            done.append(f"renamed {file.relative_to(root)} to {rel} (its frame was committed)")
+        else:
+            file.unlink()
+            done.append(f"removed {file.relative_to(root)} (left by a killed writer)")
+    return done
+
+
+def write_image(path: Path, image: Any, *, pending: bool = False) -> Path:
+    """Write a uint8 array as PNG (fast compression) or copy an image file, atomically; with
+    ``pending``, to :func:`pending_path` (the caller renames it). Returns the file written.
 
     Raises
     ------
@@ -114,14 +164,16 @@ def write_image(path: Path, image: Any) -> None:
         raise ValidationError(f"image path {path} has a '.' or '..' part; images stay inside "
                               "the mission's images/ folder", field="image")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
+    tmp = path.with_name(f".{path.name}{_TMP_SUFFIX}")
     if isinstance(image, np.ndarray):
         from PIL import Image
 
         Image.fromarray(image).save(tmp, format="PNG", compress_level=1)
     else:
         shutil.copyfile(Path(image), tmp)
-    os.replace(tmp, path)
+    dest = pending_path(path) if pending else path
+    os.replace(tmp, dest)
+    return dest
 
 
 def write_image_bytes(root: Path, rel: str, data: bytes, *, record: str | None = None) -> Path:

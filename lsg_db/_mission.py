@@ -24,10 +24,16 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from ._errors import MissionExistsError, MissionLockedError, MissionNotFoundError, ValidationError
+from ._engine import ENGINES
+from ._errors import (
+    MissionExistsError,
+    MissionLockedError,
+    MissionNotFoundError,
+    ValidationError,
+)
 
-__all__ = ["MAX_MISSION_ID", "Manifest", "MissionPaths", "WriterLock", "check_mission_id",
-           "remove_mission"]
+__all__ = ["MAX_MISSION_ID", "Manifest", "MissionPaths", "WriterLock", "check_database_file",
+           "check_mission_id", "remove_mission"]
 
 MANIFEST_FORMAT = "lsg-mission"
 #: The longest mission id accepted (characters).
@@ -133,11 +139,36 @@ class Manifest:
                 value = getattr(manifest, name)
                 if not isinstance(value, kind) or isinstance(value, bool):
                     raise ValueError(f"{name} must be {kind.__name__}, got {value!r}"[:200])
+            if manifest.engine not in ENGINES:
+                raise ValueError(f"engine is {manifest.engine[:40]!r}, not one of "
+                                 f"{', '.join(ENGINES)}")
             if manifest.scenario is not None and not isinstance(manifest.scenario, str):
                 raise ValueError(f"scenario must be a string, got {manifest.scenario!r}"[:200])
             return manifest
         except (ValueError, TypeError) as exc:
             raise ValidationError(f"{path} is not a valid mission manifest: {exc}") from exc
+
+
+def check_database_file(paths: MissionPaths) -> None:
+    """The mission's ``lsg.db`` is a regular, non-empty file (an engine would create a new,
+    empty database in its place, or open an empty one as a database without tables).
+
+    Raises
+    ------
+    MissionNotFoundError
+        There is no ``lsg.db`` (or it is a link or not a file).
+    ValidationError
+        ``lsg.db`` is empty.
+    """
+    db = paths.database
+    if db.is_symlink() or not db.is_file():
+        what = ("is a symbolic link" if db.is_symlink() else "is missing" if not
+                os.path.lexists(db) else "is not a regular file")
+        raise MissionNotFoundError(f"mission {paths.root}: its database {db.name} {what}; "
+                                   "the mission is incomplete or damaged")
+    if db.stat().st_size == 0:
+        raise ValidationError(f"mission {paths.root}: its database {db.name} is empty (0 "
+                              "bytes); restore the mission from a copy or an export")
 
 
 _held: set[Path] = set()

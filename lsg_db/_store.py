@@ -7,6 +7,7 @@ loads. :func:`migrate_mission` upgrades a mission's schema.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import threading
@@ -22,6 +23,7 @@ from ._bulk import validate_bulk
 from ._catalogue import Catalogue, catalogue_of
 from ._engine import Engine, EngineConfig, engine_name
 from ._errors import (
+    CypherError,
     EngineMismatchError,
     LSGError,
     MissionExistsError,
@@ -32,8 +34,9 @@ from ._errors import (
     ValidationError,
 )
 from ._events import validate_events
+from ._images import sweep_pending_images
 from ._mirror import Mirror, mirror_columns
-from ._mission import Manifest, MissionPaths, WriterLock
+from ._mission import Manifest, MissionPaths, WriterLock, check_database_file
 from ._model import AGENT_TABLE, Agent, Layer, Node
 from ._rows import create_rows_statement, record_row
 from ._schema import Schema, default_schema
@@ -41,7 +44,7 @@ from ._stats import timeline
 from ._transaction import Transaction
 from ._view import LSGView
 
-__all__ = ["MissionStore", "migrate_mission"]
+__all__ = ["MissionStore", "migrate_mission", "referenced_images"]
 
 _VERSION = "0.1.0"
 
@@ -110,7 +113,7 @@ class MissionStore(LSGView):
         lock.acquire()
         try:
             eng = Engine(paths.database, name=name, read_only=False,
-                         config=config or EngineConfig())
+                         config=config or EngineConfig.from_env())
             manifest = Manifest(
                 mission_id=Manifest.new_id(),
                 engine=name,
@@ -187,17 +190,24 @@ class MissionStore(LSGView):
                 f"mission {paths.root} has schema version {manifest.schema_version}; this lsg-db "
                 f"reads version {schema.version}: {hint}"
             )
+        check_database_file(paths)
         lock = None if read_only else WriterLock(paths.lock)
         if lock is not None:
             lock.acquire()
         try:
             eng = Engine(paths.database, name=name, read_only=read_only,
-                         config=config or EngineConfig())
+                         config=config or EngineConfig.from_env())
             try:
-                stored = eng.rows(
-                    "MATCH (m:LSGMeta {key: 'schema_version'}) RETURN m.value",
-                    context="reading the schema version",
-                )
+                try:
+                    stored = eng.rows(
+                        "MATCH (m:LSGMeta {key: 'schema_version'}) RETURN m.value",
+                        context="reading the schema version",
+                    )
+                except CypherError as exc:  # an empty or foreign database: no LSGMeta table
+                    raise ValidationError(
+                        f"the database of mission {paths.root} is damaged or not a mission's "
+                        f"({exc.engine_message.splitlines()[0] if exc.engine_message else exc})"
+                        "; restore it from a copy or an export") from exc
                 if not stored or int(stored[0][0]) != schema.version:
                     raise SchemaVersionError(
                         f"the database in {paths.root} records schema version "
@@ -215,6 +225,9 @@ class MissionStore(LSGView):
                         f"{manifest.mission_id!r}, its database {in_db}; the manifest was "
                         "edited or the mission is damaged", field="mission_id")
                 mirror = Mirror.from_engine(eng, catalogue_of(schema))
+                if lock is not None:  # a frame killed before its commit left its images
+                    sweep_pending_images(paths.root, functools.partial(
+                        referenced_images, eng, catalogue_of(schema)))
             except BaseException:
                 eng.close()
                 raise
@@ -424,6 +437,21 @@ class MissionStore(LSGView):
                 self._mirror.load_events(events)
 
 
+def referenced_images(engine: Engine, catalogue: Catalogue, paths: list[str] | None = None
+                      ) -> set[str]:
+    """The image paths the database's nodes hold (of ``paths`` only, when given)."""
+    found: set[str] = set()
+    for table in catalogue.node_tables.values():
+        if not table.has("image"):
+            continue
+        where = "n.image IN $paths" if paths is not None else "n.image IS NOT NULL"
+        rows = engine.rows(f"MATCH (n:{table.name}) WHERE {where} RETURN n.image",
+                           {"paths": paths} if paths is not None else None,
+                           context=f"reading the image paths of {table.name}")
+        found.update(str(r[0]) for r in rows)
+    return found
+
+
 def _check_engine(paths: MissionPaths, manifest: Manifest, name: str) -> None:
     if manifest.engine != name:
         raise EngineMismatchError(
@@ -457,7 +485,8 @@ def migrate_mission(
     lock = WriterLock(paths.lock)
     lock.acquire()
     try:
-        eng = Engine(paths.database, name=name, read_only=False, config=config or EngineConfig())
+        eng = Engine(paths.database, name=name, read_only=False,
+                     config=config or EngineConfig.from_env())
         try:
             for version, statements in steps:
                 eng.run_script(

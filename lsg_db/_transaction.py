@@ -9,6 +9,7 @@ one database transaction, then applies the same changes to the mirror.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -432,11 +433,10 @@ class Transaction:
         if not statements:
             return
         eng = self._engine
-        written: list[Path] = []
-        try:
+        written: list[tuple[Path, Path]] = []  # (pending file, final path)
+        try:  # images go to pending files first: a kill before the commit leaves no PNG
             for path, image in self._images:
-                _images.write_image(path, image)
-                written.append(path)
+                written.append((_images.write_image(path, image, pending=True), path))
             with eng.lock:
                 eng.execute("BEGIN TRANSACTION", context=f"frame t={self.t:g}")
                 try:
@@ -447,10 +447,12 @@ class Transaction:
                     raise
                 eng.execute("COMMIT", context=f"committing frame t={self.t:g}")
         except BaseException:
-            for path in written:
-                path.unlink(missing_ok=True)
+            for pending, _ in written:
+                pending.unlink(missing_ok=True)
             raise
         mirror = self._mirror
         for op, args, kwargs in self._mirror_ops:
             getattr(mirror, op)(*args, **kwargs)
         mirror.t_last = max(mirror.t_last, self.t)
+        for pending, path in written:  # a kill here: the next writable open renames the rest
+            os.replace(pending, path)

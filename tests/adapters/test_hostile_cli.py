@@ -4,6 +4,7 @@ outside the mission, no mission deleted from under its writer."""
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -126,3 +127,62 @@ def test_export_of_an_edited_manifest_id_writes_nothing_outside(
     assert err.startswith("lsg: error: ") and "mission_id: must be letters" in err
     assert err.count("\n") == 1
     assert set(tmp_path.rglob("*")) == before
+
+
+# ----------------------------------------------------------------------------- lsg verify
+def test_verify_exits_0_on_a_sound_mission_and_1_naming_each_violation(
+        two_car_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    mission = tmp_path / "m"
+    shutil.copytree(two_car_path, mission)
+    assert _cli.main(["verify", str(mission)]) == 0
+    assert capsys.readouterr().out == f"{mission}: ok\n"
+    (mission / "images" / "truck-0.png").unlink()
+    (mission / "images" / "car-1" / "Level-0" / "pose-2.png").write_bytes(b"")
+    assert _cli.main(["verify", str(mission)]) == 1
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == f"{mission}: 2 violation(s)"
+    assert sorted(out[1:]) == [
+        "  [image] Pose 'car-1/Level-0/pose-2': image images/car-1/Level-0/pose-2.png is not "
+        "a PNG file",
+        "  [image] Target 'truck-0': image file images/truck-0.png is missing",
+    ]
+    assert _cli.main(["verify", str(mission), "--json"]) == 1
+    report = json.loads(capsys.readouterr().out)
+    assert report["ok"] is False and len(report["violations"]) == 2
+    assert {v["invariant"] for v in report["violations"]} == {"image"}
+
+
+def test_a_raw_read_only_checkpoint_is_named_and_verify_repair_fixes_it(
+        two_car_path: Path, tmp_path: Path, engine: str,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    mission = tmp_path / "m"
+    shutil.copytree(two_car_path, mission)
+    code = (f"import {engine} as e\n"
+            f"db = e.Database({str(mission / 'lsg.db')!r}, read_only=True)\n"
+            "c = e.Connection(db)\n"
+            "try:\n    c.execute('CHECKPOINT')\nexcept RuntimeError:\n    pass\n")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+    assert (mission / "lsg.db.shadow").exists()
+    assert _cli.main(["info", str(mission)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"run `lsg verify --repair {mission}`" in err
+    assert _cli.main(["verify", str(mission)]) == 1
+    out = capsys.readouterr().out
+    assert "[recovery] lsg.db.shadow: an unfinished checkpoint" in out
+    assert f"lsg verify --repair {mission}" in out
+    assert _cli.main(["verify", "--repair", str(mission)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("repaired: completed the unfinished checkpoint")
+    assert out.endswith(f"{mission}: ok\n")
+    assert _cli.main(["info", str(mission)]) == 0
+
+
+def test_query_checkpoint_on_a_read_only_mission_is_refused_and_changes_nothing(
+        two_car_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    mission = tmp_path / "m"
+    shutil.copytree(two_car_path, mission)
+    before = sorted(p.name for p in mission.iterdir())
+    assert _cli.main(["query", str(mission), "cypher CHECKPOINT"]) == 1
+    capsys.readouterr()
+    assert sorted(p.name for p in mission.iterdir()) == before
+    assert _cli.main(["verify", str(mission)]) == 0

@@ -168,9 +168,15 @@ def validate_bulk(
                                       field="weight")
             for u, v in zip(data.column("from").to_pylist(), data.column("to").to_pylist(),
                             strict=True):
+                for end in (u, v):
+                    if end not in table_of:
+                        raise ValidationError(
+                            f"edge {_short(u)}–{_short(v)}: node {_short(end)} does not exist "
+                            "(neither in the data nor in the mission)", record=name)
                 if table_of.get(u) != src or table_of.get(v) != dst:
-                    raise ValidationError(f"edge {u!r}–{v!r}: ends must be a {src} and a {dst}",
-                                          record=name)
+                    raise ValidationError(
+                        f"edge {_short(u)}–{_short(v)}: its ends are a {table_of[u]} and a "
+                        f"{table_of[v]}; the rows say {src} and {dst}", record=name)
                 same_graph = parent_of.get(v) == u if src != dst else (
                     parent_of.get(u) == parent_of.get(v)
                 )
@@ -179,3 +185,8 @@ def validate_bulk(
             created = data.column("t_created").to_numpy(zero_copy_only=False).astype(float)
             if not np.isfinite(created).all() or math.isnan(float(np.sum(created))):
                 raise ValidationError("t_created must be finite", record=name, field="t_created")
+
+
+def _short(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."

@@ -33,7 +33,7 @@ from ._errors import (
 )
 
 __all__ = ["MAX_MISSION_ID", "Manifest", "MissionPaths", "WriterLock", "check_database_file",
-           "check_mission_id", "remove_mission"]
+           "check_mission_id", "remove_mission", "writer_holds"]
 
 MANIFEST_FORMAT = "lsg-mission"
 #: The longest mission id accepted (characters).
@@ -169,6 +169,22 @@ def check_database_file(paths: MissionPaths) -> None:
     if db.stat().st_size == 0:
         raise ValidationError(f"mission {paths.root}: its database {db.name} is empty (0 "
                               "bytes); restore the mission from a copy or an export")
+
+
+def writer_holds(paths: MissionPaths) -> bool:
+    """Whether a live process holds the mission's writer lock (probed without taking it or
+    writing anything; a lock file reached through a link counts as not held)."""
+    try:
+        fd = os.open(paths.lock, os.O_RDONLY | os.O_NOFOLLOW)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
 
 
 _held: set[Path] = set()

@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import time
 import uuid
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -37,7 +38,7 @@ from ._catalogue import Catalogue, NodeTable, catalogue_of
 from ._errors import MissionExistsError, MissionNotFoundError, ValidationError
 from ._events import validate_events
 from ._images import IMAGES_DIR, check_image_path, image_file, write_image_bytes
-from ._mission import check_mission_id
+from ._mission import MissionPaths, check_mission_id, writer_holds
 from ._model import AGENT_TABLE, Agent, Layer
 from ._schema import Schema, default_schema
 from ._store import MissionStore
@@ -93,10 +94,10 @@ def export_parquet(
     nodes, edges = read_mission_tables(store)
     partition = f"mission_id={mission}"
     edge_folders = [layer.edge_table.lower() for layer in Layer]
-    for folder in ["missions", *map(_folder, nodes), *edge_folders]:
-        target = out / folder / partition
-        if target.exists():
-            raise MissionExistsError(f"{target} exists: mission {mission} is already exported")
+    folders = [*map(_folder, nodes), *edge_folders, "images"]
+    if (out / "missions" / partition).exists():
+        raise MissionExistsError(f"{out / 'missions' / partition} exists: mission {mission} is "
+                                 "already exported")
     manifest = pa.table({"manifest": [json.dumps(asdict(store.manifest), sort_keys=True)],
                          "schema_version": [store.schema.version]})
     # read and check everything (image paths stay inside the mission, no links) before writing
@@ -115,16 +116,55 @@ def export_parquet(
         _no_link(images)
         if images.is_dir():
             files = _image_files(images)
-    _write(manifest, out / "missions" / partition, meta)
-    for table, data in nodes.items():
-        _write(data, out / _folder(table) / partition, meta)
-    for layer, data in edges.items():
-        _write(data, out / layer.edge_table.lower() / partition, meta)
-    for source_file, rel in files:
-        dest = out / "images" / partition / rel.removeprefix(IMAGES_DIR + "/")
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(source_file, dest)
+    _no_link(out)
+    out.mkdir(parents=True, exist_ok=True)
+    _sweep_export_leftovers(out, mission, folders)
+    # everything is written into a hidden folder beside the dataset's tables and renamed into
+    # place, the manifest (what an import looks for) last: a killed export leaves no mission
+    # that reads as exported, and the next export of the mission sweeps what it left
+    stage = out / f"{_EXPORTING}{mission}-{uuid.uuid4().hex[:8]}"
+    moved: list[Path] = []
+    try:
+        for table, data in nodes.items():
+            _write(data, stage / _folder(table) / partition, meta)
+        for layer, data in edges.items():
+            _write(data, stage / layer.edge_table.lower() / partition, meta)
+        for source_file, rel in files:
+            dest = stage / "images" / partition / rel.removeprefix(IMAGES_DIR + "/")
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(source_file, dest)
+        _write(manifest, stage / "missions" / partition, meta)
+        for folder in [*folders, "missions"]:
+            if (stage / folder / partition).is_dir():
+                (out / folder).mkdir(exist_ok=True)
+                _no_link(out / folder)
+                os.rename(stage / folder / partition, out / folder / partition)
+                moved.append(out / folder / partition)
+    except BaseException:
+        for done in moved:
+            shutil.rmtree(done, ignore_errors=True)
+        raise
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
     return out
+
+
+_EXPORTING = ".lsg-export-"
+
+
+def _sweep_export_leftovers(out: Path, mission: str, folders: list[str]) -> None:
+    """Remove what a killed export of ``mission`` left in ``out``: its hidden staging folder
+    and table partitions renamed into place before the manifest was (never another mission's,
+    never anything once the manifest is there)."""
+    for stage in out.glob(f"{_EXPORTING}{mission}-*"):
+        if stage.is_dir() and not stage.is_symlink():
+            shutil.rmtree(stage)
+    for folder in folders:
+        part = out / folder / f"mission_id={mission}"
+        if part.is_symlink():
+            raise ValidationError(f"{part} is a symbolic link; not writing through it")
+        if part.is_dir():
+            shutil.rmtree(part)
 
 
 def _agreed_mission_id(store: MissionStore) -> str:
@@ -151,7 +191,7 @@ def _read_image(root: Path, rel: str, *, record: str) -> bytes:
 
 
 def _write(data: pa.Table, folder: Path, meta: dict[bytes, bytes]) -> None:
-    folder.mkdir(parents=True, exist_ok=True)
+    folder.mkdir(parents=True)
     data = data.replace_schema_metadata({**(data.schema.metadata or {}), **meta})
     pq.write_table(data, folder / "part-0.parquet")
 
@@ -262,13 +302,8 @@ def _check_rows(table: str, data: pa.Table) -> None:
         if "id" in cols:
             as_node_id(nid, record=record, field="id")
             record = f"{table} {_short(nid)}"
-            if any(part in (".", "..") for part in str(nid).split("/")):
-                raise ValidationError(f"must not have a '.' or '..' part, got {_short(nid)}",
-                                      record=record, field="id")
         if "label" in cols:
             label = as_label(cols["label"][row], record=record)
-            if label in (".", ".."):
-                raise ValidationError(f"must not be {label!r}", record=record, field="label")
             if "id" in cols and str(nid).rsplit("/", 1)[-1] != label:
                 raise ValidationError(f"id {_short(nid)} does not end in its label "
                                       f"{_short(label)}", record=record, field="id")
@@ -438,7 +473,8 @@ def import_parquet(
         target.is_dir() and not target.is_symlink() and not any(target.iterdir()))
     if staged:
         target.parent.mkdir(parents=True, exist_ok=True)
-        build = target.parent / f".{target.name}.importing-{uuid.uuid4().hex[:8]}"
+        _sweep_import_leftovers(target)
+        build = target.parent / f".{target.name}{_IMPORTING}{uuid.uuid4().hex[:8]}"
     else:
         build = target
     created_dir = not os.path.lexists(build)
@@ -460,6 +496,24 @@ def import_parquet(
         _undo(build, created_dir=created_dir, before=before)
         raise
     return store
+
+
+_IMPORTING = ".importing-"
+
+
+def _sweep_import_leftovers(target: Path) -> None:
+    """Remove the half-built missions that killed imports into ``target`` left beside it
+    (``.NAME.importing-*``), never one whose import is still running (its writer lock is
+    held) nor one younger than a minute that has no lock yet."""
+    for build in target.parent.glob(f".{target.name}{_IMPORTING}*"):
+        if build.is_symlink() or not build.is_dir():
+            continue
+        paths = MissionPaths(build)
+        if writer_holds(paths):
+            continue
+        if not paths.lock.exists() and time.time() - build.stat().st_mtime < 60:
+            continue
+        shutil.rmtree(build, ignore_errors=True)
 
 
 def _undo(target: Path, *, created_dir: bool, before: set[str]) -> None:

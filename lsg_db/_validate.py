@@ -6,7 +6,8 @@ the record and field. One rule per kind of value:
 - a **pose** is 7 finite numbers x, y, z, qx, qy, qz, qw whose quaternion has norm 1 to within
   ``QUATERNION_TOLERANCE`` (rounding, not a different rotation); it is returned renormalised;
 - a **vector** is ``n`` finite numbers; a **polygon** at least 3 finite (x, y) vertices;
-- a **label** a non-empty string without '/', control characters or surrounding spaces, and a
+- a **label** a non-empty string (not ``.`` or ``..``) without '/', control characters or
+  surrounding spaces, and a
   **node id** labels joined by '/';
 - numbers are finite reals (never booleans), counts non-negative integers.
 """
@@ -24,6 +25,7 @@ import numpy.typing as npt
 from ._errors import ValidationError
 
 __all__ = [
+    "MAX_LABEL",
     "QUATERNION_TOLERANCE",
     "ImageInput",
     "as_count",
@@ -118,23 +120,48 @@ def as_polygon(value: object, *, record: str | None = None, field: str = "polygo
     return tuple((float(x), float(y)) for x, y in arr)
 
 
+#: The longest label accepted (characters).
+MAX_LABEL = 256
+
+
+def _is_label(value: str) -> bool:
+    return (len(value) <= MAX_LABEL and value not in (".", "..") and bool(_LABEL.match(value))
+            and not any(c < " " or "\x7f" <= c <= "\x9f" for c in value))
+
+
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 def as_label(value: object, *, record: str | None = None, field: str = "label") -> str:
-    """A label: non-empty, no '/', no control characters, no surrounding spaces."""
-    if not isinstance(value, str) or not _LABEL.match(value) or any(c < " " for c in value):
+    """A label: non-empty, at most :data:`MAX_LABEL` characters, not ``.`` or ``..``, no '/',
+    no control characters (C0, DEL, C1: terminal escapes among them), no surrounding spaces.
+
+    Examples
+    --------
+    >>> as_label("front-bumper-1")
+    'front-bumper-1'
+    >>> as_label("..")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    lsg_db._errors.ValidationError: label: must be a non-empty string ... got '..'
+    """
+    if not isinstance(value, str) or not _is_label(value):
         raise ValidationError(
-            f"must be a non-empty string without '/', control characters or surrounding "
-            f"spaces, got {value!r}", record=record, field=field,
+            f"must be a non-empty string of at most {MAX_LABEL} characters, not '.' or '..', "
+            f"without '/', control characters or surrounding spaces, got {_shown(value)}",
+            record=record, field=field,
         )
     return value
 
 
 def as_node_id(value: object, *, record: str | None = None, field: str = "parent") -> str:
     """A node id: labels joined by '/' (``car-0/Level-0``)."""
-    if not isinstance(value, str) or not value or any(
-        not _LABEL.match(part) or any(c < " " for c in part) for part in value.split("/")
-    ):
-        raise ValidationError(f"must be a node id such as 'car-0/Level-0', got {value!r}",
-                              record=record, field=field)
+    if not isinstance(value, str) or not value or len(value) > 8 * MAX_LABEL or not all(
+            _is_label(part) for part in value.split("/")):
+        raise ValidationError(f"must be a node id such as 'car-0/Level-0', got "
+                              f"{_shown(value)}", record=record, field=field)
     return value
 
 

@@ -10,7 +10,6 @@ removes the image writes of a frame a killed writer left behind.
 
 from __future__ import annotations
 
-import fcntl
 import math
 import os
 import stat
@@ -27,7 +26,7 @@ from ._engine import Engine, EngineConfig, engine_name
 from ._errors import LSGError, RecoveryPendingError, ValidationError
 from ._events import validate_events
 from ._images import IMAGES_DIR, check_image_path, leftover_files, sweep_pending_images
-from ._mission import Manifest, MissionPaths, WriterLock, check_database_file
+from ._mission import Manifest, MissionPaths, WriterLock, check_database_file, writer_holds
 from ._model import AGENT_TABLE, EdgeKind, Layer
 from ._schema import Schema, default_schema
 from ._store import referenced_images
@@ -112,21 +111,6 @@ def _short(value: object) -> str:
 
 
 # ----------------------------------------------------------------------------- files
-def _writer_holds(paths: MissionPaths) -> bool:
-    """Whether a live writer holds the mission's lock (probed, never taken or written)."""
-    try:
-        fd = os.open(paths.lock, os.O_RDONLY | os.O_NOFOLLOW)
-    except OSError:
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    finally:
-        os.close(fd)
-    return False
-
-
 def _check_files(paths: MissionPaths, report: _Report, *, live: bool) -> bool:
     """The database file and the engine's recovery files; False when the database cannot be
     opened at all."""
@@ -477,7 +461,7 @@ def verify_mission(
                        + (" (run lsg migrate first)" if manifest.schema_version < schema.version
                           else ""))
             return report.finish()
-    live = _writer_holds(paths)
+    live = writer_holds(paths)
     if not _check_files(paths, report, live=live):
         return report.finish()
     try:

@@ -195,7 +195,7 @@ def test_export_never_copies_a_linked_image(tmp_path: Path) -> None:
     ("car-\x9b31m", "control character"),
     ("x" * (50 * 1024 * 1024), "longer than 1024 characters"),
     ("", "non-empty string"),
-    ("..", "must not be '..'"),
+    ("..", "not '\\.' or '\\.\\.'"),
 ])
 def test_import_applies_the_label_rules(two_car: MissionStore, tmp_path: Path, label: str,
                                         why: str) -> None:
@@ -214,7 +214,7 @@ def test_import_applies_the_label_rules(two_car: MissionStore, tmp_path: Path, l
     ("target", "removed_reason", "x" * 5000, r"Target 'car-0'\.removed_reason: is longer"),
     ("agent", "label", "sp\x1bot", r"Agent 'spot'\.label: contains a control"),
     ("target_edge", "kind", "symbolic\x07", r"TARGET_EDGE row 0\.kind: contains a control"),
-    ("pose", "id", "car-0/Level-0/../pose-0", r"Pose .*\.id: must not have a '\.' or '\.\.'"),
+    ("pose", "id", "car-0/Level-0/../pose-0", r"Pose row 0\.id: must be a node id"),
     ("pose", "id", "car-0/Level-0/pose-X", r"Pose .*\.id: .*does not end in its label"),
 ])
 def test_every_text_column_is_checked(two_car: MissionStore, tmp_path: Path, folder: str,

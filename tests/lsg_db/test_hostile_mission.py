@@ -15,13 +15,13 @@ from lsg_db import (
     MissionLockedError,
     MissionNotFoundError,
     MissionStore,
-    Pose,
     Target,
     ValidationError,
     build_two_car_example,
     export_parquet,
     remove_mission,
 )
+from lsg_db._images import write_image
 
 
 def test_a_linked_writer_lock_is_refused_and_its_target_untouched(tmp_path: Path) -> None:
@@ -114,20 +114,21 @@ def test_a_malformed_manifest_is_one_validation_error(tmp_path: Path, text: str,
         MissionStore.open(tmp_path / "m", read_only=True)
 
 
-def test_a_frame_whose_image_would_leave_the_mission_writes_nothing(tmp_path: Path) -> None:
-    """A target and a level labelled '..' (the label rules allow it) put a pose's image at
-    images/../../pose-0.png, outside the mission: the frame is refused, nothing written."""
-    with MissionStore.create(tmp_path / "m") as mission:
-        with mission.transaction(t=1.0) as tx:
-            tx.add(Target("..", "car", (4, 2, 0.8), 0.9, 5000, (640, 480)))
-            tx.add(Level(parent="..", index=0, position=(4, 2, 0), label=".."))
-        with pytest.raises(ValidationError, match=r"has a '\.' or '\.\.' part"), \
-                mission.transaction(t=2.0) as tx:
-            tx.add(Pose(parent="../..", index=0, pose=(0, 0, 0, 0, 0, 0, 1),
-                        image=np.zeros((4, 4, 3), np.uint8)))
+@pytest.mark.parametrize("label", [".", "..", "a\x7fb", "a\x9b[31mred", "x" * 257])
+def test_labels_that_are_path_parts_or_control_characters_are_refused(label: str) -> None:
+    """A target and a level labelled '..' would put a pose's image at images/../../pose-0.png,
+    outside the mission; DEL and C1 characters (CSI is \\x9b) are terminal escapes."""
+    with pytest.raises(ValidationError, match="must be a non-empty string"):
+        Target(label, "car", (4, 2, 0.8), 0.9, 5000, (640, 480))
+    with pytest.raises(ValidationError, match="must be a non-empty string"):
+        Level(parent="car-0", index=0, position=(4, 2, 0), label=label)
+
+
+def test_write_image_never_leaves_the_images_folder(tmp_path: Path) -> None:
+    with pytest.raises(ValidationError, match=r"has a '\.' or '\.\.' part"):
+        write_image(tmp_path / "m" / "images" / ".." / ".." / "pose-0.png",
+                    np.zeros((4, 4, 3), np.uint8))
     assert not (tmp_path / "pose-0.png").exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["m"]
-    assert list((tmp_path / "m" / "images").iterdir()) == []
 
 
 def test_a_missing_directory_is_named_as_missing(tmp_path: Path) -> None:

@@ -16,6 +16,7 @@ import pyarrow.compute as pc
 from ._catalogue import Catalogue, NodeTable, RelTable
 from ._errors import ValidationError
 from ._model import AGENT_TABLE, EdgeKind, Layer
+from ._validate import QUATERNION_TOLERANCE
 
 __all__ = ["conform_edges", "conform_nodes", "edge_columns", "validate_bulk"]
 
@@ -40,10 +41,10 @@ def conform_nodes(table: NodeTable, data: pa.Table) -> pa.Table:
         if f.name in data.column_names:
             try:
                 arrays.append(data.column(f.name).cast(f.type))
-            except (pa.ArrowInvalid, pa.ArrowNotImplementedError) as exc:
+            except pa.ArrowException as exc:
                 raise ValidationError(
-                    f"column {f.name!r} cannot be read as {f.type}: {exc}", record=table.name
-                ) from exc
+                    f"column {f.name!r} cannot be read as {f.type}: {_first_line(exc)}",
+                    record=table.name) from exc
         elif f.name in required:
             raise ValidationError(f"column {f.name!r} is missing", record=table.name)
         else:
@@ -59,8 +60,18 @@ def conform_edges(rel: RelTable, data: pa.Table) -> pa.Table:
     for name, typ in zip(names, types, strict=True):
         if name not in data.column_names:
             raise ValidationError(f"column {name!r} is missing", record=rel.name)
-        arrays.append(data.column(name).cast(typ))
+        try:
+            arrays.append(data.column(name).cast(typ))
+        except pa.ArrowException as exc:
+            raise ValidationError(f"column {name!r} cannot be read as {typ}: "
+                                  f"{_first_line(exc)}", record=rel.name) from exc
     return pa.Table.from_arrays(arrays, names=list(names))
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    line = text[0] if text else type(exc).__name__
+    return line if len(line) <= 160 else line[:157] + "..."
 
 
 def _finite(values: np.ndarray, *, record: str, field: str, ids: list[str]) -> None:
@@ -72,6 +83,24 @@ def _finite(values: np.ndarray, *, record: str, field: str, ids: list[str]) -> N
             f"must be finite; {int(bad.sum())} rows are not, first {ids[int(np.argmax(bad))]!r}",
             record=record, field=field,
         )
+
+
+def _unit_poses(data: pa.Table, *, record: str, ids: list[str]) -> None:
+    """Every ``pose`` is 7 finite numbers with a unit quaternion (the API's rule)."""
+    pose = data.column("pose")
+    if pose.null_count:
+        raise ValidationError("poses must not be null", record=record, field="pose")
+    flat = pose.combine_chunks().flatten().to_numpy(zero_copy_only=False).astype(float)
+    if flat.size != 7 * data.num_rows:
+        raise ValidationError("every pose must be 7 numbers", record=record, field="pose")
+    poses = flat.reshape(-1, 7)
+    _finite(poses, record=record, field="pose", ids=ids)
+    norms = np.linalg.norm(poses[:, 3:], axis=1)
+    bad = np.abs(norms - 1.0) > QUATERNION_TOLERANCE
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValidationError(f"the quaternion of {ids[i]!r} has norm {norms[i]:.6g}, not 1",
+                              record=record, field="pose")
 
 
 def validate_bulk(
@@ -112,6 +141,8 @@ def validate_bulk(
             _finite(flat.reshape(-1, 3), record=table, field="position", ids=ids)
             created = data.column("t_created").to_numpy(zero_copy_only=False).astype(float)
             _finite(created, record=table, field="t_created", ids=ids)
+            if "pose" in data.column_names:
+                _unit_poses(data, record=table, ids=ids)
             removed = data.column("t_removed").to_numpy(zero_copy_only=False).astype(float)
             early = ~np.isnan(removed) & (removed < created)
             if early.any():
@@ -145,6 +176,7 @@ def validate_bulk(
                     field="parent",
                 )
     for layer, groups in edges.items():
+        seen: set[tuple[object, object]] = set()
         for (src, dst), data in groups.items():
             name = layer.edge_table
             rule = catalogue.edge_rule(layer, src, dst)
@@ -168,6 +200,11 @@ def validate_bulk(
                                       field="weight")
             for u, v in zip(data.column("from").to_pylist(), data.column("to").to_pylist(),
                             strict=True):
+                pair = (u, v) if str(u) < str(v) else (v, u)
+                if pair in seen:
+                    raise ValidationError(f"edge {_short(u)}–{_short(v)} appears more than once",
+                                          record=name)
+                seen.add(pair)
                 for end in (u, v):
                     if end not in table_of:
                         raise ValidationError(

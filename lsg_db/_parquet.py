@@ -223,16 +223,35 @@ def _no_link(path: Path) -> None:
                               "links")
 
 
-def _read_table(dataset: Path, folder: str, partition: str) -> pa.Table:
+def _read_table(dataset: Path, folder: str, partition: str, *, version: int | None = None,
+                known: frozenset[str] | None = None) -> pa.Table:
+    """One table of a dataset's mission. ``version``: the schema version every file must
+    record (when it records one); ``known``: the only columns it may have."""
     where = dataset / folder / partition
     _no_link(dataset / folder)
     _no_link(where)
-    for f in where.iterdir() if where.is_dir() else ():
+    if not where.is_dir():
+        raise ValidationError(f"{dataset} lacks the {folder} table of this mission "
+                              f"({where.relative_to(dataset)} is missing)", record=folder)
+    for f in where.iterdir():
         _no_link(f)
     try:
         table: pa.Table = pq.read_table(where)
     except (pa.ArrowException, OSError) as exc:
-        raise ValidationError(f"{where} is not a readable Parquet table: {exc}") from exc
+        lines = str(exc).strip().splitlines() or [type(exc).__name__]
+        why = lines[0] if len(lines[0]) <= 160 else lines[0][:157] + "..."
+        raise ValidationError(f"{where.relative_to(dataset)} in {dataset} is not a readable "
+                              f"Parquet table: {why}") from exc
+    recorded = (table.schema.metadata or {}).get(b"lsg_db.schema_version")
+    if version is not None and recorded is not None and recorded != str(version).encode():
+        shown = _short(recorded.decode(errors="replace"))
+        raise ValidationError(f"its files record schema version {shown}, its manifest "
+                              f"{version}", record=folder, field="schema_version")
+    if known is not None:
+        extra = sorted(set(table.column_names) - known)
+        if extra:
+            raise ValidationError(f"column {_short(extra[0])} is not a column of this schema "
+                                  "version (an import never drops data)", record=folder)
     return table
 
 
@@ -250,7 +269,7 @@ def _image_files(root: Path) -> list[tuple[Path, str]]:
         for name in files:
             full = Path(here) / name
             rel = IMAGES_DIR + "/" + full.relative_to(root).as_posix()
-            found.append((full, check_image_path(rel, record="images", field=str(full))))
+            found.append((full, check_image_path(rel, record="images", field="file")))
     return sorted(found)
 
 
@@ -325,18 +344,49 @@ def _short(value: object) -> str:
 
 def _read_plan(dataset: Path, mission_id: str, catalogue: Catalogue) -> _Plan:
     partition = f"mission_id={mission_id}"
+    missions = _read_table(dataset, "missions", partition,
+                           known=frozenset({"manifest", "schema_version"}))
     try:
-        source = json.loads(_read_table(dataset, "missions", partition)
-                            .column("manifest")[0].as_py())
+        if missions.num_rows != 1:
+            raise ValueError(f"it has {missions.num_rows} rows, not 1")
+        source = json.loads(missions.column("manifest")[0].as_py())
     except (KeyError, IndexError, TypeError, ValueError) as exc:
         raise ValidationError(f"the manifest of mission {mission_id!r} in {dataset} is not "
                               f"valid: {exc}", record="missions") from exc
     if not isinstance(source, dict) or not isinstance(source.get("params", {}), dict):
         raise ValidationError(f"the manifest of mission {mission_id!r} in {dataset} is not a "
                               "JSON object with a params object", record="missions")
-    agent_data = _read_table(dataset, "agent", partition)
+    source_id = check_mission_id(source.get("mission_id"), where="missions.mission_id")
+    if source_id != mission_id:
+        raise ValidationError(f"the manifest in partition mission_id={mission_id} names mission "
+                              f"{source_id!r}", record="missions", field="mission_id")
+    version = source.get("schema_version")
+    if isinstance(version, bool) or not isinstance(version, int) or not (
+            1 <= version <= catalogue.version):
+        raise ValidationError(
+            f"the dataset's mission has schema version {_short(version)}; this lsg-db imports "
+            f"versions 1 to {catalogue.version}"
+            + (" (upgrade lsg-db)" if isinstance(version, int) and not isinstance(version, bool)
+               and version > catalogue.version else ""),
+            record="missions", field="schema_version")
+    recorded = [missions.schema.metadata.get(b"lsg_db.schema_version")
+                if missions.schema.metadata else None]
+    if "schema_version" in missions.column_names:
+        recorded.append(str(missions.column("schema_version")[0].as_py()).encode())
+    if any(r is not None and r != str(version).encode() for r in recorded):
+        shown = ", ".join(_short(r.decode(errors="replace")) for r in recorded if r)
+        raise ValidationError(f"the missions table records schema version {shown}, its "
+                              f"manifest {version}", record="missions", field="schema_version")
+    for name in ("scenario", "created", "engine", "engine_version"):
+        value = source.get(name)
+        if value is not None:
+            _check_text("missions", pa.table({name: [value if isinstance(value, str)
+                                                     else json.dumps(value)]}))
+    agent_table = catalogue.node(AGENT_TABLE)
+    agent_data = _read_table(dataset, "agent", partition, version=version,
+                             known=frozenset(agent_table.names))
     _check_rows(AGENT_TABLE, agent_data)
-    agent_rows = agent_data.to_pylist()
+    agent_rows = conform_nodes(agent_table, agent_data).to_pylist()
     if len(agent_rows) != 1:
         raise ValidationError(f"the dataset's mission has {len(agent_rows)} agents, not 1",
                               record="Agent")
@@ -345,10 +395,6 @@ def _read_plan(dataset: Path, mission_id: str, catalogue: Catalogue) -> _Plan:
     if scenario is not None and not isinstance(scenario, str):
         raise ValidationError(f"scenario must be a string, got {_short(scenario)}",
                               record="missions", field="scenario")
-    source_id = check_mission_id(source.get("mission_id"), where="missions.mission_id")
-    if source_id != mission_id:
-        raise ValidationError(f"the manifest in partition mission_id={mission_id} names mission "
-                              f"{source_id!r}", record="missions", field="mission_id")
     params = {**source.get("params", {}), "imported_from": source_id}
     nodes: dict[str, pa.Table] = {}
     events = None
@@ -361,7 +407,8 @@ def _read_plan(dataset: Path, mission_id: str, catalogue: Catalogue) -> _Plan:
                 continue
             raise ValidationError(f"{dataset} lacks the {table.name} table of mission "
                                   f"{mission_id}", record=table.name)
-        data = _read_table(dataset, _folder(table.name), partition)
+        data = _read_table(dataset, _folder(table.name), partition, version=version,
+                           known=frozenset({*table.names, "image_png"}))
         if table is catalogue.events:
             _check_text(table.name, data)
         else:
@@ -393,8 +440,9 @@ def _read_plan(dataset: Path, mission_id: str, catalogue: Catalogue) -> _Plan:
                               record="image")
     edges: dict[Layer, dict[tuple[str, str], pa.Table]] = {}
     for layer in Layer:
-        data = _read_table(dataset, layer.edge_table.lower(), partition)
         rel = catalogue.edges(layer)
+        data = _read_table(dataset, layer.edge_table.lower(), partition, version=version,
+                           known=frozenset({"from_table", "to_table", *edge_columns(rel)}))
         _check_text(rel.name, data)
         for column in ("from_table", "to_table"):
             if column not in data.column_names:
@@ -421,6 +469,13 @@ def _read_plan(dataset: Path, mission_id: str, catalogue: Catalogue) -> _Plan:
                   existing_parent={agent_id: None})
     if events is not None and events.num_rows:
         validate_events(events)
+        known = {agent_id, *(i for data in nodes.values() for i in data.column("id").to_pylist())}
+        for eid, target in zip(events.column("id").to_pylist(),
+                               events.column("target").to_pylist(), strict=True):
+            if target is not None and target not in known:
+                raise ValidationError(f"event {_short(eid)} names target {_short(target)}, "
+                                      "which is not a node of the mission",
+                                      record="MissionEvent", field="target")
     return _Plan(agent, scenario, params, nodes, events, edges, embedded, files)
 
 

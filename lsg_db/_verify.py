@@ -25,7 +25,13 @@ from ._catalogue import Catalogue, EdgeShape, NodeTable, catalogue_of
 from ._engine import Engine, EngineConfig, engine_name
 from ._errors import LSGError, RecoveryPendingError, ValidationError
 from ._events import validate_events
-from ._images import IMAGES_DIR, check_image_path, leftover_files, sweep_pending_images
+from ._images import (
+    IMAGES_DIR,
+    check_image_path,
+    leftover_files,
+    pending_path,
+    sweep_pending_images,
+)
 from ._mission import Manifest, MissionPaths, WriterLock, check_database_file, writer_holds
 from ._model import AGENT_TABLE, EdgeKind, Layer
 from ._schema import Schema, default_schema
@@ -264,7 +270,12 @@ def _check_file_ref(root: Path, check: Invariant, column: str, rel: object, wher
         try:
             mode = os.lstat(path).st_mode
         except FileNotFoundError:
-            report.add(check, where, f"{column} file {rel} is missing", key=key)
+            if column == "image" and os.path.lexists(pending_path(root / rel)):
+                report.add(check, where, f"image {rel} is still pending: its frame was "
+                           "committed when its writer was killed (lsg verify --repair, or any "
+                           "writable open, finishes it)", key=key, repairable=True)
+            else:
+                report.add(check, where, f"{column} file {rel} is missing", key=key)
             return
         except OSError as exc:
             report.add(check, where, f"{column} file {rel}: {exc.strerror}", key=key)

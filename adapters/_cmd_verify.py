@@ -42,7 +42,8 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
 def run(args: argparse.Namespace) -> int:
     """Handler of ``lsg verify``."""
     repaired = repair_mission(args.dir, engine=args.engine) if args.repair else []
-    violations = verify_mission(args.dir, engine=args.engine)
+    # in a child process: a damaged page can crash the engine natively
+    violations = verify_mission(args.dir, engine=args.engine, isolate=True)
     if args.json:
         print(json.dumps({
             "mission": str(args.dir),

@@ -173,7 +173,8 @@ _PREFIXES: tuple[tuple[str, type[EngineError]], ...] = (
 #: What the engines say when a read-only open finds an unfinished checkpoint (ladybug, kuzu).
 _RECOVERY = ("checkpoint recovery is pending", "replay shadow pages")
 #: What they say for a database file that is cut short or not a database.
-_DAMAGED = ("outside the database file", "Cannot read checkpoint")
+_DAMAGED = ("outside the database file", "Cannot read checkpoint",
+            "Reading past the end of the file", "is not a valid", "Storage exception")
 
 
 def recovery_message(context: str, mission: str = "MISSION") -> str:

@@ -10,10 +10,14 @@ removes the image writes of a frame a killed writer left behind.
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import signal
 import stat
 import struct
+import subprocess
+import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
 from enum import Enum
@@ -422,12 +426,44 @@ def _check_meta(eng: Engine, manifest: Manifest | None, schema: Schema, name: st
                        f"lsg-db {_short(expected[key])}")
 
 
+_CHILD = """
+import json, sys
+from lsg_db import verify_mission
+found = verify_mission(sys.argv[1], engine=sys.argv[2])
+print(json.dumps([[v.invariant.value, v.where, v.message, v.repairable] for v in found]))
+"""
+
+
+def _verify_isolated(path: Path, engine: str) -> list[Violation]:
+    """:func:`verify_mission` in a child process: a damaged page that crashes the engine
+    natively (a segmentation fault, not an engine error) becomes one violation."""
+    try:
+        child = subprocess.run([sys.executable, "-c", _CHILD, str(path), engine],
+                               capture_output=True, text=True, timeout=3600, check=False)
+    except subprocess.TimeoutExpired:
+        return [Violation(Invariant.DATABASE, "lsg.db", "reading the database took over an "
+                          "hour; the file is damaged or enormous")]
+    if child.returncode < 0:
+        try:
+            name = signal.Signals(-child.returncode).name
+        except ValueError:
+            name = f"signal {-child.returncode}"
+        return [Violation(Invariant.DATABASE, "lsg.db", f"the {engine} engine crashed ({name}) "
+                          "reading the database: the file is damaged; restore the mission from "
+                          "a copy or an export")]
+    if child.returncode != 0:
+        lines = child.stderr.strip().splitlines() or ["no output"]
+        return [Violation(Invariant.DATABASE, "lsg.db", _clean(f"verifying failed: {lines[-1]}"))]
+    return [Violation(Invariant(i), w, m, bool(r)) for i, w, m, r in json.loads(child.stdout)]
+
+
 def verify_mission(
     path: str | os.PathLike[str],
     *,
     engine: str | None = None,
     schema: Schema | None = None,
     config: EngineConfig | None = None,
+    isolate: bool = False,
 ) -> list[Violation]:
     """Every broken invariant of the mission at ``path`` (an empty list: it is sound).
 
@@ -440,6 +476,9 @@ def verify_mission(
     image is a PNG file; no image file that no node names); mission events.
 
     Nothing is written: the database is opened read-only and the writer lock only probed.
+    With ``isolate`` the checks run in a child process, so that a damaged page that crashes
+    the engine itself is reported as a violation instead of ending this process (``schema`` and
+    ``config`` then take their defaults).
 
     Raises
     ------
@@ -447,9 +486,13 @@ def verify_mission(
         ``path`` is not a directory.
     """
     paths = MissionPaths(Path(path))
+    name = engine_name(engine)
+    if isolate:
+        if not paths.root.is_dir():
+            Manifest.read(paths.manifest)  # raises MissionNotFoundError naming the path
+        return _verify_isolated(paths.root, name)
     report = _Report()
     schema = schema or default_schema()
-    name = engine_name(engine)
     manifest: Manifest | None = None
     try:
         manifest = Manifest.read(paths.manifest)

@@ -137,6 +137,7 @@ def test_zeroed_bytes_that_read_back_as_a_zero_pose_are_caught(mission: Path) ->
     found = verify_mission(mission)
     assert [(v.invariant, v.where) for v in found] == [(Invariant.QUATERNION, f"Pose '{node}'")]
     assert "norm 0" in found[0].message
+    assert verify_mission(mission, isolate=True) == found  # the same, from a child process
 
 
 def test_verify_names_each_broken_file_and_the_manifest(mission: Path) -> None:

@@ -23,7 +23,7 @@ from ._catalogue import (
     catalogue_of,
     default_catalogue,
 )
-from ._engine import ENGINES, EngineConfig, engine_name
+from ._engine import ENGINES, EngineConfig, engine_name, writing_statement
 from ._errors import (
     CypherError,
     CypherSyntaxError,
@@ -173,4 +173,5 @@ __all__ = [
     "repair_mission",
     "synthetic_lsg",
     "verify_mission",
+    "writing_statement",
 ]

@@ -26,6 +26,7 @@ from lsg_db import (
     build_two_car_example,
     repair_mission,
     verify_mission,
+    writing_statement,
 )
 
 
@@ -61,6 +62,23 @@ def test_a_read_only_store_runs_no_writing_statement(mission: Path, tmp_path: Pa
     assert _snapshot(mission) == before
     assert not out.exists()
     assert verify_mission(mission) == []
+
+
+@pytest.mark.parametrize(("query", "keyword"), [
+    ("RETURN 'a\\';CHECKPOINT' AS x", None),  # the engine reads \' as a quote in the string
+    ("RETURN `a;` AS x; checkpoint", "CHECKPOINT"),
+    ("MATCH (a)--(b) RETURN a; CHECKPOINT", "CHECKPOINT"),  # '--' is an edge, not a comment
+    ("// CHECKPOINT\nMATCH (n) RETURN n", None),
+    ("MATCH (n) RETURN n /* ; CHECKPOINT */", None),
+    ("LOAD EXTENSION json", "LOAD EXTENSION"),
+    ("LOAD FROM 'x.csv' RETURN *", None),
+    ("EXPORT DATABASE '/tmp/x'", "EXPORT"),
+    ("PROFILE COPY Target FROM 'x.csv'", "COPY"),
+    ("ATTACH 'x.db' AS x", "ATTACH"),
+])
+def test_writing_statements_are_found_in_every_statement(query: str, keyword: str | None
+                                                         ) -> None:
+    assert writing_statement(query) == keyword
 
 
 def test_reads_that_name_a_writing_keyword_still_run(mission: Path) -> None:

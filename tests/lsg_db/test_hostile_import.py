@@ -4,6 +4,7 @@ dataset before it writes anything, and a failed import leaves no half-made missi
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pyarrow as pa
@@ -13,6 +14,7 @@ import pytest
 from lsg_db import (
     EdgeKind,
     MissionEvent,
+    MissionExistsError,
     MissionStore,
     Phase,
     Target,
@@ -262,3 +264,41 @@ def test_a_file_that_is_not_parquet_is_one_validation_error(two_car: MissionStor
     with pytest.raises(ValidationError, match=r"level/mission_id=.* is not a readable Parquet"):
         import_parquet(tmp_path / "ds", tmp_path / "copy")
     assert not (tmp_path / "copy").exists()
+
+
+def test_an_import_sweeps_dead_builds_beside_its_target_but_not_live_ones(
+        embedded: Path, tmp_path: Path) -> None:
+    from lsg_db._mission import WriterLock
+
+    dead = tmp_path / ".copy.importing-deadbeef"
+    live = tmp_path / ".copy.importing-0badcafe"
+    for build in (dead, live):
+        build.mkdir()
+        (build / "lsg.db").write_bytes(b"half")
+        (build / "writer.lock").write_text("")
+    other = tmp_path / ".other.importing-deadbeef"  # another target's: never touched
+    shutil.copytree(dead, other)
+    held = WriterLock(live / "writer.lock")
+    held.acquire()  # an import still running (in this process, as good as another)
+    try:
+        import_parquet(embedded, tmp_path / "copy").close()
+        assert not dead.exists()
+        assert live.exists() and other.exists()
+    finally:
+        held.release()
+
+
+def test_an_export_sweeps_what_a_killed_export_left_but_never_overwrites(
+        two_car: MissionStore, tmp_path: Path) -> None:
+    out = tmp_path / "ds"
+    export_parquet(two_car, out)
+    mission = two_car.mission_id
+    shutil.rmtree(out / "missions" / f"mission_id={mission}")  # killed before the manifest
+    (out / f".lsg-export-{mission}-12345678").mkdir()
+    stray = out / "pose" / f"mission_id={mission}" / "part-0.parquet"
+    stray.write_bytes(b"half a file")
+    export_parquet(two_car, out)
+    assert not list(out.glob(".lsg-export-*"))
+    import_parquet(out, tmp_path / "copy").close()
+    with pytest.raises(MissionExistsError, match="already exported"):
+        export_parquet(two_car, out)

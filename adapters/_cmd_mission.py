@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import re
 import signal
 import sys
@@ -15,11 +14,14 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-__all__ = ["ROBOTS", "MissionRun", "register", "score", "validate_statements"]
+__all__ = ["LOCALISERS", "ROBOTS", "MissionRun", "geometry_ports", "register",
+           "resolve_localiser", "validate_statements"]
 
 #: ``--robot`` choices: the ground robot (Spot-sized, one level) and a multirotor.
 ROBOTS: tuple[str, ...] = ("spot", "uav")
 SEGMENTERS: tuple[str, ...] = ("gt", "learned")
+#: ``--localiser`` choices: Open3D boxes when the vision extra is there (auto), or either.
+LOCALISERS: tuple[str, ...] = ("auto", "open3d", "centroid")
 NOISES: tuple[str, ...] = ("default", "none")
 _CAMERA = (320, 240)
 _LIDAR_RES_DEG = 2.0
@@ -47,9 +49,15 @@ def register(commands: argparse._SubParsersAction[argparse.ArgumentParser],
     run.add_argument("--seed", type=int, default=0, help="scenario and noise seed (default 0)")
     run.add_argument("--robot", choices=ROBOTS, default="spot",
                      help="spot: ground robot, one level; uav: multirotor, climbs levels")
-    run.add_argument("--segmenter", choices=SEGMENTERS, default="gt",
-                     help="gt: the renderer's segmentation with a noise model; learned: the "
-                          "trained model (vision extra)")
+    run.add_argument("--segmenter", choices=SEGMENTERS, default="learned",
+                     help="learned (default): the shipped trained model (vision extra); gt: "
+                          "the renderer's segmentation with a noise model")
+    run.add_argument("--localiser", choices=LOCALISERS, default="auto",
+                     help="where targets are, from their masked depth: open3d (outlier "
+                          "removal, DBSCAN, a box; vision extra; also writes each inspected "
+                          "target's TSDF mesh to DIR/meshes/), centroid (the surface centroid, "
+                          "no meshes), auto (default: open3d when the vision extra is "
+                          "installed)")
     run.add_argument("--noise", choices=NOISES, default="default",
                      help="noise of the gt segmenter: default (10%% misses, YOLO-like "
                           "confidences) or none")
@@ -209,12 +217,18 @@ class MissionRun:
             segmenter = GroundTruthSegmenter(self.world, noise=noise, seed=seed)
         self.store = store
         statements = tuple(params.get("then", ()))
+        localiser, mesher = geometry_ports(str(params.get("localiser", "centroid")), store,
+                                           config)
         if resume:
+            from planner.mission import sweep_meshes
+
+            sweep_meshes(store)  # a mesh written but not named before the interruption
             self.loop = MissionLoop.resume(store, self.robot, segmenter, config=config,
-                                           statements=statements)
+                                           statements=statements, localiser=localiser,
+                                           mesher=mesher)
         else:
             self.loop = MissionLoop(store, self.robot, segmenter, config=config,
-                                    statements=statements)
+                                    statements=statements, localiser=localiser, mesher=mesher)
 
     def close(self) -> None:
         try:
@@ -223,6 +237,41 @@ class MissionRun:
                 self.world.close()
         finally:
             self.store.close()
+
+
+def resolve_localiser(choice: str) -> str:
+    """``open3d`` or ``centroid`` for a ``--localiser`` choice: ``auto`` is open3d when the
+    vision extra is installed; an explicit ``open3d`` without it is a
+    :class:`lsg_db.MissingExtraError` naming the install."""
+    if choice not in LOCALISERS:
+        from lsg_db import ValidationError
+
+        raise ValidationError(f"--localiser must be one of {', '.join(LOCALISERS)}, got "
+                              f"{choice!r}")
+    if choice == "centroid":
+        return choice
+    import importlib.util
+
+    have = all(importlib.util.find_spec(m) is not None for m in ("open3d", "cv2"))
+    if choice == "auto":
+        return "open3d" if have else "centroid"
+    from adapters.vision import require_vision
+
+    require_vision("open3d", "cv2")
+    return "open3d"
+
+
+def geometry_ports(localiser: str, store: Any, config: Any) -> tuple[Any, Any]:
+    """The mission's localiser and mesher for a resolved ``--localiser`` (``open3d``: Open3D
+    boxes and a TSDF mesh of every inspected target; ``centroid``: the surface centroid, no
+    meshes)."""
+    from planner.mission import CentroidLocaliser
+
+    if localiser != "open3d":
+        return CentroidLocaliser(surface_offset=config.surface_offset), None
+    from adapters.vision import Open3DLocaliser, TargetMesher
+
+    return Open3DLocaliser(), TargetMesher(store)
 
 
 def spot_config() -> Any:
@@ -303,13 +352,14 @@ def _open_run(args: argparse.Namespace) -> tuple[MissionRun, float]:
                         part_classes=PART_CLASSES)
     if args.segmenter == "learned":
         _require_learned_model()
+    localiser = resolve_localiser(args.localiser)
     out: Path = args.out
     if (out / "mission.json").exists():
         raise MissionExistsError(f"{out} already holds a mission; choose another --out or "
                                  f"`lsg mission resume {out}`")
     params = {"scenario": args.scenario, "seed": args.seed, "robot": args.robot,
               "segmenter": args.segmenter, "noise": args.noise, "then": list(args.then),
-              "camera": list(_CAMERA), "lidar_deg": _LIDAR_RES_DEG}
+              "camera": list(_CAMERA), "lidar_deg": _LIDAR_RES_DEG, "localiser": localiser}
     store = MissionStore.create(out, scenario=args.scenario, params={"mission": params},
                                 engine=getattr(args, "engine", None))
     try:
@@ -333,6 +383,7 @@ def _open_spot_run(args: argparse.Namespace) -> tuple[MissionRun, float]:
         raise ValidationError(f"--robot {args.robot} cannot run over --spot (a ground robot)")
     if args.segmenter == "learned":
         _require_learned_model()
+    localiser = resolve_localiser(args.localiser)
     parse_address(args.spot)
     validate_statements(args.then, target_classes=("car", "truck", "house"),
                         part_classes=PART_CLASSES)
@@ -343,7 +394,8 @@ def _open_spot_run(args: argparse.Namespace) -> tuple[MissionRun, float]:
     ca = str(Path(args.spot_ca).resolve()) if args.spot_ca is not None else None
     params: dict[str, Any] = {
         "scenario": None, "seed": None, "robot": "spot", "segmenter": args.segmenter,
-        "noise": args.noise, "then": list(args.then), "spot": args.spot, "spot_ca": ca}
+        "noise": args.noise, "then": list(args.then), "spot": args.spot, "spot_ca": ca,
+        "localiser": localiser}
     robot, world, (params["scenario"], params["seed"]) = open_spot(params, out, spot_config())
     try:
         store = MissionStore.create(out, scenario=params["scenario"],
@@ -421,6 +473,8 @@ def _drive(run: MissionRun, start: float, args: argparse.Namespace, out: Path) -
         if args.json:
             print(json.dumps(report))
         else:
+            from adapters._mission_report import format_summary
+
             print(format_summary(report))
         return 0
     finally:
@@ -454,42 +508,15 @@ def _run_loop(run: MissionRun, should_stop: Any, progress: Any, out: Path) -> bo
 
 
 # ----------------------------------------------------------------------------- reports
-def score(truth: Sequence[Any], targets: Sequence[Mapping[str, Any]], *, match_m: float = 3.0
-          ) -> list[dict[str, Any]]:
-    """Match ground-truth targets to inspected ones (nearest estimate within ``match_m``);
-    for each truth target the match, its error, or why it was missed."""
-    inspected = [t for t in targets if t["status"] == "inspected"]
-    out = []
-    for tt in truth:
-        xy = (float(tt.position[0]), float(tt.position[1]))
-        best = min(inspected, key=lambda t: math.dist(xy, t["position"][:2]), default=None)
-        err = math.dist(xy, best["position"][:2]) if best is not None else math.inf
-        row: dict[str, Any] = {"truth": tt.label, "class": tt.cls.value}
-        if best is not None and err <= match_m:
-            row.update(inspected=best["id"], error_m=err)
-        else:
-            seen = [t for t in targets if math.dist(xy, t["position"][:2]) <= 5.0]
-            if not seen:
-                why = "never detected (no detection registered within 5 m of it)"
-            else:
-                # the reason of the detections that were not mere duplicates of another
-                own = [t for t in seen if not str(t.get("reason") or "").startswith("within")]
-                picked = own or seen
-                reasons = sorted({str(t.get("reason") or t["status"]) for t in picked})
-                why = (f"detected ({len(seen)} detection(s), e.g. {picked[0]['id']}) but not "
-                       f"inspected: {'; '.join(reasons)}")
-            row.update(inspected=None, missed=why)
-        out.append(row)
-    return out
-
-
 def summary_json(run: MissionRun, *, wall_s: float) -> dict[str, Any]:
     """The ``--json`` object of a finished mission."""
+    from adapters._mission_report import findings, score
     from planner.mission import summarise
 
     loop = run.loop
     summary = summarise(run.store, loop.state, mission_s=loop.mission_time)
     targets = [t.to_json() for t in summary.targets]
+    rows = score(run.world.truth, targets)
     return {
         "mission": run.store.mission_id,
         "scenario": run.params["scenario"],
@@ -502,7 +529,9 @@ def summary_json(run: MissionRun, *, wall_s: float) -> dict[str, Any]:
         "queries": [{k: q[k] for k in ("statement", "terminal", "length", "reached",
                                        "table_row")} for q in summary.queries],
         "travels": list(summary.travels),
-        "score": score(run.world.truth, targets),
+        "score": rows,
+        **findings(run.world.truth, targets, rows),
+        "meshes": {t["id"]: t["mesh"] for t in targets if t["status"] == "inspected"},
         "phases_s": dict(loop.timer.phases),
         "costs_s": dict(loop.timer.costs),
         **_spot_json(run),
@@ -516,28 +545,6 @@ def _spot_json(run: MissionRun) -> dict[str, Any]:
     return {"spot": {"address": run.params["spot"],
                      "nickname": str(run.robot.spot.robot_id.nickname),
                      "walked_back": run.robot.walked_back}}
-
-
-def format_summary(report: Mapping[str, Any]) -> str:
-    """The human summary of a finished mission."""
-    lines = [f"mission {report['mission']}  {report['scenario']} seed {report['seed']}  "
-             f"robot {report['robot']}  wall {report['wall_s']:.1f} s  mission "
-             f"{report['mission_s']:.1f} s  frames {report['frames']}"]
-    inspected = [t for t in report["targets"] if t["status"] == "inspected"]
-    lines.append(f"inspected {len(inspected)} target(s):")
-    for t in inspected:
-        x, y, z = t["position"]
-        lines.append(f"  Target-I-{t['id']:<10} {t['class']:<6} at ({x:7.2f}, {y:7.2f}, "
-                     f"{z:5.2f})  {t['levels']} level(s), {t['poses']} poses, "
-                     f"{t['features']} features")
-    for row in report["score"]:
-        if row["inspected"] is None:
-            lines.append(f"  missed {row['truth']}: {row['missed']}")
-        else:
-            lines.append(f"  {row['truth']} -> {row['inspected']} ({row['error_m']:.2f} m)")
-    for q in report["queries"]:
-        lines.append(f"  {q['table_row']}  reached={q['reached']}")
-    return "\n".join(lines)
 
 
 def _truth(args: argparse.Namespace) -> int:

@@ -48,6 +48,7 @@ from ._example import build_two_car_example
 from ._mirror import LocalGraph
 from ._mission import Manifest, remove_mission
 from ._model import (
+    MESHES_DIR,
     Agent,
     Edge,
     EdgeKind,
@@ -62,6 +63,7 @@ from ._model import (
     Status,
     Target,
     TargetEdge,
+    check_mesh_path,
 )
 from ._parquet import export_parquet, import_parquet
 from ._schema import Schema, default_schema
@@ -91,6 +93,7 @@ __all__ = [
     "CORE_COLUMNS",
     "EDGE_KINDS",
     "ENGINES",
+    "MESHES_DIR",
     "Agent",
     "Candidate",
     "Catalogue",
@@ -154,6 +157,7 @@ __all__ = [
     "as_pose",
     "build_two_car_example",
     "catalogue_of",
+    "check_mesh_path",
     "default_catalogue",
     "default_schema",
     "engine_name",

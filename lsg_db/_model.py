@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
+from pathlib import PurePosixPath
 from typing import Any, ClassVar, TypeAlias
 
 from ._errors import ValidationError
@@ -29,6 +30,7 @@ from ._validate import (
 
 __all__ = [
     "AGENT_TABLE",
+    "MESHES_DIR",
     "Agent",
     "Edge",
     "EdgeKind",
@@ -45,12 +47,55 @@ __all__ = [
     "Status",
     "Target",
     "TargetEdge",
+    "check_mesh_path",
 ]
 
 Vec3: TypeAlias = tuple[float, float, float]
 Pose7: TypeAlias = tuple[float, float, float, float, float, float, float]
 
 AGENT_TABLE = "Agent"
+
+#: The folder of a mission that holds its targets' mesh files.
+MESHES_DIR = "meshes"
+_MAX_MESH_PATH = 1024
+
+
+def check_mesh_path(value: object, *, record: str | None = None, field: str = "mesh") -> str:
+    """A mesh path as a target stores it: ``meshes/<name>.ply``, relative, POSIX separators.
+
+    The rules of image paths (``lsg_db._images.check_image_path``), for the ``meshes/``
+    folder: refused are anything not a string, an absolute path, a ``..``, ``.`` or empty
+    part, a backslash, a control character, a path not under ``meshes/``, not ending in
+    ``.ply`` or longer than 1,024 characters.
+
+    Examples
+    --------
+    >>> check_mesh_path("meshes/car-0.ply")
+    'meshes/car-0.ply'
+    >>> check_mesh_path("meshes/../../etc/passwd.ply", record="car-0")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    lsg_db._errors.ValidationError: car-0.mesh: must be a path inside the mission's meshes/ ...
+    """
+    why = None
+    if not isinstance(value, str):
+        why = f"must be a string, got {type(value).__name__}"
+    elif len(value) > _MAX_MESH_PATH:
+        why = f"is {len(value)} characters long (at most {_MAX_MESH_PATH})"
+    elif any(c < " " or c == "\x7f" for c in value) or "\\" in value:
+        why = "contains a control character or a backslash"
+    else:
+        parts = value.split("/")
+        if (value.startswith("/") or PurePosixPath(value).is_absolute() or len(parts) < 2
+                or parts[0] != MESHES_DIR or any(p in ("", ".", "..") for p in parts)):
+            why = "must be a path inside the mission's meshes/ folder (relative, no '..')"
+        elif not value.endswith(".ply") or parts[-1] == ".ply":
+            why = "must name a .ply file"
+    if why is not None:
+        shown = value if not isinstance(value, str) or len(value) <= 120 else value[:120] + "..."
+        raise ValidationError(f"{why}, got {shown!r}", record=record, field=field)
+    assert isinstance(value, str)
+    return value
 
 
 class Layer(Enum):
@@ -230,6 +275,9 @@ class Target:
         Utility at registration (the ranking of docs/architecture.md), if computed.
     parent
         Id of the agent; None means the mission's agent.
+    mesh
+        Path of the target's mesh file relative to the mission (``meshes/<id>.ply``,
+        :func:`check_mesh_path`), or None (a target is named its mesh once inspected).
     """
 
     label: str
@@ -241,6 +289,7 @@ class Target:
     image: ImageInput = field(default=None, compare=False, repr=False)
     utility: float | None = None
     parent: str | None = None
+    mesh: str | None = None
 
     table: ClassVar[str] = "Target"
     #: Column -> attribute, where the stored column is named otherwise than the field.
@@ -273,6 +322,8 @@ class Target:
         _set(self, "image", _image(r, self.image))
         if self.parent is not None:
             _set(self, "parent", _label(r, self.parent, "parent"))
+        if self.mesh is not None:
+            check_mesh_path(self.mesh, record=r)
 
     @property
     def image_width(self) -> int:

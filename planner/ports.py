@@ -16,7 +16,7 @@ Conventions
 from __future__ import annotations
 
 import math
-from collections.abc import Collection
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -26,12 +26,17 @@ from numpy.typing import ArrayLike, NDArray
 from lsg_db import as_pose
 
 __all__ = [
+    "Box",
     "Frame",
     "Instance",
     "Intrinsics",
+    "Localiser",
+    "MeshResult",
+    "Mesher",
     "MoveResult",
     "Robot",
     "Segmenter",
+    "View",
     "as_pose",
 ]
 
@@ -200,4 +205,83 @@ class Segmenter(Protocol):
 
     def segment(self, frame: Frame, classes: Collection[str]) -> list[Instance]:
         """Instances of ``classes`` in ``frame``."""
+        ...
+
+
+View = tuple[NDArray[np.bool_], Frame]
+"""A target's mask in a frame: an HxW bool array and the frame it was segmented from."""
+
+
+@dataclass(frozen=True, eq=False)
+class Box:
+    """An upright box around a target, from its masked depth.
+
+    Attributes
+    ----------
+    centre
+        Box centre, world frame, metres.
+    extent
+        Sizes along the box's axes (x', y', z), metres.
+    yaw
+        Rotation of the box about z, radians.
+    points, inliers
+        Points back-projected; points kept after outlier removal.
+    spread
+        RMS distance of the kept points from their mean, metres (a mask straddling the target
+        and what lies behind it spreads wide).
+    """
+
+    centre: NDArray[np.float64]
+    extent: NDArray[np.float64]
+    yaw: float
+    points: int
+    inliers: int
+    spread: float
+
+    def __post_init__(self) -> None:
+        for name in ("centre", "extent"):
+            a = np.asarray(getattr(self, name), dtype=np.float64).reshape(-1)
+            if a.shape != (3,) or not np.all(np.isfinite(a)):
+                raise ValueError(f"{name} must be 3 finite numbers, got {a.tolist()}")
+            object.__setattr__(self, name, _frozen(a))
+        if np.any(self.extent < 0) or not math.isfinite(self.yaw):
+            raise ValueError(f"invalid box: extent {self.extent.tolist()}, yaw {self.yaw}")
+
+
+@runtime_checkable
+class Localiser(Protocol):
+    """Where a target is, from its masks in one or more frames."""
+
+    def localise(self, views: Sequence[View], *, cls: str | None = None) -> Box | None:
+        """The target's box from ``views`` (``None`` when too few depth points)."""
+        ...
+
+
+@dataclass(frozen=True)
+class MeshResult:
+    """A target's mesh, or why it has none.
+
+    Attributes
+    ----------
+    path
+        The mesh file relative to the mission directory (``meshes/<target>.ply``), or
+        ``None`` when no mesh was written.
+    vertices
+        Vertex count of the mesh fused (0 when none).
+    reason
+        Why no mesh was written (``None`` when one was).
+    """
+
+    path: str | None
+    vertices: int
+    reason: str | None = None
+
+
+@runtime_checkable
+class Mesher(Protocol):
+    """Fuses a target's RGB-D views into a mesh file of the mission and names it in the
+    target's node."""
+
+    def mesh(self, target: str, views: Sequence[View]) -> MeshResult:
+        """Mesh ``target`` from its view poses' frames."""
         ...

@@ -1,4 +1,4 @@
-// lsg-db schema, version 2.
+// lsg-db schema, version 3.
 // The Layered Semantic Graph as a property graph (see docs/architecture.md).
 // Layers: Target > Level > Pose > Feature. Each local graph of a lower layer is nested in one node
 // of the layer above (its `parent`, the layer frontier node). Edges are intra-layer: an edge joins
@@ -7,6 +7,8 @@
 // Nothing is deleted: pruning sets `t_removed` (and `removed_reason`). An edge is alive from its
 // `t_created` while both its ends are alive.
 // Images are PNG files in the mission directory; `image` holds the path relative to it.
+// A target's mesh (since version 3) is a binary PLY file fused from its view poses' RGB-D frames;
+// `mesh` holds its path relative to the mission directory (`meshes/<target-id>.ply`), or NULL.
 // A target's view-pose polygon is two flat lists, `polygon_x` and `polygon_y` (vertex i is
 // (polygon_x[i], polygon_y[i])): both engines lose nested DOUBLE[][] values SET on a row that
 // was NULL there once the row has been checkpointed.
@@ -49,7 +51,8 @@ CREATE NODE TABLE Target(
     utility DOUBLE,
     polygon_x DOUBLE[],
     polygon_y DOUBLE[],
-    image STRING
+    image STRING,
+    mesh STRING
 );
 
 CREATE NODE TABLE Level(

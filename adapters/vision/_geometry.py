@@ -11,6 +11,8 @@ target's depth.
 from __future__ import annotations
 
 import math
+import os
+import stat
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -21,13 +23,18 @@ import numpy as np
 import open3d as o3d
 from numpy.typing import NDArray
 
-from planner.ports import Frame
+from lsg_db import MESHES_DIR, MissionStore, ValidationError, check_mesh_path
+from planner.ports import Box, Frame, MeshResult, View
 
 from ..localise import backproject
 from ._checks import check_frame, check_mask
 from ._errors import FrameError
 
-__all__ = ["FOOTPRINTS", "TargetBox", "integrate_tsdf", "localise_target", "write_mesh"]
+__all__ = ["FOOTPRINTS", "MIN_MESH_VERTICES", "Open3DLocaliser", "TargetBox", "TargetMesher",
+           "integrate_tsdf", "localise_target", "write_mesh"]
+
+#: An inspected target's mesh has at least this many vertices, or none is written.
+MIN_MESH_VERTICES = 1000
 
 FOOTPRINTS: dict[str, tuple[float, float]] = {
     "car": (4.4, 1.8),
@@ -53,6 +60,8 @@ class TargetBox:
         Points back-projected; points kept (outliers and other clusters removed).
     completed
         Whether the class footprint extended the box beyond what was seen.
+    spread
+        RMS distance of the kept points from their mean, metres.
     """
 
     centre: NDArray[np.float64]
@@ -61,6 +70,11 @@ class TargetBox:
     points: int
     inliers: int
     completed: bool
+    spread: float = 0.0
+
+    def box(self) -> Box:
+        """The box as the mission loop's :class:`planner.ports.Box`."""
+        return Box(self.centre, self.extent, self.yaw, self.points, self.inliers, self.spread)
 
     def obb(self) -> o3d.geometry.OrientedBoundingBox:
         """The box as an Open3D oriented bounding box."""
@@ -201,8 +215,41 @@ def localise_target(
     zlo, zhi = float(p[:, 2].min()), float(p[:, 2].max())
     centre = np.array([centre2[0], centre2[1], (zlo + zhi) / 2.0])
     extent = np.array([ext2[0], ext2[1], zhi - zlo])
+    spread = float(np.sqrt(np.mean(np.sum((p - p.mean(axis=0)) ** 2, axis=1))))
     clock.lap("box")
-    return TargetBox(centre, extent, yaw, n_all, int(keep.sum()), done)
+    return TargetBox(centre, extent, yaw, n_all, int(keep.sum()), done, spread)
+
+
+class Open3DLocaliser:
+    """The mission's :class:`planner.ports.Localiser` with Open3D (:func:`localise_target`).
+
+    One view (a detection while exploring) is completed with the class footprint; several
+    views (an inspection's ring) are fused as seen (``complete_views``: the fewest views that
+    still get the footprint completion).
+
+    Parameters
+    ----------
+    complete_views
+        Views up to this many are completed with the class footprint.
+    options
+        Keyword options of :func:`localise_target` (``voxel``, ``eps``, ...).
+    """
+
+    def __init__(self, *, complete_views: int = 1, **options: float) -> None:
+        self.complete_views = int(complete_views)
+        self.options = dict(options)
+
+    def localise(self, views: Sequence[View], *, cls: str | None = None) -> Box | None:
+        """The target's box from ``views``.
+
+        Raises
+        ------
+        FrameError
+            A frame or mask is malformed (shape, dtype, NaN depth, empty mask).
+        """
+        found = localise_target(views, cls=cls, complete=len(views) <= self.complete_views,
+                                **self.options)  # type: ignore[arg-type]
+        return None if found is None else found.box()
 
 
 def _extrinsic(pose: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -281,3 +328,69 @@ def write_mesh(mesh: o3d.geometry.TriangleMesh, path: Path | str, *,
     if not o3d.io.write_triangle_mesh(str(p), mesh, write_ascii=False):
         raise OSError(f"Open3D could not write {p}")
     return p
+
+
+
+class TargetMesher:
+    """The mission's :class:`planner.ports.Mesher`: a TSDF mesh of a target's masked views,
+    written to ``meshes/<target>.ply`` in the mission, then named in the target's ``mesh``.
+
+    The file is written first (to a temporary name, then renamed), the node names it after:
+    a crash in between leaves an unnamed file, which
+    :func:`planner.mission.sweep_meshes` removes on resume; a node never names a file that was
+    not written. ``meshes/`` is never written through a symbolic link.
+
+    Parameters
+    ----------
+    store
+        The mission, open for writing.
+    min_vertices
+        Fewer vertices than this: no file, no name (the result says why).
+    options
+        Keyword options of :func:`integrate_tsdf` (``voxel``, ``trunc``, ``depth_max``).
+    """
+
+    def __init__(self, store: MissionStore, *, min_vertices: int = MIN_MESH_VERTICES,
+                 **options: float) -> None:
+        self.store = store
+        self.min_vertices = int(min_vertices)
+        self.options = dict(options)
+
+    def mesh(self, target: str, views: Sequence[View]) -> MeshResult:
+        """Fuse, write and name the mesh of ``target``.
+
+        Raises
+        ------
+        FrameError
+            A frame or mask is malformed, or ``views`` is empty; nothing is written.
+        lsg_db.ValidationError
+            The mesh path would leave the mission's ``meshes/`` (a hostile target id) or
+            ``meshes/`` is a symbolic link; nothing is written.
+        """
+        rel = check_mesh_path(f"{MESHES_DIR}/{target}.ply", record=target)
+        folder = self.store.path / MESHES_DIR
+        fused = integrate_tsdf(views, **self.options)
+        n = len(fused.vertices)
+        if n < self.min_vertices:
+            return MeshResult(None, n, f"the fused mesh has {n} vertices, fewer than "
+                                       f"{self.min_vertices}: not written")
+        _refuse_link(folder)
+        folder.mkdir(exist_ok=True)
+        _refuse_link(folder)
+        path = self.store.path / rel
+        tmp = path.with_name(f".{path.stem}.tmp.ply")
+        write_mesh(fused, tmp, min_vertices=self.min_vertices)
+        os.replace(tmp, path)
+        self.store.query("MATCH (n:Target {id: $id}) SET n.mesh = $mesh",
+                         {"id": target, "mesh": rel})
+        return MeshResult(rel, n)
+
+
+def _refuse_link(path: Path) -> None:
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return
+    if stat.S_ISLNK(mode) or not stat.S_ISDIR(mode):
+        raise ValidationError(f"{path} is a symbolic link or not a directory; meshes are never "
+                              "written through links", field="mesh")

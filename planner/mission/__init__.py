@@ -10,8 +10,9 @@ from __future__ import annotations
 from ._config import MissionConfig
 from ._core import CHECKPOINT_FILE, COSTS, Restorable
 from ._inspect import Surface, ViewGoal, level_heights, next_view_pose, surface_near
-from ._localise import Localisation, backproject, localise, localise_instance
+from ._localise import CentroidLocaliser, Localisation, backproject, localise, localise_instance
 from ._loop import MissionLoop
+from ._meshes import missing_meshes, sweep_meshes
 from ._phases import LoopState, Phase
 from ._scans import ScanLog, VolumetricLeg, plan_leg
 from ._summary import MissionSummary, TargetSummary, summarise
@@ -19,6 +20,7 @@ from ._summary import MissionSummary, TargetSummary, summarise
 __all__ = [
     "CHECKPOINT_FILE",
     "COSTS",
+    "CentroidLocaliser",
     "Localisation",
     "LoopState",
     "MissionConfig",
@@ -35,8 +37,10 @@ __all__ = [
     "level_heights",
     "localise",
     "localise_instance",
+    "missing_meshes",
     "next_view_pose",
     "plan_leg",
     "summarise",
     "surface_near",
+    "sweep_meshes",
 ]

@@ -28,14 +28,14 @@ from lsg_db import (
 from lsg_db import Phase as EventPhase
 
 from .. import PlanningError, Terminal, localise, plan_route
-from ..ports import Frame, Robot, Segmenter
+from ..ports import Frame, Instance, Localiser, Mesher, Robot, Segmenter, View
 from ._config import MissionConfig
 from ._inspect import (
     Surface,
     surface_near,
     yaw_quaternion,
 )
-from ._localise import localise_instance
+from ._localise import CentroidLocaliser, localise_instance
 from ._phases import LoopState, Phase
 from ._scans import ScanLog, plan_leg
 
@@ -81,11 +81,19 @@ class LoopCore:
         config: MissionConfig | None = None,
         statements: Sequence[str] = (),
         state: LoopState | None = None,
+        localiser: Localiser | None = None,
+        mesher: Mesher | None = None,
     ) -> None:
         self.store = store
         self.robot = robot
         self.segmenter = segmenter
         self.config = config or MissionConfig()
+        self.localiser: Localiser = localiser or CentroidLocaliser(
+            surface_offset=self.config.surface_offset)
+        self.mesher = mesher
+        #: the current inspection's target views (mask, frame), for its box and mesh; frames
+        #: are not checkpointed, so a resumed inspection has the views taken since the resume
+        self.views: list[View] = []
         self.statements = tuple(statements)
         self.constructor = LSGConstructor(store, d_valid=self.config.d_valid,
                                           weights=self.config.weights)
@@ -231,31 +239,33 @@ class LoopCore:
             for inst in instances:
                 if inst.area < cfg.min_detection_area:
                     continue
-                loc = localise_instance(inst, frame)
-                if loc is None or np.linalg.norm(loc.centre - origin) > cfg.detection_range:
+                box = self.localiser.localise([(inst.mask, frame)], cls=inst.cls)
+                if box is None or np.linalg.norm(box.centre - origin) > cfg.detection_range:
                     continue
-                if loc.spread > cfg.max_detection_spread:
+                if box.spread > cfg.max_detection_spread:
                     continue  # the mask straddles the target and what lies behind it
-                # the points seen lie on the near faces: the centre is beyond them
-                ray = loc.centre[:2] - origin[:2]
-                norm = float(np.linalg.norm(ray))
-                centre = loc.centre.copy()
-                if norm > 1e-6:
-                    centre[:2] += ray / norm * cfg.surface_offset
-                xyz = (float(centre[0]), float(centre[1]), float(centre[2]))
+                xyz = (float(box.centre[0]), float(box.centre[1]), float(box.centre[2]))
                 out.append(Detection(inst.cls, xyz,
                                      float(inst.confidence), inst.area,
                                      (frame.intrinsics.width, frame.intrinsics.height),
                                      image=np.asarray(frame.rgb)))
         return out
 
-    def _parts(self, frame: Frame) -> list[PartObservation]:
+    def _view_instances(self, frame: Frame) -> tuple[list[Instance], list[Instance]]:
+        """A view pose's frame segmented once into (part instances, target instances)."""
+        cfg = self.config
+        targets = set(cfg.target_classes)
+        with self._cost("perception"):
+            found = self.segmenter.segment(frame, (*cfg.part_classes, *cfg.target_classes))
+        return ([i for i in found if i.cls not in targets],
+                [i for i in found if i.cls in targets])
+
+    def _parts(self, frame: Frame, instances: Sequence[Instance]) -> list[PartObservation]:
         cfg = self.config
         st = self.state
         assert st.centre is not None
         reach = st.top + 2.0  # radius of the target's surface plus a margin, see _set_surface
         with self._cost("perception"):
-            instances = self.segmenter.segment(frame, cfg.part_classes)
             out = []
             for inst in instances:
                 if inst.area < cfg.min_part_area:
@@ -269,6 +279,49 @@ class LoopCore:
                 c3 = loc.centre
                 out.append(PartObservation(inst.cls, (float(c3[0]), float(c3[1]), float(c3[2])),
                                            float(inst.confidence), inst.area))
+        return out
+
+    def _target_view(self, frame: Frame, instances: Sequence[Instance]) -> None:
+        """Keep the inspected target's mask in ``frame`` (the union of the target-class
+        instances whose centroid lies on the target) for its box and mesh."""
+        cfg = self.config
+        st = self.state
+        if st.centre is None:
+            return
+        reach = st.centre[2] + 1.0
+        with self._cost("perception"):
+            mask = None
+            for inst in instances:
+                if inst.area < cfg.min_part_area:
+                    continue
+                loc = localise_instance(inst, frame)
+                if loc is None or math.dist(loc.centre[:2], st.centre[:2]) > reach:
+                    continue
+                mask = inst.mask.copy() if mask is None else mask | inst.mask
+            if mask is not None:
+                self.views.append((mask, frame))
+
+    def _finish_geometry(self, target: str) -> dict[str, Any]:
+        """The inspected target's box fused from its views, and its mesh (when a mesher is
+        given); the details of the ``geometry`` event."""
+        node = self.store.node(target)
+        cls = str(node.properties.get("class") or "") or None
+        out: dict[str, Any] = {"views": len(self.views), "localiser":
+                               type(self.localiser).__name__}
+        with self._cost("perception"):
+            box = self.localiser.localise(self.views, cls=cls) if self.views else None
+        if box is not None:
+            out.update(centre=box.centre.tolist(), extent=box.extent.tolist(), yaw=box.yaw,
+                       inliers=box.inliers)
+        if self.mesher is not None:
+            if self.views:
+                with self._cost("perception"):
+                    mesh = self.mesher.mesh(target, self.views)
+                out.update(mesh=mesh.path, vertices=mesh.vertices, mesh_reason=mesh.reason)
+            else:
+                out.update(mesh=None, vertices=0,
+                           mesh_reason="no view of the target was segmented")
+        self.views = []
         return out
 
     def _surface(self, scan: FloatArray) -> Surface | None:

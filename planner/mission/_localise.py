@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..ports import Frame, Instance, Intrinsics
+from ..ports import Box, Frame, Instance, Intrinsics, View
 
-__all__ = ["Localisation", "backproject", "localise", "localise_instance"]
+__all__ = ["CentroidLocaliser", "Localisation", "backproject", "localise", "localise_instance"]
 
 _MAD_TO_SIGMA = 1.4826
 
@@ -122,3 +123,47 @@ def localise_instance(
     """:func:`localise` an instance in the frame it was segmented from."""
     return localise(instance.mask, frame.depth, frame.intrinsics, frame.camera_pose,
                     mad_k=mad_k, min_points=min_points)
+
+
+class CentroidLocaliser:
+    """The :class:`~planner.ports.Localiser` without the vision extra: the robust centroid of
+    the masked depth (:func:`localise`), pushed ``surface_offset`` metres on along the
+    horizontal viewing ray (the points seen lie on the near faces, the centre is beyond).
+
+    The box's extent is a cube of twice the inliers' RMS spread (what was seen, not the
+    target's size). Several views: the mean of their centres.
+    """
+
+    def __init__(self, *, surface_offset: float = 1.0, mad_k: float = 3.0,
+                 min_points: int = 10) -> None:
+        self.surface_offset = float(surface_offset)
+        self.mad_k = float(mad_k)
+        self.min_points = int(min_points)
+
+    def localise(self, views: Sequence[View], *, cls: str | None = None) -> Box | None:
+        """The centroid box of ``views`` (``cls`` is not used), ``None`` without depth."""
+        centres, lo, hi = [], [], []
+        points = inliers = 0
+        spread = 0.0
+        for mask, frame in views:
+            loc = localise(mask, frame.depth, frame.intrinsics, frame.camera_pose,
+                           mad_k=self.mad_k, min_points=self.min_points)
+            if loc is None:
+                continue
+            origin = np.asarray(frame.camera_pose[:3], dtype=np.float64)
+            centre = loc.centre.copy()
+            ray = centre[:2] - origin[:2]
+            norm = float(np.linalg.norm(ray))
+            if norm > 1e-6:
+                centre[:2] += ray / norm * self.surface_offset
+            centres.append(centre)
+            half = np.full(3, loc.spread)
+            lo.append(loc.centre - half)
+            hi.append(loc.centre + half)
+            points += loc.points
+            inliers += loc.inliers
+            spread = max(spread, loc.spread)
+        if not centres:
+            return None
+        extent = np.max(hi, axis=0) - np.min(lo, axis=0)
+        return Box(np.mean(centres, axis=0), extent, 0.0, points, inliers, spread)

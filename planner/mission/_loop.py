@@ -27,13 +27,14 @@ from lsg_db import (
 )
 from lsg_db import Phase as EventPhase
 
-from ..ports import Robot, Segmenter
+from ..ports import Localiser, Mesher, Robot, Segmenter
 from ._config import MissionConfig
 from ._core import (
     CHECKPOINT_FILE,
     Restorable,
     extent_of,
     last_write,
+    plain,
     wrap_angle,
     yaw_of,
 )
@@ -54,6 +55,12 @@ class MissionLoop(MovingPhases):
         The mission, open for writing.
     robot, segmenter
         The ports.
+    localiser
+        Where a detection and an inspected target are, from masked depth
+        (:class:`~planner.ports.Localiser`; default: :class:`CentroidLocaliser`).
+    mesher
+        Fuses each inspected target's views into a mesh named in its node
+        (:class:`~planner.ports.Mesher`; default: none).
     config
         Every parameter of the loop.
     statements
@@ -70,6 +77,8 @@ class MissionLoop(MovingPhases):
         *,
         config: MissionConfig | None = None,
         statements: Sequence[str] = (),
+        localiser: Localiser | None = None,
+        mesher: Mesher | None = None,
     ) -> MissionLoop:
         """Continue an interrupted mission from its last commit.
 
@@ -84,7 +93,8 @@ class MissionLoop(MovingPhases):
         """
         path = store.path / CHECKPOINT_FILE
         if not path.is_file():
-            return cls(store, robot, segmenter, config=config, statements=statements)
+            return cls(store, robot, segmenter, config=config, statements=statements,
+                       localiser=localiser, mesher=mesher)
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
             t = float(data["t"])
@@ -97,7 +107,8 @@ class MissionLoop(MovingPhases):
             raise ValidationError(f"cannot resume with a {type(robot).__name__}: it cannot be "
                                   "put back at the mission's last pose")
         robot.restore(state.pose, clock=state.clock)
-        return cls(store, robot, segmenter, config=config, statements=statements, state=state)
+        return cls(store, robot, segmenter, config=config, statements=statements, state=state,
+                   localiser=localiser, mesher=mesher)
 
     def run(self, *, should_stop: Callable[[], bool] | None = None,
             on_step: Callable[[MissionLoop], None] | None = None) -> bool:
@@ -226,6 +237,7 @@ class MissionLoop(MovingPhases):
         target = st.target
         assert target is not None
         st.scan0 = st.scans
+        self.views = []
         surface = self._surface(self._scan())
         if surface is None:
             self._give_up(target, "no target surface in the range data near its estimate")
@@ -277,7 +289,9 @@ class MissionLoop(MovingPhases):
     def _capture_view(self) -> None:
         st = self.state
         frame = self._capture()
-        parts = self._parts(frame)
+        part_instances, target_instances = self._view_instances(frame)
+        parts = self._parts(frame, part_instances)
+        self._target_view(frame, target_instances)
         pose = [float(v) for v in self.robot.pose()]
         after = st.copy()
         after.sub = "advance"
@@ -384,6 +398,7 @@ class MissionLoop(MovingPhases):
                                   "Level-0, too few to bound the target (a polygon needs "
                                   "three non-collinear poses)")
             return
+        geometry = plain(self._finish_geometry(target))
         after = st.copy()
         self._phase(Phase.EXPLORE_LOCAL, "start", state=after)
         c = self.constructor
@@ -393,7 +408,9 @@ class MissionLoop(MovingPhases):
         def finished(ins: Any) -> list[MissionEvent]:
             return [MissionEvent(EventPhase.INSPECT, "level_complete", target=level, detail=done),
                     MissionEvent(EventPhase.INSPECT, "inspected", target=target,
-                                 detail={"levels": ins.levels, "poses": ins.poses})]
+                                 detail={"levels": ins.levels, "poses": ins.poses}),
+                    MissionEvent(EventPhase.INSPECT, "geometry", target=target,
+                                 detail=geometry)]
 
         self._commit(after, lambda t: self._call(
             c.finish_inspection, t, lambda **kw: c.finish_inspection(t, **kw), finished))

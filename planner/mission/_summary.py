@@ -25,12 +25,13 @@ class TargetSummary:
     poses: int
     features: int
     reason: str | None = None
+    mesh: str | None = None
 
     def to_json(self) -> dict[str, Any]:
         return {"id": self.id, "label": self.label, "class": self.cls,
                 "status": self.status.value, "position": list(self.position),
                 "levels": self.levels, "poses": self.poses, "features": self.features,
-                "reason": self.reason}
+                "reason": self.reason, "mesh": self.mesh}
 
 
 @dataclass(frozen=True)
@@ -70,9 +71,11 @@ def summarise(store: MissionStore, state: LoopState, *, mission_s: float) -> Mis
         raw = node.properties.get("position") or (0.0, 0.0, 0.0)
         pos = (float(raw[0]), float(raw[1]), float(raw[2]))
         reason = node.properties.get("removed_reason") if status is Status.PRUNED else None
+        mesh = node.properties.get("mesh")
         rows.append(TargetSummary(tid, node.label, str(node.properties.get("class", "")),
                                   status, pos, levels, poses, features,
-                                  None if reason is None else str(reason)))
+                                  None if reason is None else str(reason),
+                                  None if mesh is None else str(mesh)))
     return MissionSummary(tuple(rows), mission_s, state.frames, state.scans,
                           tuple(state.travels), tuple(state.queries), tuple(state.given_up),
                           tuple(state.notes))

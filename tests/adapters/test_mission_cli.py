@@ -73,7 +73,7 @@ def _assert_same(a: dict[str, Any], b: dict[str, Any]) -> None:
 @pytest.fixture(scope="module")
 def campus(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
     out = tmp_path_factory.mktemp("campus") / "m"
-    cmd = _lsg("mission", "run", SCENARIO, "--out", str(out), "--json",
+    cmd = _lsg("mission", "run", SCENARIO, "--segmenter", "gt", "--out", str(out), "--json",
                *[a for s in THEN for a in ("--then", s)])
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
     assert done.returncode == 0, done.stderr
@@ -139,7 +139,7 @@ def test_sigkill_at_random_points_then_resume_gives_the_same_lsg(
     total = len(list((reference / "scans").iterdir()))
     rng = random.Random(7)
     thresholds = sorted(rng.sample(range(2, total - 1), 5))
-    cmd = _lsg("mission", "run", SCENARIO, "--out", str(out), "--json",
+    cmd = _lsg("mission", "run", SCENARIO, "--segmenter", "gt", "--out", str(out), "--json",
                *[a for s in THEN for a in ("--then", s)])
     kills = 0
     for threshold in thresholds:
@@ -237,7 +237,8 @@ def test_table_one_statements_with_this_missions_labels(
 @pytest.mark.slow
 def test_ctrl_c_stops_between_frames_and_says_how_to_resume(tmp_path: Path) -> None:
     out = tmp_path / "interrupted"
-    proc = subprocess.Popen(_lsg("mission", "run", SCENARIO, "--out", str(out)),
+    proc = subprocess.Popen(_lsg("mission", "run", SCENARIO, "--segmenter", "gt", "--out",
+                                 str(out)),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not (out / "loop.json").exists() and time.monotonic() < deadline:

@@ -44,7 +44,7 @@ def truth() -> dict[str, Any]:
 @pytest.fixture(scope="module")
 def noiseless(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
     out = tmp_path_factory.mktemp("sc") / "none"
-    return out, _run(out, "small-city", "--noise", "none")
+    return out, _run(out, "small-city", "--segmenter", "gt", "--noise", "none")
 
 
 #: The operator statements of the README's main job (`make mission`), run on the same mission.
@@ -104,7 +104,8 @@ def test_small_city_with_default_noise_inspects_at_least_six(
 
 
 def test_uav_flies_more_than_one_level_around_a_truck(tmp_path: Path) -> None:
-    report = _run(tmp_path / "uav", "showroom:truck", "--robot", "uav", "--noise", "none")
+    report = _run(tmp_path / "uav", "showroom:truck", "--robot", "uav", "--segmenter", "gt",
+                  "--noise", "none")
     trucks = [t for t in report["targets"] if t["status"] == "inspected"]
     assert len(trucks) == 1 and trucks[0]["levels"] >= 2
     with MissionStore.open(tmp_path / "uav", read_only=True) as store:
@@ -115,7 +116,8 @@ def test_uav_flies_more_than_one_level_around_a_truck(tmp_path: Path) -> None:
 
 def test_query_reads_a_mission_while_it_is_written(tmp_path: Path) -> None:
     out = tmp_path / "live"
-    proc = subprocess.Popen(_lsg("mission", "run", "campus-two-cars", "--out", str(out)),
+    proc = subprocess.Popen(_lsg("mission", "run", "campus-two-cars", "--segmenter", "gt",
+                                 "--out", str(out)),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         rows: list[Any] = []

@@ -51,7 +51,8 @@ def _spot_run(server: Any, out: Path) -> list[str]:
     # --noise none: the gt noise is keyed by the frame's mission time, which over Spot is
     # wall time; without it both missions see the same detections
     return _lsg("mission", "run", "--spot", f"127.0.0.1:{server.port}", "--spot-ca",
-                str(server.ca), "--noise", "none", "--out", str(out), "--json")
+                str(server.ca), "--segmenter", "gt", "--noise", "none", "--out", str(out),
+                "--json")
 
 
 def _last_json(text: str) -> dict[str, Any]:
@@ -120,7 +121,8 @@ def _assert_kept_and_complete(before: dict[str, list[float]], path: Path) -> Non
 def test_mission_over_spot_matches_the_direct_simulator_mission(
         server: dict[str, Any], tmp_path: Path) -> None:
     direct = subprocess.run(
-        _lsg("mission", "run", SCENARIO, "--seed", "0", "--noise", "none", "--out",
+        _lsg("mission", "run", SCENARIO, "--seed", "0", "--segmenter", "gt", "--noise", "none",
+             "--out",
              str(tmp_path / "direct"), "--json"),
         capture_output=True, text=True, timeout=300, check=False)
     assert direct.returncode == 0, direct.stderr[-2000:]

@@ -93,11 +93,13 @@ def test_mission_run_with_rerun_records_the_finished_mission(tmp_path: Path) -> 
     """`lsg mission run … --rerun FILE.rrd`: a bad path is refused before anything is written;
     a good one holds the finished mission, every layer with the store's final counts."""
     out = tmp_path / "m"
-    assert main(["mission", "run", "showroom:car", "--out", str(out), "--noise", "none",
+    assert main(["mission", "run", "showroom:car", "--out", str(out), "--segmenter", "gt",
+                 "--noise", "none",
                  "--rerun", str(tmp_path / "missing" / "m.rrd")]) == 1
     assert not out.exists()
     rrd = tmp_path / "m.rrd"
-    assert main(["mission", "run", "showroom:car", "--out", str(out), "--noise", "none",
+    assert main(["mission", "run", "showroom:car", "--out", str(out), "--segmenter", "gt",
+                 "--noise", "none",
                  "--rerun", str(rrd)]) == 0
     rows = _rows(rrd)
     with MissionStore.open(out, read_only=True) as store:

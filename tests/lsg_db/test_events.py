@@ -18,6 +18,7 @@ from lsg_db import (
     Target,
     TargetEdge,
     ValidationError,
+    default_schema,
     export_parquet,
     import_parquet,
     migrate_mission,
@@ -142,8 +143,9 @@ def test_a_real_v1_mission_migrates_to_events(tmp_path: Path) -> None:
     _v1_mission(tmp_path / "m")
     with pytest.raises(SchemaVersionError, match="lsg migrate"):
         MissionStore.open(tmp_path / "m")
-    assert migrate_mission(tmp_path / "m") == 1
-    assert json.loads((tmp_path / "m" / "mission.json").read_text())["schema_version"] == 2
+    now = default_schema().version  # every step from version 1 runs
+    assert migrate_mission(tmp_path / "m") == now - 1
+    assert json.loads((tmp_path / "m" / "mission.json").read_text())["schema_version"] == now
     with MissionStore.open(tmp_path / "m") as store:
         assert store.targets() == ["car-0"]
         assert store.events().num_rows == 0

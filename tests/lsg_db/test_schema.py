@@ -14,7 +14,7 @@ from lsg_db._schema import SCHEMA_DIR
 
 def test_schema_file_declares_the_public_names() -> None:
     schema = default_schema()
-    assert schema.version == 2
+    assert schema.version == 3
     nodes, rels = schema.node_tables(), schema.rel_tables()
     assert {"Agent", "Target", "Level", "Pose", "Feature"} <= nodes.keys()
     assert set(rels) == {"TARGET_EDGE", "LEVEL_EDGE", "POSE_EDGE", "FEATURE_EDGE"}
@@ -24,45 +24,52 @@ def test_schema_file_declares_the_public_names() -> None:
         assert {"label", "parent", "t_created", "t_removed"} <= cols.keys()
     assert dict(nodes["Pose"])["pose"] == "DOUBLE[7]"
     assert dict(nodes["Target"])["status"] == "STRING"
+    assert dict(nodes["Target"])["mesh"] == "STRING"  # since version 3
     for cols in rels.values():
         assert [c for c, _ in cols] == ["kind", "weight", "t_created"]
 
 
+NOW = default_schema().version
+NEXT = NOW + 1
+
+
 def v3_schema(tmp_path: Path) -> Schema:
-    """A next schema version: Target gains an ``occluded`` flag."""
-    d = tmp_path / "schema-v3"
+    """The next schema version (``NEXT``): Target gains an ``occluded`` flag."""
+    d = tmp_path / f"schema-v{NEXT}"
     shutil.copytree(SCHEMA_DIR, d)
     text = (d / "lsg.cypher").read_text()
-    text = text.replace("schema, version 2.", "schema, version 3.")
-    text = text.replace("    image STRING\n);\n\nCREATE NODE TABLE Level",
-                        "    image STRING,\n    occluded BOOLEAN\n);\n\nCREATE NODE TABLE Level")
+    text = text.replace(f"schema, version {NOW}.", f"schema, version {NEXT}.")
+    head, tail = text.split("\n);\n\nCREATE NODE TABLE Level", 1)
+    text = head + ",\n    occluded BOOLEAN\n);\n\nCREATE NODE TABLE Level" + tail
     (d / "lsg.cypher").write_text(text)
-    (d / "migrations" / "v2_to_v3.cypher").write_text(
+    (d / "migrations" / f"v{NOW}_to_v{NEXT}.cypher").write_text(
         "// add the occlusion flag\nALTER TABLE Target ADD occluded BOOLEAN DEFAULT false;\n")
     return Schema.load(d)
 
 
 def test_migration_from_v2_to_v3(two_car_path: Path, tmp_path: Path) -> None:
+    """The current version to the next one (the names are those of the first such step)."""
     shutil.copytree(two_car_path, tmp_path / "m")
     v3 = v3_schema(tmp_path)
-    assert v3.version == 3 and "occluded" in dict(v3.node_tables()["Target"])
+    assert v3.version == NEXT and "occluded" in dict(v3.node_tables()["Target"])
     with pytest.raises(SchemaVersionError, match="lsg migrate"):
         MissionStore.open(tmp_path / "m", schema=v3)
     assert migrate_mission(tmp_path / "m", schema=v3) == 1
-    assert json.loads((tmp_path / "m" / "mission.json").read_text())["schema_version"] == 3
+    assert json.loads((tmp_path / "m" / "mission.json").read_text())["schema_version"] == NEXT
     with MissionStore.open(tmp_path / "m", schema=v3, read_only=True) as store:
         rows = store.query("MATCH (t:Target) RETURN t.id, t.occluded ORDER BY t.id").to_pylist()
         assert [r["t.occluded"] for r in rows] == [False, False, False]
     assert migrate_mission(tmp_path / "m", schema=v3) == 0
     with pytest.raises(SchemaVersionError, match="upgrade lsg-db"):
-        MissionStore.open(tmp_path / "m")  # this lsg-db only knows version 2
+        MissionStore.open(tmp_path / "m")  # this lsg-db only knows version NOW
 
 
 def test_missing_migration_step(two_car_path: Path, tmp_path: Path) -> None:
     shutil.copytree(two_car_path, tmp_path / "m")
     v3 = v3_schema(tmp_path)
-    (v3.directory / "migrations" / "v2_to_v3.cypher").unlink()
-    with pytest.raises(SchemaVersionError, match="no migration from schema version 2 to 3"):
+    (v3.directory / "migrations" / f"v{NOW}_to_v{NEXT}.cypher").unlink()
+    with pytest.raises(SchemaVersionError,
+                       match=f"no migration from schema version {NOW} to {NEXT}"):
         migrate_mission(tmp_path / "m", schema=Schema(v3.directory, v3.version, v3.statements))
 
 

@@ -44,18 +44,23 @@ class MovingPose(Pose):
     velocity: tuple[float, float, float] | None = None
 
 
+NOW = default_schema().version
+NEXT = NOW + 1
+
+
 def v3_schema(tmp_path: Path) -> Schema:
-    d = tmp_path / "schema-v3"
+    """The next schema version (``NEXT``) with the two columns."""
+    d = tmp_path / f"schema-v{NEXT}"
     shutil.copytree(default_schema().directory, d)
     text = (d / "lsg.cypher").read_text()
-    assert "schema, version 2." in text
-    text = text.replace("schema, version 2.", "schema, version 3.")
-    text = text.replace("    image STRING\n);\n\nCREATE NODE TABLE Level",
-                        "    image STRING,\n    occluded BOOLEAN\n);\n\nCREATE NODE TABLE Level")
+    assert f"schema, version {NOW}." in text
+    text = text.replace(f"schema, version {NOW}.", f"schema, version {NEXT}.")
+    head, tail = text.split("\n);\n\nCREATE NODE TABLE Level", 1)
+    text = head + ",\n    occluded BOOLEAN\n);\n\nCREATE NODE TABLE Level" + tail
     text = text.replace("    pose DOUBLE[7],\n    image STRING\n);",
                         "    pose DOUBLE[7],\n    image STRING,\n    velocity DOUBLE[3]\n);")
     (d / "lsg.cypher").write_text(text)
-    (d / "migrations" / "v2_to_v3.cypher").write_text(
+    (d / "migrations" / f"v{NOW}_to_v{NEXT}.cypher").write_text(
         "ALTER TABLE Target ADD occluded BOOLEAN DEFAULT false;\n"
         "ALTER TABLE Pose ADD velocity DOUBLE[3];\n")
     return Schema.load(d)
@@ -106,7 +111,7 @@ def test_an_older_mission_gains_the_column_by_migration(tmp_path: Path) -> None:
     with MissionStore.create(tmp_path / "m") as store, store.transaction(t=1.0) as tx:
         tx.add(Target("car-0", "car", (4.0, 2.0, 0.8), 0.9, 500, (640, 480)))
     assert migrate_mission(tmp_path / "m", schema=v3) == 1
-    assert json.loads((tmp_path / "m" / "mission.json").read_text())["schema_version"] == 3
+    assert json.loads((tmp_path / "m" / "mission.json").read_text())["schema_version"] == NEXT
     with MissionStore.open(tmp_path / "m", schema=v3) as store:
         assert store.node("car-0").properties["occluded"] is False  # the migration's default
         with store.transaction(t=2.0) as tx:

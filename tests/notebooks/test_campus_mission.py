@@ -28,7 +28,7 @@ pytestmark = [
 @pytest.fixture(scope="module")
 def campus(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("campus") / "mission"
-    code = _cli.main(["mission", "run", "campus-two-cars", "--out", str(out),
+    code = _cli.main(["mission", "run", "campus-two-cars", "--segmenter", "gt", "--out", str(out),
                       "--then", "return to base"])
     assert code == 0
     return out

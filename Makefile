@@ -10,12 +10,13 @@ STAMP := $(VENV)/.installed-stamp
 
 .PHONY: setup mission test lint typecheck pytest bench clean
 
-# The main job installs only what it runs (the simulator); the tests install the dev extra.
+# The main job installs only what it runs (the simulator and the learned perception of the
+# vision extra); the tests install the dev extra.
 $(VENV)/.mission-stamp: pyproject.toml scripts/setup-system.sh
 	PY=$(PY) scripts/setup-system.sh
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[sim]'
+	$(BIN)/python -m pip install -q -e '.[sim,vision]'
 	touch $@
 
 $(STAMP): pyproject.toml scripts/setup-system.sh scripts/setup-analysis.sh

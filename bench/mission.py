@@ -4,6 +4,8 @@ mission-time / wall-time ratio. Prints JSON, then a table.
 
     .venv/bin/python bench/mission.py                       # small-city and campus, spot + uav
     .venv/bin/python bench/mission.py --scenario campus-two-cars --robot spot --repeat 3
+    .venv/bin/python bench/mission.py --robot spot --segmenter gt --localiser centroid \
+        --localiser open3d        # localisation error of the inspected targets, per localiser
 """
 
 from __future__ import annotations
@@ -17,13 +19,14 @@ from pathlib import Path
 from typing import Any
 
 
-def one(scenario: str, robot: str, seed: int, noise: str, root: Path) -> dict[str, Any]:
-    from adapters._cmd_mission import MissionRun
+def one(scenario: str, robot: str, seed: int, noise: str, root: Path, *,
+        segmenter: str = "gt", localiser: str = "centroid") -> dict[str, Any]:
+    from adapters._cmd_mission import MissionRun, resolve_localiser, summary_json
     from lsg_db import MissionStore, Status
 
     out = root / f"{scenario.replace(':', '_')}-{robot}-{time.perf_counter_ns()}"
-    params = {"scenario": scenario, "seed": seed, "robot": robot, "segmenter": "gt",
-              "noise": noise, "then": []}
+    params = {"scenario": scenario, "seed": seed, "robot": robot, "segmenter": segmenter,
+              "noise": noise, "then": [], "localiser": resolve_localiser(localiser)}
     start = time.perf_counter()
     store = MissionStore.create(out, scenario=scenario, params={"mission": params})
     run = MissionRun(params, store, resume=False)
@@ -32,8 +35,15 @@ def one(scenario: str, robot: str, seed: int, noise: str, root: Path) -> dict[st
         run.loop.run()
         wall = time.perf_counter() - start
         loop = run.loop
+        report = summary_json(run, wall_s=wall)
+        errors = [r["error_m"] for r in report["score"] if r["inspected"] is not None]
         return {
             "scenario": scenario, "robot": robot, "seed": seed, "noise": noise,
+            "segmenter": segmenter, "localiser": params["localiser"],
+            "found": sum(r["inspected"] is not None for r in report["score"]),
+            "truth": len(report["score"]),
+            "error_m": errors, "missed": report["missed"],
+            "false_positives": len(report["false_positives"]),
             "wall_s": wall, "setup_s": setup, "mission_s": loop.mission_time,
             "ratio": loop.mission_time / wall, "frames": loop.state.frames,
             "scans": loop.state.scans,
@@ -53,31 +63,42 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", default="default", choices=("default", "none"))
     parser.add_argument("--repeat", type=int, default=1, help="runs per case (median reported)")
+    parser.add_argument("--segmenter", default="gt", choices=("gt", "learned"),
+                        help="segmenter (default gt)")
+    parser.add_argument("--localiser", action="append", default=None,
+                        choices=("auto", "open3d", "centroid"),
+                        help="localiser (repeatable; default centroid)")
     args = parser.parse_args()
     scenarios = args.scenario or ["small-city", "campus-two-cars"]
     robots = args.robot or ["spot", "uav"]
     rows = []
     with tempfile.TemporaryDirectory(prefix="lsg-bench-mission-") as tmp:
-        for scenario in scenarios:
-            for robot in robots:
-                runs = [one(scenario, robot, args.seed, args.noise, Path(tmp))
-                        for _ in range(args.repeat)]
-                runs.sort(key=lambda r: r["wall_s"])
-                median = runs[len(runs) // 2]
-                median["wall_s_runs"] = [r["wall_s"] for r in runs]
-                median["wall_s_median"] = statistics.median(r["wall_s"] for r in runs)
-                rows.append(median)
+        cases = [(s, r, m) for s in scenarios for r in robots
+                 for m in args.localiser or ["centroid"]]
+        for scenario, robot, localiser in cases:
+            runs = [one(scenario, robot, args.seed, args.noise, Path(tmp),
+                        segmenter=args.segmenter, localiser=localiser)
+                    for _ in range(args.repeat)]
+            runs.sort(key=lambda r: r["wall_s"])
+            median = runs[len(runs) // 2]
+            median["wall_s_runs"] = [r["wall_s"] for r in runs]
+            median["wall_s_median"] = statistics.median(r["wall_s"] for r in runs)
+            rows.append(median)
     print(json.dumps({"benchmark": "mission", "rows": rows}, indent=2))
     costs = list(rows[0]["costs_s"]) if rows else []
     phases = [p for p in (rows[0]["phases_s"] if rows else {}) if p != "done"]
-    head = (f"{'scenario':<16} {'robot':<5} {'wall s':>7} {'mission s':>9} {'ratio':>6} "
-            f"{'frames':>6} {'insp':>4} | " + " ".join(f"{c[:8]:>8}" for c in costs) + " | "
+    head = (f"{'scenario':<16} {'robot':<5} {'localiser':<9} {'wall s':>7} {'mission s':>9} "
+            f"{'ratio':>6} {'frames':>6} {'insp':>4} {'found':>5} {'err med':>7} {'err max':>7}"
+            " | " + " ".join(f"{c[:8]:>8}" for c in costs) + " | "
             + " ".join(f"{p[:10]:>10}" for p in phases))
     print(head)
     print("-" * len(head))
     for r in rows:
-        print(f"{r['scenario']:<16} {r['robot']:<5} {r['wall_s_median']:7.1f} "
-              f"{r['mission_s']:9.1f} {r['ratio']:6.2f} {r['frames']:6d} {r['inspected']:4d} | "
+        err = r["error_m"] or [float("nan")]
+        print(f"{r['scenario']:<16} {r['robot']:<5} {r['localiser']:<9} "
+              f"{r['wall_s_median']:7.1f} {r['mission_s']:9.1f} {r['ratio']:6.2f} "
+              f"{r['frames']:6d} {r['inspected']:4d} {r['found']:2d}/{r['truth']:<2d} "
+              f"{statistics.median(err):7.2f} {max(err):7.2f} | "
               + " ".join(f"{r['costs_s'][c]:8.2f}" for c in costs) + " | "
               + " ".join(f"{r['phases_s'][p]:10.2f}" for p in phases))
 

@@ -20,7 +20,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import open3d as o3d
 from numpy.typing import NDArray
 
 from lsg_db import MESHES_DIR, MissionStore, ValidationError, check_mesh_path
@@ -29,6 +28,7 @@ from planner.ports import Box, Frame, MeshResult, View
 from ..localise import backproject
 from ._checks import check_frame, check_mask
 from ._errors import FrameError
+from ._o3d import o3d
 
 __all__ = ["FOOTPRINTS", "MIN_MESH_VERTICES", "Open3DLocaliser", "TargetBox", "TargetMesher",
            "integrate_tsdf", "localise_target", "write_mesh"]
@@ -232,12 +232,14 @@ class Open3DLocaliser:
     complete_views
         Views up to this many are completed with the class footprint.
     options
-        Keyword options of :func:`localise_target` (``voxel``, ``eps``, ...).
+        Keyword options of :func:`localise_target` (``voxel``, ``eps``, ...); the voxel is
+        0.08 m unless given (DBSCAN of a view ten times faster than at 0.04 m, the same
+        error in ``bench/localisation.py``).
     """
 
     def __init__(self, *, complete_views: int = 1, **options: float) -> None:
         self.complete_views = int(complete_views)
-        self.options = dict(options)
+        self.options = {"voxel": 0.08, **options}
 
     def localise(self, views: Sequence[View], *, cls: str | None = None) -> Box | None:
         """The target's box from ``views``.

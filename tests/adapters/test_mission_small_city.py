@@ -1,5 +1,7 @@
-"""The acceptance runs: small-city with the ground robot (no noise: all 7 targets; the default
-noise: at least 6), a multirotor's levels on a truck, and reading a mission while it is written.
+"""The acceptance runs: small-city with the ground robot (the gt segmenter without noise: all 7
+targets; `make mission`, the learned segmenter: at least 6 within 2 m, every miss and every
+spurious inspection named), a multirotor's levels on a truck, and reading a mission while it is
+written.
 """
 
 from __future__ import annotations
@@ -54,6 +56,8 @@ MAKE_MISSION_STATEMENTS = re.findall(
 
 @pytest.fixture(scope="module")
 def noisy(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    """`make mission`: small-city, seed 0, the defaults (the learned segmenter, Open3D
+    localisation and meshes), the Makefile's statements."""
     out = tmp_path_factory.mktemp("sc") / "default"
     then = [arg for statement in MAKE_MISSION_STATEMENTS for arg in ("--then", statement)]
     return out, _run(out, "small-city", "--seed", "0", *then)
@@ -61,7 +65,7 @@ def noisy(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any
 
 def test_make_mission_statements_reach_their_terminals(
         noisy: tuple[Path, dict[str, Any]]) -> None:
-    """`make mission` runs this mission (small-city, seed 0, default noise) with these
+    """`make mission` runs this mission (small-city, seed 0, the learned segmenter) with these
     statements: each names nodes of it and drives the robot there."""
     _, report = noisy
     assert len(MAKE_MISSION_STATEMENTS) >= 2
@@ -69,16 +73,41 @@ def test_make_mission_statements_reach_their_terminals(
     assert all(q["reached"] for q in report["queries"]), report["queries"]
 
 
-def _check(out: Path, report: dict[str, Any], truth: dict[str, Any], *, at_least: int) -> None:
+def _ply_vertices(path: Path) -> int:
+    """The vertex count a PLY file's header declares."""
+    with path.open("rb") as f:
+        for line in iter(f.readline, b""):
+            if line.startswith(b"element vertex "):
+                return int(line.split()[2])
+            if line.strip() == b"end_header":
+                break
+    raise AssertionError(f"{path} declares no vertices")
+
+
+def _check(out: Path, report: dict[str, Any], truth: dict[str, Any], *, at_least: int,
+           spurious: int = 0) -> None:
     inspected = [t for t in report["targets"] if t["status"] == "inspected"]
     matched = [row for row in report["score"] if row["inspected"] is not None]
     assert len(matched) >= at_least, report["score"]
-    assert len(inspected) == len(matched)  # no target inspected twice, none spurious
+    # no target inspected twice; at most `spurious` inspections of no target, each named
+    fps = report["false_positives"]
+    assert len(fps) <= spurious, fps
+    assert len(inspected) == len({r["inspected"] for r in matched}) + len(fps)
+    assert {r["inspected"] for r in matched}.isdisjoint(fp["id"] for fp in fps)
+    by_label = {t["label"]: t for t in truth["targets"]}
     for row in report["score"]:
         if row["inspected"] is None:
             assert row["missed"]  # the run says why it missed it
+            assert row["why"] in ("never_detected", "misclassified", "given_up")
+            assert row["truth"] in {m["truth"] for m in report["missed"]}
         else:
             assert row["error_m"] < 2.0, row
+            got = next(t for t in inspected if t["id"] == row["inspected"])
+            assert math.dist(got["position"][:2], by_label[row["truth"]]["position"][:2]) \
+                == pytest.approx(row["error_m"])
+    for t in inspected:  # every inspected target has its mesh, of at least 1,000 vertices
+        assert report["meshes"][t["id"]] == f"meshes/{t['id']}.ply"
+        assert _ply_vertices(out / "meshes" / f"{t['id']}.ply") >= 1000
     for t in inspected:
         assert t["levels"] == 1 and t["poses"] >= 8 and t["features"] > 0, t
     with MissionStore.open(out, read_only=True) as store:
@@ -98,9 +127,11 @@ def test_small_city_without_noise_inspects_all_seven(
     _check(*noiseless, truth, at_least=7)
 
 
-def test_small_city_with_default_noise_inspects_at_least_six(
+def test_make_mission_learned_inspects_at_least_six(
         noisy: tuple[Path, dict[str, Any]], truth: dict[str, Any]) -> None:
-    _check(*noisy, truth, at_least=6)
+    """The paper's YOLO result: 6 of 7 within 2 m; the learned model may inspect one thing
+    that is no target, and the report names it."""
+    _check(*noisy, truth, at_least=6, spurious=1)
 
 
 def test_uav_flies_more_than_one_level_around_a_truck(tmp_path: Path) -> None:

@@ -519,6 +519,7 @@ def summary_json(run: MissionRun, *, wall_s: float) -> dict[str, Any]:
     rows = score(run.world.truth, targets)
     return {
         "mission": run.store.mission_id,
+        "dir": str(run.store.path),
         "scenario": run.params["scenario"],
         "seed": run.params["seed"],
         "robot": run.params["robot"],

@@ -126,7 +126,7 @@ def format_summary(report: Mapping[str, Any]) -> str:
     if meshes:
         named = sum(1 for m in meshes.values() if m)
         lines.append(f"  meshes: {named} of {len(meshes)} inspected target(s) in "
-                     f"DIR/meshes/<target>.ply")
+                     f"{report.get('dir', 'DIR')}/meshes/<target>.ply")
     for q in report["queries"]:
         lines.append(f"  {q['table_row']}  reached={q['reached']}")
     return "\n".join(lines)

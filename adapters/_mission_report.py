@@ -15,6 +15,10 @@ def score(truth: Sequence[Any], targets: Sequence[Mapping[str, Any]], *, match_m
     """Match ground-truth targets to inspected ones (nearest estimate within ``match_m``);
     for each truth target the match and its error, or why it was missed.
 
+    The error is that of the target's best estimate (``error_m``: the centre of the box fused
+    from its inspection's views, where it has one) and of the position it was registered with
+    from one view (``registered_error_m``).
+
     A missed target's ``why`` is ``never_detected`` (no target registered within ``near_m``),
     ``misclassified`` (registered near it, but only as another class) or ``given_up``
     (registered as its class and pruned or left uninspected: ``missed`` says why). An
@@ -25,11 +29,12 @@ def score(truth: Sequence[Any], targets: Sequence[Mapping[str, Any]], *, match_m
     for tt in truth:
         xy = (float(tt.position[0]), float(tt.position[1]))
         cls = tt.cls.value
-        best = min(inspected, key=lambda t: math.dist(xy, t["position"][:2]), default=None)
-        err = math.dist(xy, best["position"][:2]) if best is not None else math.inf
+        best = min(inspected, key=lambda t: math.dist(xy, _where(t)), default=None)
+        err = math.dist(xy, _where(best)) if best is not None else math.inf
         row: dict[str, Any] = {"truth": tt.label, "class": cls}
         if best is not None and err <= match_m:
-            row.update(inspected=best["id"], error_m=err)
+            row.update(inspected=best["id"], error_m=err,
+                       registered_error_m=math.dist(xy, best["position"][:2]))
             if best["class"] != cls:
                 row["misclassified_as"] = best["class"]
             out.append(row)
@@ -54,6 +59,13 @@ def score(truth: Sequence[Any], targets: Sequence[Mapping[str, Any]], *, match_m
     return out
 
 
+def _where(target: Mapping[str, Any]) -> tuple[float, float]:
+    """The best estimate of a target's centre: the box fused from its inspection's views
+    where it has one, else the position it was registered with."""
+    c = target.get("centre") or target["position"]
+    return (float(c[0]), float(c[1]))
+
+
 def _reasons(found: Sequence[Mapping[str, Any]]) -> list[str]:
     """The reasons of the detections that were not mere duplicates of another."""
     own = [t for t in found if not str(t.get("reason") or "").startswith("within")]
@@ -68,7 +80,7 @@ def false_positives(truth: Sequence[Any], targets: Sequence[Mapping[str, Any]], 
     for t in targets:
         if t["status"] != "inspected":
             continue
-        xy = t["position"][:2]
+        xy = _where(t)
         near = min(truth, key=lambda tt: math.dist(xy, tt.position[:2]), default=None)
         d = math.dist(xy, near.position[:2]) if near is not None else math.inf
         if d > match_m:
@@ -102,10 +114,14 @@ def format_summary(report: Mapping[str, Any]) -> str:
     inspected = [t for t in report["targets"] if t["status"] == "inspected"]
     lines.append(f"inspected {len(inspected)} target(s):")
     for t in inspected:
-        x, y, z = t["position"]
+        x, y, z = t.get("centre") or t["position"]
+        box = ""
+        if t.get("extent"):
+            box = " box {:.1f}x{:.1f}x{:.1f} m".format(*t["extent"])
+        mesh = f", mesh {t['vertices']} vertices" if t.get("mesh") else ""
         lines.append(f"  Target-I-{t['id']:<10} {t['class']:<6} at ({x:7.2f}, {y:7.2f}, "
-                     f"{z:5.2f})  {t['levels']} level(s), {t['poses']} poses, "
-                     f"{t['features']} features")
+                     f"{z:5.2f}){box}  {t['levels']} level(s), {t['poses']} poses, "
+                     f"{t['features']} features{mesh}")
     for row in report["score"]:
         if row["inspected"] is None:
             lines.append(f"  missed {row['truth']}: {row['missed']}")

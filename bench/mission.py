@@ -6,6 +6,11 @@ mission-time / wall-time ratio. Prints JSON, then a table.
     .venv/bin/python bench/mission.py --scenario campus-two-cars --robot spot --repeat 3
     .venv/bin/python bench/mission.py --robot spot --segmenter gt --localiser centroid \
         --localiser open3d        # localisation error of the inspected targets, per localiser
+
+Localisation columns, against the simulator's ground truth, over the targets found: ``reg`` is
+the position each was registered with (one exploration view), ``box`` the centre fused from its
+inspection's views (Open3D: one box of every view's points; centroid: the mean of the views'
+centroids pushed along the viewing ray), median and maximum in metres.
 """
 
 from __future__ import annotations
@@ -37,12 +42,14 @@ def one(scenario: str, robot: str, seed: int, noise: str, root: Path, *,
         loop = run.loop
         report = summary_json(run, wall_s=wall)
         errors = [r["error_m"] for r in report["score"] if r["inspected"] is not None]
+        registered = [r["registered_error_m"] for r in report["score"]
+                      if r["inspected"] is not None]
         return {
             "scenario": scenario, "robot": robot, "seed": seed, "noise": noise,
             "segmenter": segmenter, "localiser": params["localiser"],
             "found": sum(r["inspected"] is not None for r in report["score"]),
             "truth": len(report["score"]),
-            "error_m": errors, "missed": report["missed"],
+            "error_m": errors, "registered_error_m": registered, "missed": report["missed"],
             "false_positives": len(report["false_positives"]),
             "wall_s": wall, "setup_s": setup, "mission_s": loop.mission_time,
             "ratio": loop.mission_time / wall, "frames": loop.state.frames,
@@ -88,16 +95,19 @@ def main() -> None:
     costs = list(rows[0]["costs_s"]) if rows else []
     phases = [p for p in (rows[0]["phases_s"] if rows else {}) if p != "done"]
     head = (f"{'scenario':<16} {'robot':<5} {'localiser':<9} {'wall s':>7} {'mission s':>9} "
-            f"{'ratio':>6} {'frames':>6} {'insp':>4} {'found':>5} {'err med':>7} {'err max':>7}"
+            f"{'ratio':>6} {'frames':>6} {'insp':>4} {'found':>5} {'reg med':>7} {'reg max':>7} "
+            f"{'box med':>7} {'box max':>7}"
             " | " + " ".join(f"{c[:8]:>8}" for c in costs) + " | "
             + " ".join(f"{p[:10]:>10}" for p in phases))
     print(head)
     print("-" * len(head))
     for r in rows:
         err = r["error_m"] or [float("nan")]
+        reg = r["registered_error_m"] or [float("nan")]
         print(f"{r['scenario']:<16} {r['robot']:<5} {r['localiser']:<9} "
               f"{r['wall_s_median']:7.1f} {r['mission_s']:9.1f} {r['ratio']:6.2f} "
               f"{r['frames']:6d} {r['inspected']:4d} {r['found']:2d}/{r['truth']:<2d} "
+              f"{statistics.median(reg):7.2f} {max(reg):7.2f} "
               f"{statistics.median(err):7.2f} {max(err):7.2f} | "
               + " ".join(f"{r['costs_s'][c]:8.2f}" for c in costs) + " | "
               + " ".join(f"{r['phases_s'][p]:10.2f}" for p in phases))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from typing import Any
 
@@ -14,7 +15,12 @@ __all__ = ["MissionSummary", "TargetSummary", "summarise"]
 
 @dataclass(frozen=True)
 class TargetSummary:
-    """One target of the Target graph (pruned ones included)."""
+    """One target of the Target graph (pruned ones included).
+
+    ``position`` is the node's (the estimate it was registered with, from one view);
+    ``centre`` and ``extent`` are the box fused from its inspection's views and ``vertices``
+    its mesh's vertex count (the ``geometry`` event; ``None`` for a target not inspected).
+    """
 
     id: str
     label: str
@@ -26,12 +32,18 @@ class TargetSummary:
     features: int
     reason: str | None = None
     mesh: str | None = None
+    centre: tuple[float, float, float] | None = None
+    extent: tuple[float, float, float] | None = None
+    vertices: int | None = None
 
     def to_json(self) -> dict[str, Any]:
         return {"id": self.id, "label": self.label, "class": self.cls,
                 "status": self.status.value, "position": list(self.position),
                 "levels": self.levels, "poses": self.poses, "features": self.features,
-                "reason": self.reason, "mesh": self.mesh}
+                "reason": self.reason, "mesh": self.mesh,
+                "centre": None if self.centre is None else list(self.centre),
+                "extent": None if self.extent is None else list(self.extent),
+                "vertices": self.vertices}
 
 
 @dataclass(frozen=True)
@@ -55,6 +67,10 @@ class MissionSummary:
 def summarise(store: MissionStore, state: LoopState, *, mission_s: float) -> MissionSummary:
     """Read the summary off the store (every target, alive or pruned) and the loop state."""
     ids = store.targets() + store.targets(Status.PRUNED)
+    geometry = {}
+    for event in store.events(kind="geometry").to_pylist():
+        detail = event["detail"]
+        geometry[event["target"]] = json.loads(detail) if isinstance(detail, str) else detail
     rows = []
     for tid in sorted(ids, key=lambda i: store.node(i).t_created):
         node = store.node(tid)
@@ -72,10 +88,19 @@ def summarise(store: MissionStore, state: LoopState, *, mission_s: float) -> Mis
         pos = (float(raw[0]), float(raw[1]), float(raw[2]))
         reason = node.properties.get("removed_reason") if status is Status.PRUNED else None
         mesh = node.properties.get("mesh")
+        geo = geometry.get(tid) or {}
         rows.append(TargetSummary(tid, node.label, str(node.properties.get("class", "")),
                                   status, pos, levels, poses, features,
                                   None if reason is None else str(reason),
-                                  None if mesh is None else str(mesh)))
+                                  None if mesh is None else str(mesh),
+                                  _vec(geo.get("centre")), _vec(geo.get("extent")),
+                                  geo.get("vertices")))
     return MissionSummary(tuple(rows), mission_s, state.frames, state.scans,
                           tuple(state.travels), tuple(state.queries), tuple(state.given_up),
                           tuple(state.notes))
+
+
+def _vec(value: Any) -> tuple[float, float, float] | None:
+    if not isinstance(value, list) or len(value) != 3:
+        return None
+    return (float(value[0]), float(value[1]), float(value[2]))

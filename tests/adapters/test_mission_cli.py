@@ -90,9 +90,11 @@ def test_campus_inspects_both_cars_the_second_found_around_the_first(
     assert len(inspected) == 2
     truth = json.loads(subprocess.run(_lsg("sim", "truth", SCENARIO, "--json"),
                                       capture_output=True, text=True, check=True).stdout)
-    for tt in truth["targets"]:
+    for tt in truth["targets"]:  # the registered estimate, and the box of the inspection
         err = min(math.dist(tt["position"][:2], t["position"][:2]) for t in inspected)
-        assert err < 2.0, (tt["label"], err)
+        assert err < 3.0, (tt["label"], err)
+        err = min(math.dist(tt["position"][:2], t["centre"][:2]) for t in inspected)
+        assert err < 0.5, (tt["label"], err)
     for t in inspected:
         assert t["levels"] == 1 and t["poses"] >= 8 and t["features"] > 0
     with MissionStore.open(out, read_only=True) as store:
@@ -101,7 +103,7 @@ def test_campus_inspects_both_cars_the_second_found_around_the_first(
         # the second car was registered only after the first was inspected (local exploration)
         assert store.node(second["id"]).t_created > t_first_done
         hidden = next(tt for tt in truth["targets"] if tt["label"] == "car-1")
-        assert math.dist(hidden["position"][:2], second["position"][:2]) < 2.0
+        assert math.dist(hidden["position"][:2], second["centre"][:2]) < 0.5
         live = [store.local_graph(Layer.TARGET).position_of(t) for t in store.targets()]
         for i in range(len(live)):
             for j in range(i + 1, len(live)):

@@ -103,8 +103,11 @@ def _check(out: Path, report: dict[str, Any], truth: dict[str, Any], *, at_least
         else:
             assert row["error_m"] < 2.0, row
             got = next(t for t in inspected if t["id"] == row["inspected"])
-            assert math.dist(got["position"][:2], by_label[row["truth"]]["position"][:2]) \
-                == pytest.approx(row["error_m"])
+            truth_xy = by_label[row["truth"]]["position"][:2]
+            assert math.dist(got["centre"][:2], truth_xy) == pytest.approx(row["error_m"])
+            assert math.dist(got["position"][:2], truth_xy) \
+                == pytest.approx(row["registered_error_m"])
+            assert row["error_m"] < 0.5, row  # the box fused from the inspection's views
     for t in inspected:  # every inspected target has its mesh, of at least 1,000 vertices
         assert report["meshes"][t["id"]] == f"meshes/{t['id']}.ply"
         assert _ply_vertices(out / "meshes" / f"{t['id']}.ply") >= 1000

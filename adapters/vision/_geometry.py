@@ -220,12 +220,18 @@ def localise_target(
     return TargetBox(centre, extent, yaw, n_all, int(keep.sum()), done, spread)
 
 
+PARTIAL = 0.8
+"""Several views whose box is shorter than this share of the class footprint's length saw the
+target only part way round; :class:`Open3DLocaliser` completes their box too."""
+
+
 class Open3DLocaliser:
     """The mission's :class:`planner.ports.Localiser` with Open3D (:func:`localise_target`).
 
     One view (a detection while exploring) is completed with the class footprint; several
-    views (an inspection's ring) are fused as seen (``complete_views``: the fewest views that
-    still get the footprint completion).
+    views (an inspection's ring) are fused as seen (``complete_views``: the most views that
+    always get the footprint completion), unless their box is shorter than :data:`PARTIAL`
+    of the footprint's length (an inspection that went part way round).
 
     Parameters
     ----------
@@ -249,8 +255,15 @@ class Open3DLocaliser:
         FrameError
             A frame or mask is malformed (shape, dtype, NaN depth, empty mask).
         """
-        found = localise_target(views, cls=cls, complete=len(views) <= self.complete_views,
+        single = len(views) <= self.complete_views
+        found = localise_target(views, cls=cls, complete=single,
                                 **self.options)  # type: ignore[arg-type]
+        if found is not None and not single and cls in FOOTPRINTS and \
+                float(found.extent[:2].max()) < PARTIAL * max(FOOTPRINTS[cls]):
+            # the views went part way round (an inspection cut short): complete the unseen
+            # side away from where they were taken
+            found = localise_target(views, cls=cls, complete=True,
+                                    **self.options)  # type: ignore[arg-type]
         return None if found is None else found.box()
 
 

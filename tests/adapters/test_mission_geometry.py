@@ -292,3 +292,26 @@ def test_a_transaction_names_a_mesh(tmp_path: Path) -> None:
         with store.transaction(t=2.0) as tx:
             tx.set_mesh("car-0", "meshes/car-0.ply")  # type: ignore[attr-defined]
         assert store.node("car-0").properties["mesh"] == "meshes/car-0.ply"
+
+
+def test_an_inspection_cut_short_is_completed_away_from_its_views() -> None:
+    """Three views around one end of a truck: the fused box is grown to the truck's
+    footprint on the unseen side, so its centre is the truck's."""
+    with sim.World(sim.showroom("truck", seed=1)) as world:
+        truth = world.truth[0]
+        body = world.body_id(truth.label)
+        views = []
+        ring = ring_poses(truth.aabb_min, truth.aabb_max, n=24, standoff=1.0,
+                          phase=truth.yaw)
+        for pose in (ring[-1], ring[0], ring[1]):
+            img = CAM.render(world, pose)
+            views.append((np.asarray(img.object_ids == body),
+                          Frame(img.rgb, img.depth, INTR, img.pose, 0.0)))
+    seen = Open3DLocaliser(complete_views=0).localise(views)  # no class: as seen
+    box = Open3DLocaliser().localise(views, cls="truck")
+    assert seen is not None and box is not None
+    centre = np.asarray(truth.position[:2])
+    assert max(seen.extent[:2]) < 0.8 * max(truth.size[:2])  # it did see only a part
+    assert np.linalg.norm(box.centre[:2] - centre) < 0.6 * np.linalg.norm(
+        seen.centre[:2] - centre)
+    assert np.linalg.norm(box.centre[:2] - centre) < 0.5

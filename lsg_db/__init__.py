@@ -51,6 +51,7 @@ from ._example import build_two_car_example
 from ._mirror import LocalGraph
 from ._mission import Manifest, remove_mission
 from ._model import (
+    MESHES_DIR,
     Agent,
     Edge,
     EdgeKind,
@@ -65,6 +66,7 @@ from ._model import (
     Status,
     Target,
     TargetEdge,
+    check_mesh_path,
 )
 from ._parquet import export_parquet, import_parquet
 from ._schema import Schema, default_schema
@@ -95,6 +97,7 @@ __all__ = [
     "CORE_COLUMNS",
     "EDGE_KINDS",
     "ENGINES",
+    "MESHES_DIR",
     "Agent",
     "Candidate",
     "Catalogue",
@@ -163,6 +166,7 @@ __all__ = [
     "as_pose",
     "build_two_car_example",
     "catalogue_of",
+    "check_mesh_path",
     "default_catalogue",
     "default_schema",
     "engine_name",

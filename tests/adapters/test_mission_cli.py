@@ -73,7 +73,7 @@ def _assert_same(a: dict[str, Any], b: dict[str, Any]) -> None:
 @pytest.fixture(scope="module")
 def campus(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
     out = tmp_path_factory.mktemp("campus") / "m"
-    cmd = _lsg("mission", "run", SCENARIO, "--out", str(out), "--json",
+    cmd = _lsg("mission", "run", SCENARIO, "--segmenter", "gt", "--out", str(out), "--json",
                *[a for s in THEN for a in ("--then", s)])
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=600, check=False)
     assert done.returncode == 0, done.stderr
@@ -90,9 +90,11 @@ def test_campus_inspects_both_cars_the_second_found_around_the_first(
     assert len(inspected) == 2
     truth = json.loads(subprocess.run(_lsg("sim", "truth", SCENARIO, "--json"),
                                       capture_output=True, text=True, check=True).stdout)
-    for tt in truth["targets"]:
+    for tt in truth["targets"]:  # the registered estimate, and the box of the inspection
         err = min(math.dist(tt["position"][:2], t["position"][:2]) for t in inspected)
-        assert err < 2.0, (tt["label"], err)
+        assert err < 3.0, (tt["label"], err)
+        err = min(math.dist(tt["position"][:2], t["centre"][:2]) for t in inspected)
+        assert err < 0.5, (tt["label"], err)
     for t in inspected:
         assert t["levels"] == 1 and t["poses"] >= 8 and t["features"] > 0
     with MissionStore.open(out, read_only=True) as store:
@@ -101,7 +103,7 @@ def test_campus_inspects_both_cars_the_second_found_around_the_first(
         # the second car was registered only after the first was inspected (local exploration)
         assert store.node(second["id"]).t_created > t_first_done
         hidden = next(tt for tt in truth["targets"] if tt["label"] == "car-1")
-        assert math.dist(hidden["position"][:2], second["position"][:2]) < 2.0
+        assert math.dist(hidden["position"][:2], second["centre"][:2]) < 0.5
         live = [store.local_graph(Layer.TARGET).position_of(t) for t in store.targets()]
         for i in range(len(live)):
             for j in range(i + 1, len(live)):
@@ -139,7 +141,7 @@ def test_sigkill_at_random_points_then_resume_gives_the_same_lsg(
     total = len(list((reference / "scans").iterdir()))
     rng = random.Random(7)
     thresholds = sorted(rng.sample(range(2, total - 1), 5))
-    cmd = _lsg("mission", "run", SCENARIO, "--out", str(out), "--json",
+    cmd = _lsg("mission", "run", SCENARIO, "--segmenter", "gt", "--out", str(out), "--json",
                *[a for s in THEN for a in ("--then", s)])
     kills = 0
     for threshold in thresholds:
@@ -237,7 +239,8 @@ def test_table_one_statements_with_this_missions_labels(
 @pytest.mark.slow
 def test_ctrl_c_stops_between_frames_and_says_how_to_resume(tmp_path: Path) -> None:
     out = tmp_path / "interrupted"
-    proc = subprocess.Popen(_lsg("mission", "run", SCENARIO, "--out", str(out)),
+    proc = subprocess.Popen(_lsg("mission", "run", SCENARIO, "--segmenter", "gt", "--out",
+                                 str(out)),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not (out / "loop.json").exists() and time.monotonic() < deadline:

@@ -112,8 +112,7 @@ class MissionHandle:
     def _open(self) -> MissionStore:
         signature = self._files_signature()
         try:
-            config = None if self.timeout is None else EngineConfig(
-                query_timeout_s=self.timeout)
+            config = EngineConfig.from_env(query_timeout_s=self.timeout)
             store = MissionStore.open(self.path, read_only=not self.writable, engine=self.engine,
                                       config=config)
         except MissionLockedError as exc:

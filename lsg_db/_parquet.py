@@ -39,7 +39,7 @@ from ._errors import MissionExistsError, MissionNotFoundError, ValidationError
 from ._events import validate_events
 from ._images import IMAGES_DIR, check_image_path, image_file, write_image_bytes
 from ._mission import MissionPaths, check_mission_id, writer_holds
-from ._model import AGENT_TABLE, Agent, Layer
+from ._model import AGENT_TABLE, Agent, Layer, check_mesh_path
 from ._schema import Schema, default_schema
 from ._store import MissionStore
 from ._validate import as_label, as_node_id
@@ -312,7 +312,7 @@ def _check_rows(table: str, data: pa.Table) -> None:
         for row, value in enumerate(data.column("class").to_pylist()):
             if value is not None:
                 as_label(value, record=f"{table} row {row}", field="class")
-    cols = {c: data.column(c).to_pylist() for c in ("id", "label", "parent", "image")
+    cols = {c: data.column(c).to_pylist() for c in ("id", "label", "parent", "image", "mesh")
             if c in names}
     ids = cols.get("id", [None] * data.num_rows)
     for row in range(data.num_rows):
@@ -335,6 +335,9 @@ def _check_rows(table: str, data: pa.Table) -> None:
         image = cols.get("image", [None] * data.num_rows)[row]
         if image is not None:
             check_image_path(image, record=record)
+        mesh = cols.get("mesh", [None] * data.num_rows)[row]
+        if mesh is not None:
+            check_mesh_path(mesh, record=record)
 
 
 def _short(value: object) -> str:

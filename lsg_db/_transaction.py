@@ -44,6 +44,7 @@ from ._model import (
     Pose,
     Status,
     Target,
+    check_mesh_path,
 )
 from ._rows import create_edges_statement, create_rows_statement, record_row
 from ._schema import Schema
@@ -334,6 +335,22 @@ class Transaction:
             f"marking target {target_id!r} inspected",
         ))
         self._mirror_ops.append(("set_inspected", (target_id, self.t), {}))
+
+    def set_mesh(self, target_id: str, mesh: str | None) -> None:
+        """Name the mesh file of a target (``meshes/<name>.ply`` in the mission), or clear it.
+
+        The file should exist before the frame that names it commits: ``lsg verify`` reports
+        a node naming a missing file.
+        """
+        self._check_open()
+        info = self._info(target_id) if self._exists(target_id) else None
+        if info is None or info.table != Layer.TARGET.table:
+            raise UnknownNodeError(f"no target {target_id!r} in this mission",
+                                   suggestions=close_matches(target_id, self._mirror.where))
+        rel = None if mesh is None else check_mesh_path(mesh, record=target_id)
+        self._statements.append((f"MATCH (n:{Layer.TARGET.table} {{id: $id}}) SET n.mesh = $m",
+                                 {"id": target_id, "m": rel},
+                                 f"naming the mesh of {target_id!r}"))
 
     def set_utility(self, target_id: str, utility: float) -> None:
         """Record a target's latest utility (the candidate ranking of the construction rules)."""

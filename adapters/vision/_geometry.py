@@ -396,8 +396,10 @@ class TargetMesher:
         tmp = path.with_name(f".{path.stem}.tmp.ply")
         write_mesh(fused, tmp, min_vertices=self.min_vertices)
         os.replace(tmp, path)
-        self.store.query("MATCH (n:Target {id: $id}) SET n.mesh = $mesh",
-                         {"id": target, "mesh": rel})
+        # named in a frame at the latest view's time, or the mission's latest change if later
+        t = max(self.store.t_last, *(frame.time for _, frame in views))
+        with self.store.transaction(t=t) as tx:
+            tx.set_mesh(target, rel)
         return MeshResult(rel, n)
 
 

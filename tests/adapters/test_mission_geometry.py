@@ -142,7 +142,7 @@ def test_a_crash_between_writing_and_naming_leaves_a_file_the_sweep_removes(
         def crash(*args: Any, **kwargs: Any) -> Any:
             raise KeyboardInterrupt  # the process dies before the node names its mesh
 
-        monkeypatch.setattr(store, "query", crash)
+        monkeypatch.setattr(store, "transaction", crash)
         with pytest.raises(KeyboardInterrupt):
             TargetMesher(store).mesh("car-0", views)
         monkeypatch.undo()
@@ -272,8 +272,6 @@ def test_the_report_says_what_was_missed_and_why() -> None:
 
 
 # ----------------------------------------------------------------------------- asks of i14-store
-@pytest.mark.xfail(strict=True, reason="i14-store: `lsg verify` should report a target whose "
-                   "`mesh` names a missing file (planner.mission.missing_meshes says which)")
 def test_verify_names_a_missing_mesh(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with MissionStore.create(tmp_path / "m") as store, store.transaction(t=1.0) as tx:
         tx.add(Target("car-0", "car", (0.0, 0.0, 0.7), 0.9, 500, (320, 240),
@@ -284,13 +282,10 @@ def test_verify_names_a_missing_mesh(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert code == 1 and "meshes/car-0.ply" in captured.out + captured.err
 
 
-@pytest.mark.xfail(strict=True, reason="i14-store: a Transaction method naming a target's mesh "
-                   "(today TargetMesher names it with one SET through MissionStore.query, "
-                   "outside any transaction)")
 def test_a_transaction_names_a_mesh(tmp_path: Path) -> None:
     with _mission_store(tmp_path) as store:
         with store.transaction(t=2.0) as tx:
-            tx.set_mesh("car-0", "meshes/car-0.ply")  # type: ignore[attr-defined]
+            tx.set_mesh("car-0", "meshes/car-0.ply")
         assert store.node("car-0").properties["mesh"] == "meshes/car-0.ply"
 
 

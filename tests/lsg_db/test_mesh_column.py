@@ -107,9 +107,6 @@ def _hostile_dataset(tmp_path: Path, mesh: str) -> Path:
     return tmp_path / "ds"
 
 
-@pytest.mark.xfail(strict=True, reason="i14-store: import_parquet checks `image` paths "
-                   "(lsg_db._parquet._check_rows) but not `mesh`; it should apply "
-                   "lsg_db.check_mesh_path to the Target column `mesh` the same way")
 def test_import_refuses_a_mesh_path_outside_the_mission(tmp_path: Path) -> None:
     ds = _hostile_dataset(tmp_path, "meshes/../../../etc/passwd.ply")
     with pytest.raises(ValidationError, match="mesh"):

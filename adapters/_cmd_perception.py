@@ -42,10 +42,21 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from adapters.vision import require_vision, train_dataset
 
     require_vision("torch", "cv2")
+    widths = None
+    if args.widths:
+        try:
+            widths = tuple(int(w) for w in args.widths.split(","))
+        except ValueError:
+            from lsg_db import ValidationError
+
+            raise ValidationError(f"widths must look like 16,32,48,96,128, got {args.widths!r}",
+                                  field="widths") from None
     res = train_dataset(Path(args.data), Path(args.out), epochs=args.epochs, batch=args.batch,
                         lr=args.lr, seed=args.seed, max_steps=args.max_steps,
                         threads=args.threads,
-                        init=Path(args.init) if args.init else None, progress=_progress(args))
+                        init=Path(args.init) if args.init else None, widths=widths,
+                        coarse=True if args.coarse else None,
+                        progress=_progress(args))
     ep = sorted(res.epoch_seconds)[len(res.epoch_seconds) // 2]
     print(f"{args.out}: {res.params} parameters, {len(res.losses)} steps, final loss "
           f"{res.meta['final_loss']:.3f}, {ep:.0f} s an epoch, sha256 {res.sha256}")
@@ -121,12 +132,18 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.add_argument("--init", default=None,
                    help="continue from this checkpoint's weights (same classes and size)")
+    p.add_argument("--widths", default=None,
+                   help="channels per level, 3 (16,32,48) or 5 with the context levels "
+                        "(16,32,48,96,128); default: those of --init, else 16,32,48")
+    p.add_argument("--coarse", action="store_true",
+                   help="add quarter-resolution logits from the deep layers (grown at zero "
+                        "from --init; default: as --init)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_train)
 
     p = sub.add_parser("eval", help="mIoU of a checkpoint on a scene it never saw")
     p.add_argument("--model", default=None,
-                   help="checkpoint (default: the shipped models/segnet-sim-v1.pt)")
+                   help="checkpoint (default: the shipped models/segnet-sim-v2.pt)")
     p.add_argument("--scenario", required=True, help="scenario name")
     p.add_argument("--seed", type=int, required=True, help="scenario seed (not a training seed)")
     p.add_argument("--frames", type=int, default=None,
@@ -138,7 +155,7 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
                    help="print one JSON object {miou, per_class, frames, ms_per_frame}")
     p.add_argument("--record", default=None,
                    help="also write the evaluation and the model's training record as JSON "
-                        "(the model card's data, e.g. models/segnet-sim-v1.json)")
+                        "(the model card's data, e.g. models/segnet-sim-v2.json)")
     p.set_defaults(handler=_cmd_eval)
 
 

@@ -9,6 +9,8 @@ from typing import Any
 
 import torch
 
+from lsg_db import ValidationError
+
 from ._classes import SIM_CLASSES, ClassSet
 from ._errors import ModelFileError, ModelNotFoundError
 from ._net import SegNet
@@ -25,14 +27,14 @@ __all__ = [
 ]
 
 MODEL_FORMAT = "lsg-segnet/1"
-SHIPPED_MODEL = Path(__file__).resolve().parents[2] / "models" / "segnet-sim-v1.pt"
+SHIPPED_MODEL = Path(__file__).resolve().parents[2] / "models" / "segnet-sim-v2.pt"
 """The checkpoint shipped in the repository (see ``models/README.md``)."""
 
 REBUILD_HINT = (
     "rebuild it with `lsg perception dataset --scenario random --seeds 1-20 --out DATA`, "
-    "`lsg perception dataset --scenario small-city --seeds 1-6 --out DATA`, then "
-    "`lsg perception train DATA --out models/segnet-sim-v1.pt` (exact steps in "
-    "models/README.md)"
+    "`lsg perception dataset --scenario small-city --seeds 1-6 --out DATA`, then the "
+    "`lsg perception train DATA --out models/segnet-sim-v2.pt --init ...` stages listed in "
+    "models/README.md"
 )
 
 
@@ -86,6 +88,7 @@ def save_model(path: Path, net: SegNet, classes: ClassSet, input_size: tuple[int
         "parts": list(classes.parts),
         "input_size": list(input_size),
         "widths": list(net.widths),
+        "coarse": net.coarse is not None,
         "state": state,
         "weights_sha256": weights_sha256(state),
         "meta": meta,
@@ -146,7 +149,11 @@ def load_model(path: Path | str | None = None, *,
     state = blob["state"]
     if weights_sha256(state) != blob.get("weights_sha256"):
         raise _bad(p, "has weights that do not match their recorded SHA-256")
-    net = SegNet(classes.n_target_labels, classes.n_part_labels, blob["widths"])
+    try:
+        net = SegNet(classes.n_target_labels, classes.n_part_labels, blob["widths"],
+                     coarse=bool(blob.get("coarse", False)))
+    except (ValidationError, TypeError, KeyError) as exc:
+        raise _bad(p, f"describes no network this code builds ({exc})") from exc
     want_shapes = {k: tuple(v.shape) for k, v in net.state_dict().items()}
     got_shapes = {k: tuple(v.shape) for k, v in state.items()}
     if want_shapes != got_shapes:

@@ -72,21 +72,26 @@ class LearnedSegmenter:
     ----------
     model
         Checkpoint path or a loaded model; ``None`` loads the shipped one
-        (``models/segnet-sim-v1.pt``).
+        (``models/segnet-sim-v2.pt``).
     min_area_px
         Components smaller than this (at the frame's resolution) are dropped.
     min_confidence
         Components whose mean confidence is below this are dropped.
     threads
         torch threads (``None``: torch's default).
+    mirror
+        Also segment the mirror image and average the two (left and right doors swapped
+        back): steadier labels for about twice the network's time.
     """
 
     def __init__(self, model: str | Path | LoadedModel | None = None, *,
                  min_area_px: int = 20, min_confidence: float = 0.3,
-                 threads: int | None = None) -> None:
+                 threads: int | None = None, mirror: bool = True) -> None:
         self.model = model if isinstance(model, LoadedModel) else load_model(model)
         self.min_area_px = int(min_area_px)
         self.min_confidence = float(min_confidence)
+        self.mirror = bool(mirror)
+        self._mirror_lut = torch.tensor(self.model.classes.mirror_lut(), dtype=torch.long)
         if threads is not None:
             torch.set_num_threads(threads)
         self.classes = self.model.classes
@@ -103,7 +108,12 @@ class LearnedSegmenter:
                            interpolation=cv2.INTER_NEAREST)
         with torch.inference_mode():
             x = to_input(torch.from_numpy(rgb)[None], torch.from_numpy(depth)[None])
-            lt, lp = self.model.net(x)
+            if self.mirror:
+                lt, lp = self.model.net(torch.cat([x, x.flip(3)]))
+                lt = (lt[:1] + lt[1:].flip(3)) / 2.0
+                lp = (lp[:1] + lp[1:, self._mirror_lut].flip(3)) / 2.0
+            else:
+                lt, lp = self.model.net(x)
             if (ih, iw) != (h, w):
                 lt = F.interpolate(lt, size=(h, w), mode="bilinear", align_corners=False)
                 lp = F.interpolate(lp, size=(h, w), mode="bilinear", align_corners=False)

@@ -110,7 +110,8 @@ def train(
     batch: int = 8,
     lr: float = 3e-3,
     seed: int = 0,
-    widths: tuple[int, int, int] = (16, 32, 48),
+    widths: tuple[int, ...] | None = None,
+    coarse: bool | None = None,
     max_steps: int | None = None,
     threads: int | None = None,
     classes: ClassSet = SIM_CLASSES,
@@ -121,7 +122,16 @@ def train(
 
     Cross-entropy on both heads, class-balanced; AdamW with a one-cycle schedule; mirror and
     colour augmentation. The same data, seed and thread count give the same weights.
-    ``init`` continues from a network's weights (its widths win over ``widths``).
+    ``init`` continues from a network's weights. ``widths`` (default: those of ``init``, else
+    ``(16, 32, 48)``) may grow a three-level ``init`` by the two context levels: its weights
+    are kept and the context starts at zero, so training starts from what ``init`` computes.
+    ``coarse`` (default: that of ``init``, else False) adds the coarse logits the same way.
+
+    Raises
+    ------
+    ValidationError
+        If there are no frames, ``epochs`` or ``batch`` is below 1, or ``widths`` do not
+        start with those of ``init``.
     """
     n = len(data["rgb"])
     if n == 0 or epochs < 1 or batch < 1:
@@ -131,10 +141,19 @@ def train(
         torch.set_num_threads(threads)
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
-    net = SegNet(classes.n_target_labels, classes.n_part_labels,
-                 init.widths if init is not None else widths)
+    if widths is None:
+        widths = init.widths if init is not None else (16, 32, 48)
+    if coarse is None:
+        coarse = init is not None and init.coarse is not None
+    net = SegNet(classes.n_target_labels, classes.n_part_labels, widths, coarse=coarse)
     if init is not None:
-        net.load_state_dict(init.state_dict())
+        if tuple(net.widths[:len(init.widths)]) != tuple(init.widths):
+            raise ValidationError(f"widths {net.widths} do not extend those of the initial "
+                                  f"network {init.widths}", field="widths")
+        missing, unexpected = net.load_state_dict(init.state_dict(), strict=False)
+        if unexpected or any(not k.startswith(("context.", "coarse.")) for k in missing):
+            raise ValidationError("the initial network's tensors do not fit (missing "
+                                  f"{missing[:3]}, unexpected {unexpected[:3]})", field="init")
     wt = torch.from_numpy(class_weights(data["target"], classes.n_target_labels))
     wp = torch.from_numpy(class_weights(data["part"], classes.n_part_labels))
     mirror = torch.tensor(classes.mirror_lut(), dtype=torch.long)
@@ -182,12 +201,13 @@ def train(
 
 def train_dataset(root: Path, out: Path, *, epochs: int = 10, batch: int = 8, lr: float = 3e-3,
                   seed: int = 0, max_steps: int | None = None, threads: int | None = None,
-                  init: Path | None = None,
+                  init: Path | None = None, widths: tuple[int, ...] | None = None,
+                  coarse: bool | None = None,
                   progress: Callable[[int, int, str], None] | None = None) -> TrainResult:
     """Train on a dataset folder and write the checkpoint to ``out`` (plus ``.sha256``).
 
     ``init`` continues from a checkpoint (checked like any load); its training record is kept
-    in the new one's ``meta["init"]``.
+    in the new one's ``meta["init"]``. ``widths`` and ``coarse`` as in :func:`train`.
     """
     manifest, data = load_dataset(root)
     size = (int(manifest["size"][0]), int(manifest["size"][1]))
@@ -198,12 +218,13 @@ def train_dataset(root: Path, out: Path, *, epochs: int = 10, batch: int = 8, lr
     t0 = time.perf_counter()
     net, res = train(data, epochs=epochs, batch=batch, lr=lr, seed=seed, max_steps=max_steps,
                      threads=threads, init=start.net if start is not None else None,
-                     progress=progress)
+                     widths=widths, coarse=coarse, progress=progress)
     meta = {
         "data": [{"scenario": s["scenario"], "seed": s["seed"], "frames": s["frames"]}
                  for s in manifest["shards"]],
         "frames": len(data["rgb"]), "epochs": epochs, "batch": batch, "lr": lr, "seed": seed,
-        "steps": len(res.losses), "params": res.params,
+        "steps": len(res.losses), "params": res.params, "widths": list(net.widths),
+        "coarse": net.coarse is not None,
         "final_loss": float(np.mean(res.losses[-50:])), "train_seconds":
         time.perf_counter() - t0, "torch": str(torch.__version__),
     }

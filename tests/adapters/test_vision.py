@@ -97,13 +97,38 @@ def test_mirror_table_swaps_doors_only() -> None:
                        "rear-right-door": "rear-left-door"}
 
 
+def test_growing_a_context_keeps_what_the_initial_network_computes(
+        tiny_data: dict[str, np.ndarray]) -> None:
+    import torch
+
+    small, _ = train(tiny_data, epochs=1, batch=4, seed=5, max_steps=2, threads=1,
+                     widths=(8, 8, 8))
+    grown = SegNet(small.n_targets, small.n_parts, (8, 8, 8, 16, 16))
+    grown.load_state_dict(small.state_dict(), strict=False)
+    grown.eval()
+    x = torch.rand(2, 4, 64, 80)
+    with torch.no_grad():
+        for a, b in zip(small(x), grown(x), strict=True):
+            assert torch.equal(a, b)
+    net, res = train(tiny_data, epochs=2, batch=4, seed=5, threads=1, init=small,
+                     widths=(8, 8, 8, 16, 16))
+    assert net.widths == (8, 8, 8, 16, 16) and len(res.losses) == 4
+    assert any(float(p.detach().abs().sum()) > 0
+               for p in net.context.out.parameters())  # type: ignore[union-attr]
+    with pytest.raises(ValidationError, match="do not extend"):
+        train(tiny_data, epochs=1, max_steps=1, init=small, widths=(8, 16, 8, 16, 16))
+    with pytest.raises(ValidationError, match="3 or 5 positive"):
+        SegNet(4, 23, (8, 8, 8, 8))
+
+
 # ----------------------------------------------------------------------------- checkpoints
 def _net(cs: ClassSet) -> SegNet:
     return SegNet(cs.n_target_labels, cs.n_part_labels, (8, 8, 8))
 
 
-def test_checkpoint_round_trip(tmp_path: Path) -> None:
-    net = _net(SIM_CLASSES)
+@pytest.mark.parametrize("widths", [(8, 8, 8), (8, 8, 8, 16, 16)])
+def test_checkpoint_round_trip(tmp_path: Path, widths: tuple[int, ...]) -> None:
+    net = SegNet(SIM_CLASSES.n_target_labels, SIM_CLASSES.n_part_labels, widths)
     p = tmp_path / "m.pt"
     digest = save_model(p, net, SIM_CLASSES, (80, 64), {"note": "x"})
     assert (tmp_path / "m.pt.sha256").read_text().split()[0] == digest
@@ -138,6 +163,23 @@ def test_corrupt_model_file_names_how_to_rebuild(tmp_path: Path) -> None:
         load_model(p)
 
 
+def test_model_file_of_an_unknown_architecture_is_refused(tmp_path: Path) -> None:
+    import torch
+
+    p = tmp_path / "m.pt"
+    save_model(p, _net(SIM_CLASSES), SIM_CLASSES, (80, 64), {})
+    blob = torch.load(p, weights_only=True)
+    blob["widths"] = [8, 8, 8, 8]
+    torch.save(blob, p)
+    (tmp_path / "m.pt.sha256").unlink()
+    with pytest.raises(ModelFileError, match=r"describes no network.*3 or 5.*lsg perception"):
+        load_model(p)
+    blob["widths"], blob["coarse"] = [8, 8, 8], True  # claims a head its tensors lack
+    torch.save(blob, p)
+    with pytest.raises(ModelFileError, match=r"wrong shape or name \(coarse\.bias"):
+        load_model(p)
+
+
 def test_missing_model_file(tmp_path: Path) -> None:
     with pytest.raises(ModelNotFoundError, match=r"does not exist.*lsg perception dataset"):
         LearnedSegmenter(tmp_path / "nope.pt")
@@ -150,6 +192,9 @@ def test_shipped_model_loads_with_its_hash() -> None:
     m = load_model()
     assert m.classes == SIM_CLASSES
     assert SHIPPED_MODEL.stat().st_size < 5_000_000
+    assert SHIPPED_MODEL.name == "segnet-sim-v2.pt" and len(m.net.widths) == 5
+    v1 = load_model(SHIPPED_MODEL.with_name("segnet-sim-v1.pt"))  # the recipe's start
+    assert v1.net.widths == (16, 32, 48) and v1.net.context is None
 
 
 def test_segment_gives_instances_the_port_expects(

@@ -47,8 +47,8 @@ class _Context(nn.Module):
                                   nn.Conv2d(w4, w4, 3, padding=1, bias=False),
                                   nn.BatchNorm2d(w4), nn.ReLU(inplace=True))
         self.out = nn.Conv2d(w4, w3, 1)
-        nn.init.zeros_(self.out.weight)
-        nn.init.zeros_(self.out.bias)
+        for p in self.out.parameters():
+            nn.init.zeros_(p)
 
     def forward(self, e3: Tensor) -> Tensor:
         e4 = self.enc4(F.max_pool2d(e3, 2, ceil_mode=True))
@@ -103,8 +103,8 @@ class SegNet(nn.Module):
         self.coarse: nn.Conv2d | None = None
         if coarse:
             self.coarse = nn.Conv2d(w2 + w3, n_targets + n_parts, 1)
-            nn.init.zeros_(self.coarse.weight)
-            nn.init.zeros_(self.coarse.bias)
+            for p in self.coarse.parameters():
+                nn.init.zeros_(p)
 
     def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
         """Target and part logits (N x labels x H x W)."""

@@ -114,7 +114,7 @@ def test_growing_a_context_keeps_what_the_initial_network_computes(
                      widths=(8, 8, 8, 16, 16))
     assert net.widths == (8, 8, 8, 16, 16) and len(res.losses) == 4
     assert any(float(p.detach().abs().sum()) > 0
-               for p in net.context.out.parameters())  # type: ignore[union-attr]
+               for p in net.context.out.parameters())
     with pytest.raises(ValidationError, match="do not extend"):
         train(tiny_data, epochs=1, max_steps=1, init=small, widths=(8, 16, 8, 16, 16))
     with pytest.raises(ValidationError, match="3 or 5 positive"):
@@ -235,7 +235,7 @@ def test_segment_rejects_bad_frames(car_frame: tuple[Frame, np.ndarray, np.ndarr
     with pytest.raises(FrameError, match="rgb must be HxWx3"):
         seg.segment(bad, ["car"])
     with pytest.raises(FrameError, match=r"expected a planner\.ports\.Frame"):
-        seg.segment(frame.rgb, ["car"])  # type: ignore[arg-type]
+        seg.segment(frame.rgb, ["car"])
 
 
 def test_parse_seeds() -> None:

@@ -74,9 +74,13 @@ class LearnedSegmenter:
         Checkpoint path or a loaded model; ``None`` loads the shipped one
         (``models/segnet-sim-v2.pt``).
     min_area_px
-        Components smaller than this (at the frame's resolution) are dropped.
+        Part components smaller than this (at the frame's resolution) are dropped.
     min_confidence
-        Components whose mean confidence is below this are dropped.
+        Part components whose mean confidence is below this are dropped.
+    min_target_area_px, min_target_confidence
+        The same for target components (car, truck, house). Stricter by default: on the
+        unseen seed 101 they cut the target instances that are mostly another class or
+        background from 22 of 66 to 10 of 49 and miss no true target of 300 pixels or more.
     threads
         torch threads (``None``: torch's default).
     mirror
@@ -86,10 +90,13 @@ class LearnedSegmenter:
 
     def __init__(self, model: str | Path | LoadedModel | None = None, *,
                  min_area_px: int = 20, min_confidence: float = 0.3,
+                 min_target_area_px: int = 100, min_target_confidence: float = 0.5,
                  threads: int | None = None, mirror: bool = True) -> None:
         self.model = model if isinstance(model, LoadedModel) else load_model(model)
         self.min_area_px = int(min_area_px)
         self.min_confidence = float(min_confidence)
+        self.min_target_area_px = int(min_target_area_px)
+        self.min_target_confidence = float(min_target_confidence)
         self.mirror = bool(mirror)
         self._mirror_lut = torch.tensor(self.model.classes.mirror_lut(), dtype=torch.long)
         if threads is not None:
@@ -150,16 +157,19 @@ class LearnedSegmenter:
         for cls in self.classes.targets:
             if cls in wanted:
                 out += self._components(cls, pred.target == self.classes.target_label(cls),
-                                        pred.target_conf, None)
+                                        pred.target_conf, None, self.min_target_area_px,
+                                        self.min_target_confidence)
         for cls in self.classes.parts:
             if cls in wanted:
                 part = cls if cls in UNIQUE_PART_CLASSES else None
                 out += self._components(cls, pred.part == self.classes.part_label(cls),
-                                        pred.part_conf, part)
+                                        pred.part_conf, part, self.min_area_px,
+                                        self.min_confidence)
         return out
 
     def _components(self, cls: str, mask: NDArray[np.bool_], conf: NDArray[np.float32],
-                    part: str | None) -> list[LearnedInstance]:
+                    part: str | None, min_area: int,
+                    min_conf: float) -> list[LearnedInstance]:
         if not mask.any():
             return []
         n, labels, stats, _ = cv2.connectedComponentsWithStats(
@@ -167,11 +177,11 @@ class LearnedSegmenter:
         found: list[LearnedInstance] = []
         for i in range(1, n):
             x, y, bw, bh, area = (int(v) for v in stats[i])
-            if area < self.min_area_px:
+            if area < min_area:
                 continue
             m = labels == i
             c = float(conf[m].mean())
-            if c < self.min_confidence:
+            if c < min_conf:
                 continue
             sub = m[y:y + bh, x:x + bw].astype(np.uint8)
             contours, _ = cv2.findContours(sub, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)

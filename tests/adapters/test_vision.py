@@ -212,7 +212,11 @@ def test_segment_gives_instances_the_port_expects(
         ys, xs = np.nonzero(inst.mask)
         assert inst.bbox == (xs.min(), ys.min(), xs.max() - xs.min() + 1,
                              ys.max() - ys.min() + 1)
-        assert inst.area >= seg.min_area_px and 0.0 <= inst.confidence <= 1.0
+        is_target = inst.cls in SIM_CLASSES.targets
+        assert inst.area >= (seg.min_target_area_px if is_target else seg.min_area_px)
+        assert inst.confidence >= (seg.min_target_confidence if is_target
+                                   else seg.min_confidence)
+        assert 0.0 <= inst.confidence <= 1.0
         assert inst.mask[inst.contour[:, 1], inst.contour[:, 0]].all()
         assert inst.part == (inst.cls if inst.cls in ("hood", "body") else None)
     assert seg.segment(frame, []) == []

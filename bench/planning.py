@@ -1,43 +1,66 @@
 """Planning benchmark: the hierarchical planner (HP) against flat planners and the volumetric
-baseline (VP), all in one run.
+baseline (VP), all in one run, each with three figures:
+
+- **first**: the first query after opening (HP: a fresh process opens the mission and answers
+  one question; flat planners and VP: the first query after their graph or map is built, the
+  build reported apart);
+- **cold**: a new start/goal pair each time (a user asks a new question each time); caches that
+  earlier, different questions filled are kept, as in a session;
+- **warm**: the same query again (median of three repeats right after its cold run).
 
 1. The paper's field queries on the two-car LSG: HP time, length and |E|/|N| per layer (Table I;
    the paper measured 0.049–0.059 ms on the Target layer, 0.12–0.20 ms on Pose graphs of 24–47
    nodes, on a Jetson Orin).
 2. Synthetic LSGs of 10, 100 and 1,000 targets (3 levels × 40 poses × 6 features each): HP
-   end-to-end (parse + resolve the operator statement ``visit <feature> in Level-1 of car-B``,
-   then plan from a view pose of car-A) on random queries, against
-   flat Dijkstra over the whole union graph in scipy and networkx and the engine's own
-   ``WSHORTEST`` Cypher, on the same queries.
-3. HP against VP on an occupancy map of the same scene (car-sized boxes at the targets, LiDAR-like
-   scans from their view poses): time (map building counted) and path length.
+   end to end (parse + resolve the operator statement ``visit <feature> in Level-1 of car-B``,
+   then plan from a view pose of car-A), against flat planners solving the same problem on the
+   same queries: pose-level routing over the union of the Level and Pose graphs, with each
+   level node split so that a pose graph's parent is a place to change levels, never a
+   shortcut (as in HP), and HP's hand-overs between targets that share a traversal edge (the
+   exit pose nearest the next target, the entry pose nearest that exit) as straight edges.
+   Flat planners: scipy's C Dijkstra goal-bounded (a cost limit from the straight-line
+   distance, doubled until the goal is settled), networkx ``astar_path`` with the straight-line
+   heuristic, and the engine's ``WSHORTEST`` (on the first ``--slow-queries`` of the set).
+3. HP against VP on an occupancy map of the same scene (car-sized boxes at the targets,
+   LiDAR-like scans from their view poses): the map, cost field and graph built once (reported
+   apart), then a goal-directed search per query, as D*+ keeps its map.
 
-Prints one JSON document, then tables. ``--sizes 10,100`` for a quicker run.
+Speed-ups are quoted from cold p50s. Prints one JSON document, then tables. ``--sizes 10,100``
+for a quicker run; synthetic missions are cached in ``--cache`` (built once, ~30 s at 1,000).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import random
+import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+if __package__ in (None, ""):  # run as a script: make the repository importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 
 import dsl
-from lsg_db import Layer, MissionStore, build_two_car_example, synthetic_lsg
+from lsg_db import EdgeKind, Layer, LSGError, MissionStore, build_two_car_example, synthetic_lsg
 from planner import (
+    Route,
     Terminal,
-    localise,
     occupancy_from_octomap,
     occupancy_from_scans,
     plan_route,
     plan_volumetric,
+    volumetric_map,
 )
 
 PAPER_TABLE_I = {  # ms / m / |E|/|N| per layer, from the paper (Jetson Orin, field run)
@@ -116,160 +139,352 @@ def table_one(root: Path, repeats: int) -> list[dict[str, Any]]:
     return rows
 
 
-# ---------------------------------------------------------------------------- 2. flat planners
-def union_graph(store: MissionStore) -> tuple[list[str], dict[str, int], Any]:
-    """Every node and edge of the LSG in one graph; symbolic edges weighted by the straight
-    distance of their ends (the flat planners need a length on every edge)."""
-    from scipy import sparse
-
-    ids: list[str] = []
-    pos = []
-    for table in ("Agent", "Target", "Level", "Pose", "Feature"):
-        data = store.query(f"MATCH (n:{table}) WHERE n.t_removed IS NULL "
-                           f"RETURN n.id AS id, n.position AS p")
-        ids += data.column("id").to_pylist()
-        pos.append(np.asarray(data.column("p").combine_chunks().flatten()).reshape(-1, 3))
-    index = {n: i for i, n in enumerate(ids)}
-    xyz = np.concatenate(pos)
-    us, vs, ws = [], [], []
-    for layer in Layer:
-        data = store.query(f"MATCH (a)-[e:{layer.edge_table}]->(b) RETURN a.id AS u, b.id AS v, "
-                           f"e.weight AS w")
-        u = np.array([index[x] for x in data.column("u").to_pylist()])
-        v = np.array([index[x] for x in data.column("v").to_pylist()])
-        w = np.array(data.column("w").to_numpy(zero_copy_only=False), dtype=float)
-        missing = np.isnan(w)
-        w[missing] = np.linalg.norm(xyz[u[missing]] - xyz[v[missing]], axis=1)
-        us.append(u)
-        vs.append(v)
-        ws.append(np.maximum(w, 1e-9))
-    u, v, w = np.concatenate(us), np.concatenate(vs), np.concatenate(ws)
-    n = len(ids)
-    csr = sparse.csr_matrix((np.concatenate([w, w]), (np.concatenate([u, v]),
-                                                      np.concatenate([v, u]))), shape=(n, n))
-    return ids, index, csr
+# ---------------------------------------------------------------------------- 2. synthetic LSGs
+Query = dict[str, Any]  # start (pose id), goal (pose id), text (the operator's statement)
 
 
-def flat_planners(store: MissionStore, queries: list[tuple[Any, Terminal, str]], root: Path,
-                  engine: str, slow_queries: int) -> dict[str, Any]:
-    import networkx as nx
-    import pyarrow as pa
-    from scipy.sparse import csgraph
-
+def cached_synthetic(cache: Path, n: int, engine: str) -> tuple[Path, float | None]:
+    """The synthetic mission of ``n`` targets under ``cache`` (built once; build seconds or
+    None when it was cached)."""
+    path = cache / f"synthetic-{engine}-{n}"
+    marker = path / "bench-complete"
+    if marker.exists():
+        return path, None
+    if path.exists():
+        shutil.rmtree(path)
+    cache.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    ids, index, csr = union_graph(store)
-    build_scipy = time.perf_counter() - t0
-    out: dict[str, Any] = {"union_nodes": len(ids), "union_edges": csr.nnz // 2,
-                           "scipy_build_s": build_scipy}
-    scipy_ms, lengths = [], []
-    for _start, terminal, start_id in queries:
-        s, g = index[start_id], index[terminal.pose]
-        t0 = time.perf_counter_ns()
-        dist = csgraph.dijkstra(csr, indices=s, min_only=True)
-        scipy_ms.append((time.perf_counter_ns() - t0) / 1e6)
-        lengths.append(float(dist[g]))
-    out["scipy_ms"] = pct(scipy_ms)
-    t0 = time.perf_counter()
-    coo = csr.tocoo()
-    graph = nx.Graph()
-    keep = coo.row < coo.col
-    graph.add_weighted_edges_from(zip(coo.row[keep].tolist(), coo.col[keep].tolist(),
-                                      coo.data[keep].tolist(), strict=True))
-    out["networkx_build_s"] = time.perf_counter() - t0
-    nx_ms = []
-    for _start, terminal, start_id in queries[:slow_queries]:
-        t0 = time.perf_counter_ns()
-        nx.bidirectional_dijkstra(graph, index[start_id], index[terminal.pose])
-        nx_ms.append((time.perf_counter_ns() - t0) / 1e6)
-    out["networkx_ms"] = pct(nx_ms)
-    del graph
-    # the engine's WSHORTEST over the same union graph, loaded as one node and one rel table
-    import importlib
+    synthetic_lsg(path, n, engine=engine).close()
+    marker.write_text("ok")
+    return path, time.perf_counter() - t0
 
-    eng = importlib.import_module(engine)
-    db = eng.Database(str(root / f"flat-{len(ids)}.db"), buffer_pool_size=1 << 30,
-                      max_db_size=1 << 35, max_num_threads=2)
-    conn = eng.Connection(db)
-    conn.set_query_timeout(120_000)
-    conn.execute("CREATE NODE TABLE N(id STRING PRIMARY KEY)")
-    conn.execute("CREATE REL TABLE E(FROM N TO N, weight DOUBLE)")
-    conn.execute("COPY N FROM $t", {"t": pa.table({"id": ids})})
-    conn.execute("COPY E FROM $t", {"t": pa.table({
-        "from": pa.array([ids[i] for i in coo.row[keep]]),
-        "to": pa.array([ids[i] for i in coo.col[keep]]),
-        "weight": pa.array(coo.data[keep])})})
-    conn.execute("CALL var_length_extend_max_depth=100000")
-    cypher_ms, cypher_len = [], []
-    for _start, terminal, start_id in queries[:slow_queries]:
-        t0 = time.perf_counter_ns()
-        rows = conn.execute(
-            "MATCH p = (a:N {id: $s})-[e:E* WSHORTEST(weight)]-(b:N {id: $t}) RETURN cost(e)",
-            {"s": start_id, "t": terminal.pose}).get_all()
-        cypher_ms.append((time.perf_counter_ns() - t0) / 1e6)
-        cypher_len.append(rows[0][0])
-    conn.close()
-    db.close()
-    out["wshortest_ms"] = pct(cypher_ms)
-    out["flat_lengths"] = lengths
-    out["wshortest_agrees_with_scipy"] = bool(np.allclose(cypher_len, lengths[:len(cypher_len)]))
+
+def make_queries(store: MissionStore, n: int, count: int, seed: int) -> list[Query]:
+    """``count`` distinct (start pose, goal pose) pairs between two different targets: the
+    robot at a Level-2 view pose of car-A, the goal a feature in Level-1 of car-B."""
+    rng = random.Random(seed)
+    seen: set[tuple[str, str]] = set()
+    out: list[Query] = []
+    while len(out) < count:
+        a, b = rng.sample(range(n), 2)
+        start = f"car-{a}/Level-2/pose-{rng.randrange(40)}"
+        goal = f"car-{b}/Level-1/pose-{rng.randrange(40)}"
+        if (start, goal) in seen:
+            continue
+        seen.add((start, goal))
+        feature = store.local_graph(Layer.FEATURE, goal).labels[1]
+        out.append({"start": start, "goal": goal, "text": f"visit {feature} in Level-1 of car-{b}"})
     return out
 
 
-def synthetic(root: Path, n: int, n_queries: int, slow_queries: int, engine: str,
-              seed: int) -> dict[str, Any]:
+def start_pose(view: Any, pose_id: str) -> list[float]:
+    level = pose_id.rsplit("/", 1)[0]
+    return [float(x) for x in view.local_graph(Layer.POSE, level).pose_of(pose_id)]
+
+
+def hp_query(store: MissionStore, query: Query) -> tuple[Route, dict[str, float]]:
+    """One HP question end to end, with its stage times (ms)."""
+    robot = start_pose(store, query["start"])  # where the robot is: not part of the question
+    t0 = time.perf_counter_ns()
+    statement = dsl.parse(query["text"])
+    t1 = time.perf_counter_ns()
+    goal = dsl.Resolver(store).resolve(statement)  # type: ignore[arg-type]
+    t2 = time.perf_counter_ns()
+    route = plan_route(store, robot, goal)
+    t3 = time.perf_counter_ns()
+    if goal.pose != query["goal"]:
+        raise AssertionError(f"{query['text']!r} resolved to {goal.pose}, not {query['goal']}")
+    return route, {"total": (t3 - t0) / 1e6, "parse": (t1 - t0) / 1e6,
+                   "resolve": (t2 - t1) / 1e6, "plan": (t3 - t2) / 1e6}
+
+
+def first_child(path: Path, query: Query) -> dict[str, Any]:
+    """Run in a fresh process: open the mission, answer one question (stage times)."""
     t0 = time.perf_counter()
-    store = synthetic_lsg(root / f"synthetic-{n}", n, engine=engine)
-    build_s = time.perf_counter() - t0
+    store = MissionStore.open(path, read_only=True)
+    open_s = time.perf_counter() - t0
     try:
-        rng = random.Random(seed)
-        queries = []
-        texts: list[str] = []  # the same goals as operator statements, for end-to-end times
-        for _ in range(n_queries):
-            a, b = rng.sample(range(n), 2) if n > 1 else (0, 0)
-            start_id = f"car-{a}/Level-2/pose-{rng.randrange(40)}"
-            start = store.local_graph(Layer.POSE, f"car-{a}/Level-2").pose_of(start_id)
-            goal_level = f"car-{b}/Level-1"
-            terminal = Terminal(f"car-{b}", goal_level, f"{goal_level}/pose-{rng.randrange(40)}")
-            queries.append((start, terminal, start_id))
-            feature = store.local_graph(Layer.FEATURE, terminal.pose).labels[1]
-            texts.append(f"visit {feature} in Level-1 of car-{b}")
-        localise(store, queries[0][0])  # builds the pose index once (reported apart)
-        warm = [plan_route(store, s, t) for s, t, _ in queries]  # first touches build graphs
-        resolver = dsl.Resolver(store)
-        for text, (_, terminal, _) in zip(texts, queries, strict=True):  # warm, and check
-            assert resolver.resolve(dsl.parse(text)).pose == terminal.pose  # type: ignore[arg-type]
-        hp_ms, hp_plan_ms, hp_lazy_ms, segments, per_segment = [], [], [], [], []
-        for text, (start, _, _), route in zip(texts, queries, warm, strict=True):
-            t0 = time.perf_counter_ns()
-            goal = resolver.resolve(dsl.parse(text))  # type: ignore[arg-type]
-            route = plan_route(store, start, goal)  # the resolver's Terminal is the planner's
-            hp_ms.append((time.perf_counter_ns() - t0) / 1e6)
-            t0 = time.perf_counter_ns()
-            plan_route(store, start, goal)
-            hp_plan_ms.append((time.perf_counter_ns() - t0) / 1e6)
-            t0 = time.perf_counter_ns()
-            plan_route(store, start, resolver.resolve(dsl.parse(text)),  # type: ignore[arg-type]
-                       expand_landmarks=False)
-            hp_lazy_ms.append((time.perf_counter_ns() - t0) / 1e6)
-            segments.append(len(route.segments))
-            per_segment += [s.time_ms * 1e3 for s in route.segments]
-        flat = flat_planners(store, queries, root, engine, slow_queries)
-        hp_lengths = [r.length for r in warm]
-        best_flat = min(flat["scipy_ms"]["p50"], flat["networkx_ms"]["p50"],
-                        flat["wshortest_ms"]["p50"])
-        return {
-            "targets": n, "nodes": flat["union_nodes"], "build_s": build_s,
-            "hp_ms": pct(hp_ms), "hp_plan_only_ms": pct(hp_plan_ms),
-            "hp_lazy_ms": pct(hp_lazy_ms),
-            "hp_segment_us": pct(per_segment), "segments_per_route": statistics.mean(segments),
-            **{k: v for k, v in flat.items() if k != "flat_lengths"},
-            "hp_over_flat_length": statistics.median(
-                h / f for h, f in zip(hp_lengths, flat["flat_lengths"], strict=True) if f > 0),
-            "speedup_vs_best_flat": best_flat / statistics.median(hp_ms),
-            "speedup_lazy_vs_best_flat": best_flat / statistics.median(hp_lazy_ms),
-        }
+        _, times = hp_query(store, query)
     finally:
         store.close()
+    return {"open_s": open_s, **times}
+
+
+def hp_first(path: Path, queries: list[Query]) -> dict[str, Any]:
+    runs = []
+    for query in queries:
+        out = subprocess.run([sys.executable, __file__, "--first-child", str(path),
+                              json.dumps(query)], capture_output=True, text=True, check=True)
+        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    return {"runs": runs, "p50": statistics.median(r["total"] for r in runs),
+            "open_s": statistics.median(r["open_s"] for r in runs),
+            "stages_p50": {k: statistics.median(r[k] for r in runs)
+                           for k in ("parse", "resolve", "plan")}}
+
+
+def three(first: float, cold: list[float], warm: list[float]) -> dict[str, Any]:
+    return {"first_ms": first, "cold": pct(cold), "warm": pct(warm)}
+
+
+def timed_set(work: Callable[[Query], Any], queries: list[Query], repeats: int = 3
+              ) -> tuple[float, list[float], list[float], list[Any]]:
+    """first (queries[0]), cold (each later query once) and warm (median of ``repeats``
+    reruns of each right after its cold run) in ms, and the answers."""
+    answers = []
+    t0 = time.perf_counter_ns()
+    answers.append(work(queries[0]))
+    first = (time.perf_counter_ns() - t0) / 1e6
+    cold, warm = [], []
+    for query in queries[1:]:
+        t0 = time.perf_counter_ns()
+        answers.append(work(query))
+        cold.append((time.perf_counter_ns() - t0) / 1e6)
+        again = []
+        for _ in range(repeats):
+            t0 = time.perf_counter_ns()
+            work(query)
+            again.append((time.perf_counter_ns() - t0) / 1e6)
+        warm.append(statistics.median(again))
+    return first, cold, warm, answers
+
+
+def hp_graph_length(view: Any, route: Route) -> float:
+    """HP's route length on the flat planners' graph: Level and Pose segments plus the
+    straight hand-overs between consecutive segments that do not meet at a node."""
+    length, last = 0.0, None
+    for seg in route.segments:
+        if seg.layer is Layer.TARGET:
+            continue
+        if last is not None and last[0] != seg.nodes[0]:
+            here = view.local_graph(seg.layer, seg.parent).position_of(seg.nodes[0])
+            length += float(np.linalg.norm(here - last[1]))
+        length += seg.length
+        last = (seg.nodes[-1], view.local_graph(seg.layer, seg.parent).position_of(seg.nodes[-1]))
+    return length
+
+
+class FairGraph:
+    """The flat planners' graph: HP's problem at pose level in one directed graph (see the
+    module's docstring)."""
+
+    def __init__(self, store: MissionStore) -> None:
+        from scipy import sparse
+
+        t0 = time.perf_counter()
+        self.ids: list[str] = []
+        self.index: dict[str, int] = {}
+        points: list[Any] = []
+        u: list[int] = []
+        v: list[int] = []
+        w: list[float] = []
+
+        def node(key: str, position: Any) -> int:
+            i = self.index.get(key)
+            if i is None:
+                i = self.index[key] = len(self.ids)
+                self.ids.append(key)
+                points.append(position)
+            return i
+
+        def edge(a: int, b: int, weight: float) -> None:
+            u.append(a)
+            v.append(b)
+            w.append(weight)
+
+        targets = store.local_graph(Layer.TARGET)
+        level0: dict[str, Any] = {}
+        for target in targets.children:
+            levels = store.local_graph(Layer.LEVEL, target)
+            for level in levels.children:
+                p = levels.position_of(level)
+                node(f"{level}#up", p)  # reached from its own poses: may go on to other levels
+                node(f"{level}#lv", p)  # reached from another level: may go down to its poses
+            for (i, j), kind, weight in zip(levels.edge_index.tolist(), levels.edge_kind,
+                                            levels.edge_weight.tolist(), strict=True):
+                if kind is EdgeKind.SYMBOLIC or 0 in (i, j):
+                    continue
+                a, b = levels.ids[i], levels.ids[j]
+                for x, y in ((a, b), (b, a)):
+                    edge(self.index[f"{x}#up"], self.index[f"{y}#lv"], weight)
+                    edge(self.index[f"{x}#lv"], self.index[f"{y}#lv"], weight)
+            for level, label in zip(levels.children, levels.labels[1:], strict=True):
+                poses = store.local_graph(Layer.POSE, level)
+                if label == "Level-0":
+                    level0[target] = poses
+                rows = [node(pid, poses.positions[k]) if k else -1
+                        for k, pid in enumerate(poses.ids)]
+                for (i, j), kind, weight in zip(poses.edge_index.tolist(), poses.edge_kind,
+                                                poses.edge_weight.tolist(), strict=True):
+                    if kind is EdgeKind.SYMBOLIC:
+                        continue
+                    if i == 0 or j == 0:
+                        k = rows[j or i]
+                        edge(k, self.index[f"{level}#up"], weight)
+                        edge(self.index[f"{level}#lv"], k, weight)
+                    else:
+                        edge(rows[i], rows[j], weight)
+                        edge(rows[j], rows[i], weight)
+        self.handovers = 0
+        for (i, j), kind in zip(targets.edge_index.tolist(), targets.edge_kind, strict=True):
+            if kind is not EdgeKind.TRAVERSAL:
+                continue
+            for a, b in ((targets.ids[i], targets.ids[j]), (targets.ids[j], targets.ids[i])):
+                ga, gb = level0[a], level0[b]
+                toward = targets.position_of(b)
+                x = 1 + int(np.argmin(np.linalg.norm(ga.positions[1:] - toward, axis=1)))
+                y = 1 + int(np.argmin(np.linalg.norm(gb.positions[1:] - ga.positions[x], axis=1)))
+                edge(self.index[ga.ids[x]], self.index[gb.ids[y]],
+                     float(np.linalg.norm(ga.positions[x] - gb.positions[y])))
+                self.handovers += 1
+        self.xyz = np.asarray(points, dtype=np.float64)
+        n = len(self.ids)
+        self.u, self.v, self.w = np.asarray(u), np.asarray(v), np.maximum(np.asarray(w), 1e-9)
+        self.csr = sparse.csr_matrix((self.w, (self.u, self.v)), shape=(n, n))
+        straight = np.linalg.norm(self.xyz[self.u] - self.xyz[self.v], axis=1)
+        self.metric = bool(np.all(self.w >= straight - 1e-9))  # straight line is admissible
+        self.total = float(self.w.sum())
+        self.build_s = time.perf_counter() - t0
+
+    def euclid(self, a: int, b: int) -> float:
+        return float(np.linalg.norm(self.xyz[a] - self.xyz[b]))
+
+
+def scipy_bounded(graph: FairGraph, query: Query) -> float:
+    """scipy's Dijkstra with an early exit: a cost limit from the straight-line distance (a
+    lower bound where the graph is metric), doubled until the goal is settled."""
+    from scipy.sparse import csgraph
+
+    s, g = graph.index[query["start"]], graph.index[query["goal"]]
+    limit = max(1.25 * graph.euclid(s, g), 1.0) if graph.metric else math.inf
+    while True:
+        dist, pred = csgraph.dijkstra(graph.csr, directed=True, indices=s, limit=limit,
+                                      return_predecessors=True)
+        if np.isfinite(dist[g]):
+            path = [g]
+            while path[-1] != s:  # the path, as a planner returns
+                path.append(int(pred[path[-1]]))
+            return float(dist[g])
+        if limit > graph.total:  # every path is shorter than the sum of all edges
+            raise LSGError(f"no flat path from {query['start']} to {query['goal']}")
+        limit *= 2.0
+
+
+def networkx_astar(nxg: Any, graph: FairGraph, query: Query) -> float:
+    import networkx as nx
+
+    s, g = graph.index[query["start"]], graph.index[query["goal"]]
+    xyz = graph.xyz
+    goal = xyz[g]
+
+    def h(a: int, _b: int) -> float:
+        d = xyz[a] - goal
+        return math.sqrt(float(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]))
+
+    path = nx.astar_path(nxg, s, g, heuristic=h if graph.metric else None, weight="weight")
+    return float(nx.path_weight(nxg, path, weight="weight"))
+
+
+def wshortest(root: Path, graph: FairGraph, engine: str, queries: list[Query]
+              ) -> dict[str, Any]:
+    """The engine's own weighted shortest path (Cypher WSHORTEST) over the same graph."""
+    import importlib
+
+    import pyarrow as pa
+
+    eng = importlib.import_module(engine)
+    folder = root / f"flat-{len(graph.ids)}.db"
+    t0 = time.perf_counter()
+    db = eng.Database(str(folder), buffer_pool_size=1 << 30, max_db_size=1 << 35,
+                      max_num_threads=2)
+    conn = eng.Connection(db)
+    try:
+        conn.set_query_timeout(120_000)
+        conn.execute("CREATE NODE TABLE N(id STRING PRIMARY KEY)")
+        conn.execute("CREATE REL TABLE E(FROM N TO N, weight DOUBLE)")
+        conn.execute("COPY N FROM $t", {"t": pa.table({"id": graph.ids})})
+        conn.execute("COPY E FROM $t", {"t": pa.table({
+            "from": pa.array([graph.ids[i] for i in graph.u.tolist()]),
+            "to": pa.array([graph.ids[i] for i in graph.v.tolist()]),
+            "weight": pa.array(graph.w)})})
+        conn.execute("CALL var_length_extend_max_depth=100000")
+        build_s = time.perf_counter() - t0
+
+        def work(query: Query) -> float:
+            rows = conn.execute(
+                "MATCH p = (a:N {id: $s})-[e:E* WSHORTEST(weight)]->(b:N {id: $t}) "
+                "RETURN cost(e)", {"s": query["start"], "t": query["goal"]}).get_all()
+            return float(rows[0][0])
+
+        first, cold, warm, answers = timed_set(work, queries, repeats=1)
+    finally:
+        conn.close()
+        db.close()
+    return {**three(first, cold, warm), "build_s": build_s, "lengths": answers}
+
+
+def synthetic(cache: Path, root: Path, n: int, n_queries: int, slow_queries: int,
+              first_runs: int, engine: str, seed: int) -> dict[str, Any]:
+    path, built = cached_synthetic(cache, n, engine)
+    store = MissionStore.open(path, read_only=True)
+    try:
+        queries = make_queries(store, n, n_queries + first_runs, seed)
+    finally:
+        store.close()
+    first_queries, queries = queries[:first_runs], queries[first_runs:]
+    out: dict[str, Any] = {"targets": n, "build_s": built, "queries": len(queries)}
+    out["hp_first"] = hp_first(path, first_queries)  # fresh processes
+    store = MissionStore.open(path, read_only=True)
+    try:
+        # HP in a fresh open in this process: queries[0] is its first, then the cold set
+        stages: dict[str, list[float]] = {"parse": [], "resolve": [], "plan": []}
+
+        def hp(query: Query) -> Route:
+            route, times = hp_query(store, query)
+            for k in stages:
+                stages[k].append(times[k])
+            return route
+
+        first, cold, warm, routes = timed_set(hp, queries)
+        out["hp"] = three(out["hp_first"]["p50"], cold, warm)
+        out["hp"]["first_in_process_ms"] = first
+        # stage times: entry 0 is the first query, then each query runs 4 times (cold, 3 warm)
+        out["hp"]["cold_stages_p50"] = {k: statistics.median(v[1::4]) for k, v in
+                                        stages.items()}
+        out["hp"]["warm_stages_p50"] = {k: statistics.median(v[2::4]) for k, v in
+                                        stages.items()}
+        hp_lengths = [hp_graph_length(store, r) for r in routes]
+        out["lsg_nodes"] = sum(int(row.order_union) for row in store.stats().values())
+        graph = FairGraph(store)  # after HP: it touches every local graph
+    finally:
+        store.close()
+    out["flat_graph"] = {"nodes": len(graph.ids), "edges": len(graph.w),
+                         "handovers": graph.handovers, "metric": graph.metric,
+                         "build_s": graph.build_s}
+    first, cold, warm, flat_lengths = timed_set(lambda q: scipy_bounded(graph, q), queries)
+    out["scipy_bounded"] = three(first, cold, warm)
+    import networkx as nx
+
+    t0 = time.perf_counter()
+    nxg = nx.DiGraph()
+    nxg.add_weighted_edges_from(zip(graph.u.tolist(), graph.v.tolist(), graph.w.tolist(),
+                                    strict=True))
+    nx_build = time.perf_counter() - t0
+    first, cold, warm, nx_lengths = timed_set(lambda q: networkx_astar(nxg, graph, q),
+                                              queries, repeats=1)
+    out["networkx_astar"] = {**three(first, cold, warm), "build_s": nx_build}
+    ws = wshortest(root, graph, engine, queries[:slow_queries])
+    out["wshortest"] = {k: v for k, v in ws.items() if k != "lengths"}
+    out["wshortest"]["queries"] = min(slow_queries, len(queries))
+    out["flat_planners_agree"] = bool(
+        np.allclose(flat_lengths, nx_lengths) and np.allclose(ws["lengths"],
+                                                              flat_lengths[:len(ws["lengths"])]))
+    ratios = [h / f for h, f in zip(hp_lengths, flat_lengths, strict=True) if f > 0]
+    out["hp_over_flat_length"] = {"p50": statistics.median(ratios), "max": max(ratios),
+                                  "min": min(ratios)}
+    hp_cold = out["hp"]["cold"]["p50"]
+    out["speedup_cold"] = {name: out[name]["cold"]["p50"] / hp_cold
+                           for name in ("scipy_bounded", "networkx_astar", "wshortest")}
+    return out
 
 
 # ---------------------------------------------------------------------------- 3. HP vs VP
@@ -296,8 +511,9 @@ def raycast_boxes(origin: np.ndarray, boxes: np.ndarray, *, channels: int = 16,
     return origin + d[ok] * t[ok, None]
 
 
-def hp_vs_vp(root: Path, n: int, engine: str, n_queries: int, seed: int) -> dict[str, Any]:
-    store = synthetic_lsg(root / f"vp-{n}", n, engine=engine)
+def hp_vs_vp(cache: Path, n: int, engine: str, n_queries: int, seed: int) -> dict[str, Any]:
+    path, _ = cached_synthetic(cache, n, engine)
+    store = MissionStore.open(path, read_only=True)
     try:
         targets = store.local_graph(Layer.TARGET)
         centres = targets.positions[1:]
@@ -310,77 +526,108 @@ def hp_vs_vp(root: Path, n: int, engine: str, n_queries: int, seed: int) -> dict
             for k in range(1, poses.order, 5):
                 origin = poses.positions[k].copy()
                 scans.append((origin, raycast_boxes(origin, boxes)))
-        octo = occupancy_from_octomap(scans)  # the paper's map; numpy carving for comparison
         numpy_grid = occupancy_from_scans(scans)
-        grid = octo
+        try:  # the paper's map; numpy carving for comparison
+            grid, builder = occupancy_from_octomap(scans), "octomap"
+        except LSGError:
+            grid, builder = numpy_grid, "numpy"
+        vmap = volumetric_map(grid)
         rng = random.Random(seed)
-        rows = []
-        for _ in range(n_queries):
+        queries = []
+        while len(queries) < n_queries + 1:
             a, b = rng.sample(range(n), 2)
-            start_id = f"car-{a}/Level-0/pose-{rng.randrange(40)}"
-            start = store.local_graph(Layer.POSE, f"car-{a}/Level-0").pose_of(start_id)
-            goal = f"car-{b}/Level-0/pose-{rng.randrange(40)}"
-            terminal = Terminal(f"car-{b}", f"car-{b}/Level-0", goal)
-            plan_route(store, start, terminal)  # warm
-            t0 = time.perf_counter_ns()
-            route = plan_route(store, start, terminal)
-            hp_s = (time.perf_counter_ns() - t0) / 1e9
-            path = plan_volumetric(grid, start[:3], route.waypoints[-1][:3])
-            numpy_path = plan_volumetric(numpy_grid, start[:3], route.waypoints[-1][:3])
-            hp_len = float(np.linalg.norm(np.diff(np.vstack([start[:3], route.waypoints[:, :3]]),
-                                                  axis=0), axis=1).sum())
-            rows.append({"hp_s": hp_s, "vp_total_s": path.total_s, "vp_search_s": path.search_s,
-                         "vp_map_s": path.map_s, "hp_length": hp_len, "vp_length": path.length,
-                         "vp_numpy_total_s": numpy_path.total_s,
-                         "vp_numpy_length": numpy_path.length})
-        return {
-            "targets": n, "scans": len(scans), "voxels": int(np.prod(grid.shape)),
-            "map_numpy_s": numpy_grid.build_s, "map_octomap_s": octo.build_s,
-            "occupied_voxels": {"octomap": int((octo.state == 2).sum()),
-                                "numpy": int((numpy_grid.state == 2).sum())},
-            "free_voxels": {"octomap": int((octo.state == 1).sum()),
-                            "numpy": int((numpy_grid.state == 1).sum())},
-            "hp_ms": pct([r["hp_s"] * 1e3 for r in rows]),
-            "vp_total_ms": pct([r["vp_total_s"] * 1e3 for r in rows]),
-            "vp_search_ms": pct([r["vp_search_s"] * 1e3 for r in rows]),
-            "speedup_with_map": statistics.median(r["vp_total_s"] / r["hp_s"] for r in rows),
-            "speedup_search_only": statistics.median(r["vp_search_s"] / r["hp_s"] for r in rows),
-            "vp_over_hp_length": statistics.median(r["vp_length"] / r["hp_length"] for r in rows),
-            "vp_numpy_total_ms": pct([r["vp_numpy_total_s"] * 1e3 for r in rows]),
-            "vp_numpy_over_hp_length": statistics.median(
-                r["vp_numpy_length"] / r["hp_length"] for r in rows),
-        }
+            queries.append({"start": f"car-{a}/Level-0/pose-{rng.randrange(40)}",
+                            "goal": f"car-{b}/Level-0/pose-{rng.randrange(40)}"})
     finally:
         store.close()
+    store = MissionStore.open(path, read_only=True)  # HP's first plan after a fresh open
+    try:
+        def hp(query: Query) -> tuple[np.ndarray, float]:
+            start = np.asarray(start_pose(store, query["start"]))
+            goal = query["goal"]
+            terminal = Terminal(goal.split("/")[0], goal.rsplit("/", 1)[0], goal)
+            route = plan_route(store, start, terminal)
+            pts = np.vstack([start[:3], route.waypoints[:, :3]])
+            return pts[-1], float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
+        hp_first, hp_cold, hp_warm, hp_answers = timed_set(hp, queries)
+        ends = {q["goal"]: a[0] for q, a in zip(queries, hp_answers, strict=True)}
+        starts = {q["start"]: np.asarray(start_pose(store, q["start"]))[:3] for q in queries}
+    finally:
+        store.close()
+
+    def vp(query: Query) -> float:
+        return plan_volumetric(vmap, starts[query["start"]], ends[query["goal"]]).length
+
+    vp_first, vp_cold, vp_warm, vp_lengths = timed_set(vp, queries)
+    ratios = [v / h[1] for v, h in zip(vp_lengths, hp_answers, strict=True) if h[1] > 0]
+    return {
+        "targets": n, "scans": len(scans), "voxels": int(np.prod(grid.shape)),
+        "map_builder": builder, "map_numpy_s": numpy_grid.build_s, "map_s": grid.build_s,
+        "field_s": vmap.field.build_s, "graph_s": vmap.graph_s, "vp_build_s": vmap.build_s,
+        "occupied_voxels": {"map": int((grid.state == 2).sum()),
+                            "numpy": int((numpy_grid.state == 2).sum())},
+        "hp": three(hp_first, hp_cold, hp_warm),
+        "vp": three(vp_first, vp_cold, vp_warm),
+        "speedup_cold": statistics.median(vp_cold) / statistics.median(hp_cold),
+        "vp_over_hp_length": statistics.median(ratios),
+    }
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="10,100,1000")
-    parser.add_argument("--queries", type=int, default=200)
+    parser.add_argument("--queries", type=int, default=100, help="cold queries per size")
+    parser.add_argument("--first-runs", type=int, default=3,
+                        help="fresh processes timing HP's first query after open")
     parser.add_argument("--slow-queries", type=int, default=10,
-                        help="queries for networkx and WSHORTEST (slow at scale)")
-    parser.add_argument("--repeats", type=int, default=200)
+                        help="queries of the same set for WSHORTEST (slow at scale)")
+    parser.add_argument("--repeats", type=int, default=200, help="Table I repeats")
     parser.add_argument("--vp-targets", type=int, default=10)
+    parser.add_argument("--vp-queries", type=int, default=20)
     parser.add_argument("--engine", default="ladybug")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--cache", type=Path,
+                        default=Path(tempfile.gettempdir()) / "lsg-bench-planning",
+                        help="where synthetic missions are kept between runs")
+    parser.add_argument("--first-child", nargs=2, metavar=("MISSION", "QUERY"),
+                        help=argparse.SUPPRESS)  # internal: one fresh-process first query
     args = parser.parse_args()
+    if args.first_child:
+        print(json.dumps(first_child(Path(args.first_child[0]), json.loads(args.first_child[1]))))
+        return 0
     with tempfile.TemporaryDirectory(prefix="lsg-bench-planning-") as tmp:
         root = Path(tmp)
         result = {
-            "benchmark": "planning", "engine": args.engine,
+            "benchmark": "planning", "engine": args.engine, "load_average_before": load(),
             "table_one": table_one(root, args.repeats),
-            "synthetic": [synthetic(root, int(n), args.queries, args.slow_queries, args.engine,
-                                    args.seed) for n in args.sizes.split(",")],
-            "hp_vs_vp": hp_vs_vp(root, args.vp_targets, args.engine, 10, args.seed),
+            "synthetic": [synthetic(args.cache, root, int(n), args.queries, args.slow_queries,
+                                    args.first_runs, args.engine, args.seed)
+                          for n in args.sizes.split(",")],
+            "hp_vs_vp": hp_vs_vp(args.cache, args.vp_targets, args.engine, args.vp_queries,
+                                 args.seed),
         }
+    result["load_average_after"] = load()
     print(json.dumps(result, indent=2))
     print_tables(result)
     return 0
 
 
+def load() -> str:
+    """The 1/5/15-minute load average: timings on a shared machine are read against it."""
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except (AttributeError, OSError):
+        return "n/a"
+
+
+TARGETS_1000 = {"first_ms": 50.0, "cold_p50_ms": 1.0}  # issue #15, at 1,000 targets
+
+
 def print_tables(result: dict[str, Any]) -> None:
-    print("\nTable I on the two-car LSG (HP here; paper on a Jetson Orin in brackets)")
+    print(f"\nload average before {result['load_average_before']}, after "
+          f"{result['load_average_after']} (1/5/15 min)")
+    print("Table I on the two-car LSG (HP here; paper on a Jetson Orin in brackets)")
     print(f"{'query':<46} | {'Target ms':>10} {'m':>7} {'E/N':>6} | {'Pose ms':>8} {'m':>7} "
           f"{'E/N':>7} | {'paper target ms':>15} {'paper pose ms':>13}")
     for row in result["table_one"]:
@@ -396,31 +643,48 @@ def print_tables(result: dict[str, Any]) -> None:
               + (f"{p['time_ms']:8.4f} {p['length']:7.3f} {p['edges_nodes']:>7}" if p
                  else f"{'Nil':>8} {'Nil':>7} {'-':>7}")
               + f" | {pt[0] if pt else 'Nil':>15} {pp[0] if pp else 'Nil':>13}")
-    print("\nSynthetic LSGs: HP end-to-end (parse + resolve + plan) vs flat planners over the "
-          "union graph (ms, p50 / p99)")
-    print(f"{'targets':>7} {'nodes':>9} | {'HP':>15} {'HP plan only':>15} {'HP lazy':>15} "
-          f"{'HP/segment µs':>13} | "
-          f"{'scipy':>15} {'networkx':>15} {'WSHORTEST':>17} | {'x best flat':>11} "
-          f"{'x lazy':>8}")
-    def pp(r: dict[str, Any], k: str) -> str:
-        return f"{r[k]['p50']:7.3f}/{r[k]['p99']:7.3f}"
-
+    print("\nSynthetic LSGs, same queries for every planner (ms; first = first query after "
+          "open / after the graph is built; cold p50 = a new pair each time; warm p50 = a "
+          "repeat)")
+    print(f"{'targets':>7} {'planner':<34} {'first':>9} {'cold p50':>9} {'cold p99':>9} "
+          f"{'warm p50':>9} {'build s':>8} {'x HP cold':>9}")
+    names = {"hp": "HP (parse + resolve + plan)", "scipy_bounded": "flat scipy Dijkstra, bounded",
+             "networkx_astar": "flat networkx astar_path", "wshortest": "flat engine WSHORTEST*"}
     for r in result["synthetic"]:
-        print(f"{r['targets']:>7} {r['nodes']:>9} | {pp(r, 'hp_ms')} {pp(r, 'hp_plan_only_ms')} "
-              f"{pp(r, 'hp_lazy_ms')} "
-              f"{r['hp_segment_us']['p50']:13.1f} | {pp(r, 'scipy_ms')} {pp(r, 'networkx_ms')} "
-              f"{r['wshortest_ms']['p50']:8.1f}/{r['wshortest_ms']['p99']:8.1f} | "
-              f"{r['speedup_vs_best_flat']:11.0f} {r['speedup_lazy_vs_best_flat']:8.0f}")
+        for key, name in names.items():
+            row = r[key]
+            build = r["flat_graph"]["build_s"] if key == "scipy_bounded" else row.get("build_s")
+            speed = r["speedup_cold"].get(key)
+            print(f"{r['targets']:>7} {name:<34} {row['first_ms']:9.3f} {row['cold']['p50']:9.3f} "
+                  f"{row['cold']['p99']:9.3f} {row['warm']['p50']:9.3f} "
+                  f"{'' if build is None else f'{build:8.2f}':>8} "
+                  f"{'' if speed is None else f'{speed:9.1f}':>9}")
+        hp = r["hp"]
+        print(f"{'':>7} HP stages cold p50: " + ", ".join(
+            f"{k} {v:.3f}" for k, v in hp["cold_stages_p50"].items())
+            + f"; first in a fresh process (open {r['hp_first']['open_s']:.2f} s): " + ", ".join(
+            f"{k} {v:.1f}" for k, v in r["hp_first"]["stages_p50"].items())
+            + f"; HP/flat length p50 {r['hp_over_flat_length']['p50']:.3f} "
+            f"(max {r['hp_over_flat_length']['max']:.3f}); flat planners agree: "
+            f"{r['flat_planners_agree']}; {r['lsg_nodes']:,} LSG nodes, flat graph "
+            f"{r['flat_graph']['nodes']:,} nodes")
+        if r["targets"] == 1000:
+            ok_first = hp["first_ms"] <= TARGETS_1000["first_ms"]
+            ok_cold = hp["cold"]["p50"] <= TARGETS_1000["cold_p50_ms"]
+            print(f"{'':>7} targets at 1,000: first <= 50 ms "
+                  f"{'met' if ok_first else 'NOT met'} ({hp['first_ms']:.1f}), cold p50 <= 1 ms "
+                  f"{'met' if ok_cold else 'NOT met'} ({hp['cold']['p50']:.3f})")
+    print("  * WSHORTEST on the first --slow-queries of the same set")
     v = result["hp_vs_vp"]
     print(f"\nHP vs VP on a {v['targets']}-target scene ({v['voxels']:,} voxels of 0.8 m, "
-          f"{v['scans']} scans): map numpy {v['map_numpy_s']:.2f} s, OctoMap "
-          f"{v['map_octomap_s']:.2f} s; occupied voxels numpy {v['occupied_voxels']['numpy']:,}, "
-          f"OctoMap {v['occupied_voxels']['octomap']:,} (its probabilistic fusion frees "
-          f"voxels that grazing rays cross)")
-    print(f"  HP {v['hp_ms']['p50']:.3f} ms | VP {v['vp_total_ms']['p50']:.0f} ms with map, "
-          f"{v['vp_search_ms']['p50']:.0f} ms search only | x{v['speedup_with_map']:.0f} with map,"
-          f" x{v['speedup_search_only']:.0f} search only | VP/HP length "
-          f"{v['vp_over_hp_length']:.2f} (numpy map: {v['vp_numpy_over_hp_length']:.2f})")
+          f"{v['scans']} scans, {v['map_builder']} map): VP built once in {v['vp_build_s']:.2f} s "
+          f"(map {v['map_s']:.2f}, cost field {v['field_s']:.2f}, graph {v['graph_s']:.2f}; "
+          f"numpy map {v['map_numpy_s']:.2f})")
+    for key, name in (("hp", "HP (plan)"), ("vp", "VP goal-directed search")):
+        row = v[key]
+        print(f"  {name:<26} first {row['first_ms']:8.3f}  cold p50 {row['cold']['p50']:8.3f}  "
+              f"warm p50 {row['warm']['p50']:8.3f} ms")
+    print(f"  VP/HP cold x{v['speedup_cold']:.0f}; VP/HP length {v['vp_over_hp_length']:.2f}")
 
 
 if __name__ == "__main__":

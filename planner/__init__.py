@@ -27,11 +27,13 @@ from ._volumetric import (
     UNKNOWN,
     CostField,
     OccupancyGrid,
+    VolumetricMap,
     VolumetricPath,
     cost_field,
     occupancy_from_octomap,
     occupancy_from_scans,
     plan_volumetric,
+    volumetric_map,
 )
 from .ports import Frame, Instance, Intrinsics, MoveResult, Robot, Segmenter, as_pose
 
@@ -53,6 +55,7 @@ __all__ = [
     "Segment",
     "Segmenter",
     "Terminal",
+    "VolumetricMap",
     "VolumetricPath",
     "as_pose",
     "cost_field",
@@ -62,4 +65,5 @@ __all__ = [
     "plan_route",
     "plan_volumetric",
     "shortest_path",
+    "volumetric_map",
 ]

@@ -13,7 +13,14 @@ The paper compared its hierarchical planner against D*+ (LTU-RAI/Dsp) on an Octo
 - **edges**: 26-connected neighbours a, b cost (1 + (c_a + c_b)/2)·|a − b|; occupied cells are
   left out of the graph (their cost would dominate any path anyway).
 - **search**: the graph is built vectorised as a sparse matrix and searched with scipy's C
-  Dijkstra from the start; the times of map, cost field, graph and search are reported apart.
+  Dijkstra from the start, goal-directed: the search stops at a cost limit that starts at a
+  lower bound of the goal's cost (every metre costs at least 2) and doubles until the goal is
+  reached, so a query explores the cells around the start–goal line, not the whole map (its
+  distances are exact: a limited Dijkstra settles every cell under the limit).
+- **map once, search per query**: :func:`volumetric_map` builds the cost field and the graph
+  once (as D*+ keeps its map); :func:`plan_volumetric` takes that map, or a bare grid and then
+  builds them inside the call. The times of map, cost field, graph and search are reported
+  apart.
 """
 
 from __future__ import annotations
@@ -30,12 +37,13 @@ from lsg_db import MissingExtraError
 
 from ._route import PlanningError
 
-__all__ = ["CostField", "OccupancyGrid", "VolumetricPath", "cost_field", "occupancy_from_octomap",
-           "occupancy_from_scans", "plan_volumetric"]
+__all__ = ["CostField", "OccupancyGrid", "VolumetricMap", "VolumetricPath", "cost_field",
+           "occupancy_from_octomap", "occupancy_from_scans", "plan_volumetric", "volumetric_map"]
 
 FloatArray = npt.NDArray[np.float64]
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 FREE_COST, UNKNOWN_COST, OCCUPIED_COST = 1.0, 10_000.0, 2e9
+_MIN_COST_PER_METRE = 1.0 + FREE_COST  # (1 + (c_a + c_b)/2) with both cells free
 
 
 @dataclass(frozen=True)
@@ -195,9 +203,37 @@ def _graph(field: CostField) -> sparse.csr_matrix:
 
 
 @dataclass(frozen=True)
+class VolumetricMap:
+    """A grid with its cost field and 26-connected search graph, built once and searched by
+    every query (:func:`volumetric_map`)."""
+
+    grid: OccupancyGrid
+    field: CostField
+    graph: sparse.csr_matrix
+    graph_s: float
+    component: npt.NDArray[np.int32]  # connected component of each cell
+
+    @property
+    def build_s(self) -> float:
+        """Map, cost field and graph building, seconds."""
+        return self.grid.build_s + self.field.build_s + self.graph_s
+
+
+def volumetric_map(grid: OccupancyGrid, *, risk: int = 2) -> VolumetricMap:
+    """The cost field and search graph of ``grid`` (D*+'s costs, ``risk`` voxels of risk
+    zone), for many :func:`plan_volumetric` queries."""
+    field = cost_field(grid, risk=risk)
+    t0 = time.perf_counter()
+    graph = _graph(field)
+    _, component = csgraph.connected_components(graph, directed=False)
+    return VolumetricMap(grid, field, graph, time.perf_counter() - t0, component)
+
+
+@dataclass(frozen=True)
 class VolumetricPath:
     """A VP path: voxel centres from start to goal, its length and cost, and the time spent
-    building the map, the cost field, the graph, and searching."""
+    building the map, the cost field, the graph, and searching (the building times are 0 when
+    the query was given a prebuilt :class:`VolumetricMap`)."""
 
     points: FloatArray
     length: float
@@ -212,30 +248,50 @@ class VolumetricPath:
         return self.map_s + self.field_s + self.graph_s + self.search_s
 
 
+def _bounded_dijkstra(graph: sparse.csr_matrix, s: int, g: int, bound: float
+                      ) -> tuple[FloatArray, npt.NDArray[np.int32]]:
+    """Dijkstra from ``s`` stopped at a cost limit that starts at ``bound`` (a lower bound of
+    the goal's cost) and doubles until ``g`` is settled (``g`` must be reachable)."""
+    limit = max(bound * 1.25, 1e-9)
+    while True:
+        dist, pred = csgraph.dijkstra(graph, indices=s, return_predecessors=True, limit=limit)
+        if np.isfinite(dist[g]):
+            return dist, pred
+        limit *= 2.0
+
+
 def plan_volumetric(
-    grid: OccupancyGrid, start: FloatArray, goal: FloatArray, *, risk: int = 2
+    grid: OccupancyGrid | VolumetricMap, start: FloatArray, goal: FloatArray, *, risk: int = 2
 ) -> VolumetricPath:
-    """Shortest path under D*+'s costs from ``start`` to ``goal`` (world points)."""
-    field = cost_field(grid, risk=risk)
-    t0 = time.perf_counter()
-    graph = _graph(field)
-    graph_s = time.perf_counter() - t0
-    s = np.ravel_multi_index(grid.index_of(start), grid.shape)
-    g = np.ravel_multi_index(grid.index_of(goal), grid.shape)
+    """Shortest path under D*+'s costs from ``start`` to ``goal`` (world points).
+
+    ``grid`` is a prebuilt :class:`VolumetricMap` (searched only; ``risk`` is the map's), or an
+    :class:`OccupancyGrid` whose cost field and graph are then built inside the call and timed.
+    """
+    if isinstance(grid, VolumetricMap):
+        vmap, built = grid, False
+    else:
+        vmap, built = volumetric_map(grid, risk=risk), True
+    occupancy = vmap.grid
+    s = int(np.ravel_multi_index(occupancy.index_of(start), occupancy.shape))
+    g = int(np.ravel_multi_index(occupancy.index_of(goal), occupancy.shape))
     for name, cell in (("start", s), ("goal", g)):
-        if grid.state.reshape(-1)[cell] == OCCUPIED:
+        if occupancy.state.reshape(-1)[cell] == OCCUPIED:
             raise PlanningError(f"the {name} lies in an occupied voxel")
     t0 = time.perf_counter()
-    dist, pred = csgraph.dijkstra(graph, indices=int(s), return_predecessors=True,
-                                  min_only=False)
-    search_s = time.perf_counter() - t0
-    if not np.isfinite(dist[g]):
+    if vmap.component[s] != vmap.component[g]:
         raise PlanningError("no volumetric path: the goal is cut off by obstacles")
-    path = [int(g)]
+    ends = occupancy.centre_of(np.array([s, g], dtype=np.int64))
+    bound = _MIN_COST_PER_METRE * float(np.linalg.norm(ends[1] - ends[0]))
+    dist, pred = _bounded_dijkstra(vmap.graph, s, g, bound)
+    search_s = time.perf_counter() - t0
+    path = [g]
     while path[-1] != s:
         path.append(int(pred[path[-1]]))
     path.reverse()
-    points = grid.centre_of(np.asarray(path, dtype=np.int64))
+    points = occupancy.centre_of(np.asarray(path, dtype=np.int64))
     length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
-    return VolumetricPath(points, length, float(dist[g]), grid.build_s, field.build_s, graph_s,
-                          search_s)
+    if built:
+        return VolumetricPath(points, length, float(dist[g]), occupancy.build_s,
+                              vmap.field.build_s, vmap.graph_s, search_s)
+    return VolumetricPath(points, length, float(dist[g]), 0.0, 0.0, 0.0, search_s)

@@ -131,18 +131,28 @@ class LabelIndex:
         return target
 
     def contents(self, level: str) -> LevelIndex:
-        """(pose, feature) labels of a level: values are Terminals."""
+        """(pose, feature) labels of a level: values are Terminals, made only for the labels
+        looked up (a level holds hundreds of features; a question names one)."""
         found = self._contents.get(level)
         if found is None:
-            found = LevelIndex()
             target = self.target_of_level(level)
             poses = self.view.local_graph(Layer.POSE, level)
+
+            def pose_terminal(pose: str) -> Terminal:
+                return Terminal(target, level, pose)
+
+            def feature_terminal(pair: tuple[str, str]) -> Terminal:
+                return Terminal(target, level, pair[0], pair[1])
+
+            pose_labels = RowLabels(pose_terminal)
+            feature_labels = RowLabels(feature_terminal)
+            by_pose, by_feature = pose_labels.by_label, feature_labels.by_label
             for pose, label in zip(poses.ids[1:], poses.labels[1:], strict=True):
-                found.poses.add(label, Terminal(target, level, pose))
+                by_pose.setdefault(label, []).append(pose)
                 features = self.view.local_graph(Layer.FEATURE, pose)
                 for feature, flabel in zip(features.ids[1:], features.labels[1:], strict=True):
-                    found.features.add(flabel, Terminal(target, level, pose, feature))
-            self._contents[level] = found
+                    by_feature.setdefault(flabel, []).append((pose, feature))
+            found = self._contents[level] = LevelIndex(pose_labels, feature_labels)
         return found
 
     # --- mission-wide (built once, on the first reference that needs them)

@@ -52,6 +52,7 @@ FloatArray = npt.NDArray[np.float64]
 HANDOVER_STANDOFF = 2.5  # metres short of a detected target's position estimate
 _POSE_INDEX = "planner/pose-index"  # names of the planner's values in LSGView.derived
 _MEMO = "planner/handover-memo"
+_WALKS = "planner/landmark-walks"
 
 
 def shortest_path(
@@ -116,12 +117,19 @@ class _PoseIndex:
 
 
 def _build_pose_index(view: LSGView) -> _PoseIndex | None:
+    inspected = view.targets(Status.INSPECTED)
+    levels_of: dict[str, list[str]] = {t: [] for t in inspected}
+    ids, _, parents = view.nodes(Layer.LEVEL)  # one bulk read, not a Level graph per target
+    for level, target in zip(ids, parents, strict=True):
+        found = levels_of.get(target) if target is not None else None
+        if found is not None:
+            found.append(level)
     poses: list[str] = []
     levels: list[str] = []
     targets: list[str] = []
     points: list[FloatArray] = []
-    for target in view.targets(Status.INSPECTED):
-        for level in view.local_graph(Layer.LEVEL, target).children:
+    for target in inspected:
+        for level in levels_of[target]:
             g = view.local_graph(Layer.POSE, level)
             poses += g.children
             levels += [level] * (g.order - 1)
@@ -145,6 +153,14 @@ def _memo(view: LSGView) -> dict[tuple[str, ...], str]:
     the view's graph like the pose index."""
     memo: dict[tuple[str, ...], str] = view.derived(_MEMO, lambda _view: {})
     return memo
+
+
+def _walks(view: LSGView) -> dict[tuple[Layer, str, str, str], tuple[tuple[int, ...], float]]:
+    """Local routes across intermediate landmarks (entry pose to exit pose), kept with the
+    view's graph: routes between different pairs share most of their landmarks."""
+    walks: dict[tuple[Layer, str, str, str], tuple[tuple[int, ...], float]] = view.derived(
+        _WALKS, lambda _view: {})
+    return walks
 
 
 def localise(view: LSGView, position: Sequence[float], *, snap_radius: float = 1.0) -> Place:
@@ -174,6 +190,7 @@ class _Planner:
         self.view = view
         self.expand_landmarks = expand_landmarks
         self.memo = _memo(view)
+        self.walks = _walks(view)
         self.segments: list[Segment] = []
         self.blocks: list[FloatArray] = []  # waypoint poses, one block per move
         self.last_node: str | None = None
@@ -204,15 +221,27 @@ class _Planner:
     def position(self, layer: Layer, parent: str, node: str) -> FloatArray:
         return self.view.local_graph(layer, parent).position_of(node)
 
-    def walk(self, layer: Layer, parent: str, source: str, target: str) -> None:
+    def walk(self, layer: Layer, parent: str, source: str, target: str, *,
+             remember: bool = False) -> None:
+        """Plan one local route and append it. ``remember`` keeps the path with the view's
+        graph for later questions (the crossings of intermediate landmarks, which many routes
+        share); the start's and the goal's walks are not kept."""
         start = time.perf_counter_ns()
         graph = self.view.local_graph(layer, parent)
-        try:
-            i, j = graph.index[source], graph.index[target]
-        except KeyError as exc:
-            raise PlanningError(f"{exc.args[0]!r} is not in the {layer.name.title()} graph of "
-                                f"{parent!r}") from None
-        path, length = shortest_path(graph, i, j)
+        key = (layer, parent, source, target)
+        known = self.walks.get(key) if remember else None
+        if known is None:
+            try:
+                i, j = graph.index[source], graph.index[target]
+            except KeyError as exc:
+                raise PlanningError(f"{exc.args[0]!r} is not in the {layer.name.title()} graph "
+                                    f"of {parent!r}") from None
+            found, length = shortest_path(graph, i, j)
+            path = tuple(found)
+            if remember:
+                self.walks[key] = (path, length)
+        else:
+            path, length = known
         elapsed = (time.perf_counter_ns() - start) / 1e6
         nodes = tuple(graph.ids[k] for k in path)
         self.segments.append(Segment(layer, parent, nodes, float(length), elapsed, graph.size,
@@ -303,7 +332,7 @@ class _Planner:
             if exit_pose is None:
                 exit_pose = memo[key] = self.nearest_pose(
                     level0, targets.position_of(route[k + 1]))
-            self.walk(Layer.POSE, level0, entry, exit_pose)
+            self.walk(Layer.POSE, level0, entry, exit_pose, remember=True)
         return self.nearest_pose(self.level0(route[-1]), self.current_position(fallback))
 
     def handover(self, point: FloatArray, orientation: FloatArray | None,

@@ -10,7 +10,15 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from lsg_db import EdgeKind, Layer, MissionStore, Status, UnknownNodeError, ValidationError
+from lsg_db import (
+    EdgeKind,
+    Layer,
+    MissionStore,
+    Status,
+    UnknownNodeError,
+    ValidationError,
+    synthetic_lsg,
+)
 from planner import NoRouteError, Place, Terminal, localise, plan_route
 
 
@@ -231,3 +239,79 @@ def test_lazy_landmarks_plan_only_the_ends(random_lsg: MissionStore) -> None:
         assert crossed <= {source, goal}
         if len(full.landmarks) > 2:
             assert len(lazy.segments) < len(full.segments)
+
+
+@pytest.mark.parametrize("random_lsg", range(4), indirect=True)
+def test_localise_finds_the_nearest_pose_of_any_inspected_target(random_lsg: MissionStore) -> None:
+    """Against brute force over every view pose of every inspected target's every level."""
+    store = random_lsg
+    points, owners = [], []
+    for target in store.local_graph(Layer.TARGET).children:
+        if store.status(target) is not Status.INSPECTED:
+            continue
+        for level in store.local_graph(Layer.LEVEL, target).children:
+            g = store.local_graph(Layer.POSE, level)
+            for pose in g.children:
+                points.append(g.position_of(pose))
+                owners.append((target, level, pose))
+    xyz = np.array(points)
+    rng = np.random.default_rng(1)
+    probes = [xyz[k] + rng.normal(0, 0.3, 3) for k in rng.integers(len(xyz), size=25)]
+    probes += [rng.uniform(-60, 60, 3) for _ in range(10)]
+    for p in probes:
+        d = np.linalg.norm(xyz - p, axis=1)
+        k = int(np.argmin(d))
+        place = localise(store, p, snap_radius=1.0)
+        if d[k] <= 1.0:
+            assert (place.target, place.level, place.pose) == owners[k]
+            assert place.distance == pytest.approx(d[k])
+        else:
+            assert place.pose is None and place.distance == pytest.approx(d[k])
+
+
+def test_new_and_repeated_questions_get_the_routes_of_a_fresh_store(tmp_path: Path) -> None:
+    """The landmark crossings kept for later questions change no answer. On a 4×4 grid of
+    targets (inner ones have four neighbours, so one entry pose leads to several exits), every
+    route asked in one order, then again, and in the reverse order on a second open of the
+    mission (other kept crossings at each question) is the same; and every hand-over leaves at
+    the Level-0 pose nearest the next landmark and enters at the pose nearest that exit (brute
+    force over the poses)."""
+    store = synthetic_lsg(tmp_path / "grid", 16, levels=2, poses=8, features=1)
+    targets = store.local_graph(Layer.TARGET)
+    questions = []
+    for a, b in itertools.permutations(range(16), 2):
+        start = last_pose(store, f"car-{a}/Level-1")
+        goal_level = f"car-{b}/Level-0"
+        questions.append((start, Terminal(f"car-{b}", goal_level, f"{goal_level}/pose-3")))
+
+    def answer(route: object) -> list[tuple[str, str, tuple[str, ...], float]]:
+        return [(s.layer.value, s.parent, s.nodes, round(s.length, 9))
+                for s in route.segments]  # type: ignore[attr-defined]
+
+    routes = [plan_route(store, s, t) for s, t in questions]
+    forward = [answer(r) for r in routes]
+    again = [answer(plan_route(store, s, t)) for s, t in questions]
+    crossings = 0
+    for route in routes:
+        poses = [s for s in route.segments if s.layer is Layer.POSE]
+        for x, y in itertools.pairwise(poses):
+            tx, ty = store.parent_of(x.parent), store.parent_of(y.parent)
+            if tx == ty:
+                continue
+            gx = store.local_graph(Layer.POSE, x.parent)
+            gy = store.local_graph(Layer.POSE, y.parent)
+            toward = targets.position_of(ty)  # type: ignore[arg-type]
+            exit_pose = min(gx.children, key=lambda p: np.linalg.norm(gx.position_of(p) - toward))
+            here = gx.position_of(exit_pose)
+            entry = min(gy.children, key=lambda p: np.linalg.norm(gy.position_of(p) - here))
+            assert (x.nodes[-1], y.nodes[0]) == (exit_pose, entry)
+            crossings += 1
+    assert crossings > len(questions)  # most routes cross intermediate landmarks
+    path = store.path
+    store.close()
+    other = MissionStore.open(path, read_only=True)
+    try:
+        backward = [answer(plan_route(other, s, t)) for s, t in reversed(questions)]
+    finally:
+        other.close()
+    assert forward == again == backward[::-1]

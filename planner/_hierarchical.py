@@ -137,8 +137,10 @@ def _build_pose_index(view: LSGView) -> _PoseIndex | None:
             points.append(g.positions[1:])
     if not poses:
         return None
-    return _PoseIndex(cKDTree(np.concatenate(points)), tuple(poses), tuple(levels),
-                      tuple(targets))
+    # an unbalanced tree with larger leaves builds ~3x faster and answers as fast here
+    tree = cKDTree(np.concatenate(points), leafsize=64, balanced_tree=False,
+                   compact_nodes=False)
+    return _PoseIndex(tree, tuple(poses), tuple(levels), tuple(targets))
 
 
 def _pose_index(view: LSGView) -> _PoseIndex | None:
@@ -155,11 +157,39 @@ def _memo(view: LSGView) -> dict[tuple[str, ...], str]:
     return memo
 
 
-def _walks(view: LSGView) -> dict[tuple[Layer, str, str, str], tuple[tuple[int, ...], float]]:
+@dataclass(frozen=True, slots=True)
+class _Step:
+    """One local route as a segment needs it: node ids, length, the graph's |E| and |N|, and
+    for a pose graph the waypoint poses it drives through (the parent left out) with their
+    ids."""
+
+    nodes: tuple[str, ...]
+    length: float
+    size: int
+    order: int
+    block: FloatArray
+    block_ids: tuple[str, ...]
+
+
+def _step(graph: LocalGraph, source: str, target: str) -> _Step:
+    try:
+        i, j = graph.index[source], graph.index[target]
+    except KeyError as exc:
+        raise PlanningError(f"{exc.args[0]!r} is not in the {graph.layer.name.title()} graph "
+                            f"of {graph.parent!r}") from None
+    path, length = shortest_path(graph, i, j)
+    ids = graph.ids
+    rows = [k for k in path if k != 0] if graph.layer is Layer.POSE else []
+    block = graph.poses[rows] if rows else np.empty((0, 7))
+    block.flags.writeable = False
+    return _Step(tuple(ids[k] for k in path), float(length), graph.size, graph.order, block,
+                 tuple(ids[k] for k in rows))
+
+
+def _walks(view: LSGView) -> dict[tuple[Layer, str, str, str], _Step]:
     """Local routes across intermediate landmarks (entry pose to exit pose), kept with the
     view's graph: routes between different pairs share most of their landmarks."""
-    walks: dict[tuple[Layer, str, str, str], tuple[tuple[int, ...], float]] = view.derived(
-        _WALKS, lambda _view: {})
+    walks: dict[tuple[Layer, str, str, str], _Step] = view.derived(_WALKS, lambda _view: {})
     return walks
 
 
@@ -223,36 +253,28 @@ class _Planner:
 
     def walk(self, layer: Layer, parent: str, source: str, target: str, *,
              remember: bool = False) -> None:
-        """Plan one local route and append it. ``remember`` keeps the path with the view's
-        graph for later questions (the crossings of intermediate landmarks, which many routes
-        share); the start's and the goal's walks are not kept."""
+        """Plan one local route and append it. ``remember`` keeps the route with the view's
+        graph for later questions: routes whose ends are frontier nodes or hand-over poses
+        (crossings of intermediate landmarks, walks between levels), which depend on the graph
+        alone and are bounded in number; walks from the robot's pose or to the goal pose, which
+        differ with every question, are not kept."""
         start = time.perf_counter_ns()
-        graph = self.view.local_graph(layer, parent)
         key = (layer, parent, source, target)
-        known = self.walks.get(key) if remember else None
-        if known is None:
-            try:
-                i, j = graph.index[source], graph.index[target]
-            except KeyError as exc:
-                raise PlanningError(f"{exc.args[0]!r} is not in the {layer.name.title()} graph "
-                                    f"of {parent!r}") from None
-            found, length = shortest_path(graph, i, j)
-            path = tuple(found)
+        step = self.walks.get(key) if remember else None
+        if step is None:
+            step = _step(self.view.local_graph(layer, parent), source, target)
             if remember:
-                self.walks[key] = (path, length)
-        else:
-            path, length = known
+                self.walks[key] = step
         elapsed = (time.perf_counter_ns() - start) / 1e6
-        nodes = tuple(graph.ids[k] for k in path)
-        self.segments.append(Segment(layer, parent, nodes, float(length), elapsed, graph.size,
-                                     graph.order))
-        if layer is Layer.POSE:
-            rows = [k for k in path if k != 0]
-            if rows and graph.ids[rows[0]] == self.last_node:
-                rows = rows[1:]  # the previous move ended there
-            if rows:
-                self.blocks.append(graph.poses[rows])
-                self.last_node = graph.ids[rows[-1]]
+        self.segments.append(Segment(layer, parent, step.nodes, step.length, elapsed, step.size,
+                                     step.order))
+        if step.block_ids:
+            block, ids = step.block, step.block_ids
+            if ids[0] == self.last_node:
+                block, ids = block[1:], ids[1:]  # the previous move ended there
+            if ids:
+                self.blocks.append(block)
+                self.last_node = ids[-1]
 
     def add_waypoint(self, pose: FloatArray, node: str | None = None) -> None:
         if node is not None and node == self.last_node:
@@ -271,10 +293,10 @@ class _Planner:
         start = place.pose
         if place.level != level0:
             self.walk(Layer.POSE, place.level, place.pose, place.level)
-            self.walk(Layer.LEVEL, place.target, place.level, level0)
+            self.walk(Layer.LEVEL, place.target, place.level, level0, remember=True)
             start = level0
         exit_pose = self.nearest_pose(level0, toward)
-        self.walk(Layer.POSE, level0, start, exit_pose)
+        self.walk(Layer.POSE, level0, start, exit_pose, remember=start == level0)
         return exit_pose
 
     def within(self, target: str, entry: str, level: str | None, pose: str | None) -> None:
@@ -285,8 +307,8 @@ class _Planner:
             if pose is not None:
                 self.walk(Layer.POSE, level0, entry, pose)
             return
-        self.walk(Layer.POSE, level0, entry, level0)
-        self.walk(Layer.LEVEL, target, level0, goal_level)
+        self.walk(Layer.POSE, level0, entry, level0, remember=True)
+        self.walk(Layer.LEVEL, target, level0, goal_level, remember=True)
         here = self.position(Layer.POSE, level0, entry)
         self.walk(Layer.POSE, goal_level, goal_level,
                   pose if pose is not None else self.nearest_pose(goal_level, here))
@@ -404,7 +426,8 @@ def plan_route(
                 landmarks, segment = p.landmarks(place.target, via)
                 entry = p.through(place, landmarks, segment)
                 level0 = p.level0(via)
-                p.walk(Layer.POSE, level0, entry, p.nearest_pose(level0, base[:3]))
+                p.walk(Layer.POSE, level0, entry, p.nearest_pose(level0, base[:3]),
+                       remember=True)
         handover_length = p.handover(base[:3], base[3:], here)
     else:
         target = terminal.target
@@ -442,7 +465,7 @@ def _local(p: _Planner, place: Place, terminal: Terminal) -> None:
         return
     here = np.asarray(place.position)
     p.walk(Layer.POSE, place.level, place.pose, place.level)
-    p.walk(Layer.LEVEL, place.target, place.level, goal_level)
+    p.walk(Layer.LEVEL, place.target, place.level, goal_level, remember=True)
     p.walk(Layer.POSE, goal_level, goal_level,
            terminal.pose if terminal.pose is not None else p.nearest_pose(goal_level, here))
 

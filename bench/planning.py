@@ -8,6 +8,11 @@ baseline (VP), all in one run, each with three figures:
   earlier, different questions filled are kept, as in a session;
 - **warm**: the same query again (median of three repeats right after its cold run).
 
+HP's cold set is asked right after its first question (an early session, where most questions
+still touch local graphs for the first time); ``cold_settled`` is the same kind of new questions
+after ``--settle`` other ones (a session that has seen most local graphs). The flat planners
+and VP keep nothing between questions, so their cold figure is their settled one.
+
 1. The paper's field queries on the two-car LSG: HP time, length and |E|/|N| per layer (Table I;
    the paper measured 0.049–0.059 ms on the Target layer, 0.12–0.20 ms on Pose graphs of 24–47
    nodes, on a Jetson Orin).
@@ -423,14 +428,16 @@ def wshortest(root: Path, graph: FairGraph, engine: str, queries: list[Query]
 
 
 def synthetic(cache: Path, root: Path, n: int, n_queries: int, slow_queries: int,
-              first_runs: int, engine: str, seed: int) -> dict[str, Any]:
+              first_runs: int, engine: str, seed: int, settle: int) -> dict[str, Any]:
     path, built = cached_synthetic(cache, n, engine)
     store = MissionStore.open(path, read_only=True)
     try:
-        queries = make_queries(store, n, n_queries + first_runs, seed)
+        queries = make_queries(store, n, first_runs + n_queries + settle + n_queries, seed)
     finally:
         store.close()
-    first_queries, queries = queries[:first_runs], queries[first_runs:]
+    first_queries = queries[:first_runs]
+    later = queries[first_runs + n_queries:]
+    queries = queries[first_runs:first_runs + n_queries]
     out: dict[str, Any] = {"targets": n, "build_s": built, "queries": len(queries)}
     out["hp_first"] = hp_first(path, first_queries)  # fresh processes
     store = MissionStore.open(path, read_only=True)
@@ -453,6 +460,17 @@ def synthetic(cache: Path, root: Path, n: int, n_queries: int, slow_queries: int
         out["hp"]["warm_stages_p50"] = {k: statistics.median(v[2::4]) for k, v in
                                         stages.items()}
         hp_lengths = [hp_graph_length(store, r) for r in routes]
+        # the same kind of cold questions later in the session, after `settle` other ones:
+        # what a question costs once the local graphs it touches were seen before
+        for query in later[:settle]:
+            hp_query(store, query)
+        settled = []
+        for query in later[settle:]:
+            t0 = time.perf_counter_ns()
+            hp_query(store, query)
+            settled.append((time.perf_counter_ns() - t0) / 1e6)
+        out["hp"]["cold_settled"] = pct(settled)
+        out["hp"]["settle_questions"] = settle
         out["lsg_nodes"] = sum(int(row.order_union) for row in store.stats().values())
         graph = FairGraph(store)  # after HP: it touches every local graph
     finally:
@@ -583,6 +601,8 @@ def main() -> int:
     parser.add_argument("--slow-queries", type=int, default=10,
                         help="queries of the same set for WSHORTEST (slow at scale)")
     parser.add_argument("--repeats", type=int, default=200, help="Table I repeats")
+    parser.add_argument("--settle", type=int, default=1000,
+                        help="other HP questions before the settled-session cold figure")
     parser.add_argument("--vp-targets", type=int, default=10)
     parser.add_argument("--vp-queries", type=int, default=20)
     parser.add_argument("--engine", default="ladybug")
@@ -602,7 +622,7 @@ def main() -> int:
             "benchmark": "planning", "engine": args.engine, "load_average_before": load(),
             "table_one": table_one(root, args.repeats),
             "synthetic": [synthetic(args.cache, root, int(n), args.queries, args.slow_queries,
-                                    args.first_runs, args.engine, args.seed)
+                                    args.first_runs, args.engine, args.seed, args.settle)
                           for n in args.sizes.split(",")],
             "hp_vs_vp": hp_vs_vp(args.cache, args.vp_targets, args.engine, args.vp_queries,
                                  args.seed),
@@ -664,6 +684,8 @@ def print_tables(result: dict[str, Any]) -> None:
             f"{k} {v:.3f}" for k, v in hp["cold_stages_p50"].items())
             + f"; first in a fresh process (open {r['hp_first']['open_s']:.2f} s): " + ", ".join(
             f"{k} {v:.1f}" for k, v in r["hp_first"]["stages_p50"].items())
+            + f"; cold later in the session (after {hp['settle_questions']} other questions) "
+            f"p50 {hp['cold_settled']['p50']:.3f}"
             + f"; HP/flat length p50 {r['hp_over_flat_length']['p50']:.3f} "
             f"(max {r['hp_over_flat_length']['max']:.3f}); flat planners agree: "
             f"{r['flat_planners_agree']}; {r['lsg_nodes']:,} LSG nodes, flat graph "
@@ -671,9 +693,12 @@ def print_tables(result: dict[str, Any]) -> None:
         if r["targets"] == 1000:
             ok_first = hp["first_ms"] <= TARGETS_1000["first_ms"]
             ok_cold = hp["cold"]["p50"] <= TARGETS_1000["cold_p50_ms"]
+            ok_settled = hp["cold_settled"]["p50"] <= TARGETS_1000["cold_p50_ms"]
             print(f"{'':>7} targets at 1,000: first <= 50 ms "
                   f"{'met' if ok_first else 'NOT met'} ({hp['first_ms']:.1f}), cold p50 <= 1 ms "
-                  f"{'met' if ok_cold else 'NOT met'} ({hp['cold']['p50']:.3f})")
+                  f"{'met' if ok_cold else 'NOT met'} early in a session ({hp['cold']['p50']:.3f})"
+                  f", {'met' if ok_settled else 'NOT met'} later "
+                  f"({hp['cold_settled']['p50']:.3f})")
     print("  * WSHORTEST on the first --slow-queries of the same set")
     v = result["hp_vs_vp"]
     print(f"\nHP vs VP on a {v['targets']}-target scene ({v['voxels']:,} voxels of 0.8 m, "

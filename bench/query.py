@@ -1,13 +1,16 @@
 """Query-language latency: parse and resolve p50/p99 on the two-car mission and on the synthetic
-1,000-target LSG.
+1,000-target LSG, each path with three figures:
+
+- **first**: the first call after opening (parse: in a fresh process, the grammar's load
+  included; resolve: on a fresh open of the mission, the label indexes built on the way);
+- **cold**: a new question each time (another target, level or part), the indexes earlier,
+  different questions built kept, as in a session;
+- **warm**: the same question repeated (the p50/p99/cpu columns).
 
 Run ``python bench/query.py [--n N] [--targets 1000] [--cache DIR]``; prints JSON, then a table.
 The synthetic mission takes ~30 s to build; it is cached in ``DIR`` (default: a folder under
-the system's temp directory) and reused while it has the right size.
-
-Resolve times are warm (the view's label indexes built); the one-time cost of building them is
-reported separately: the scoped lookup of the paper's query form, and the mission-wide index an
-unscoped name (``visit front-bumper-1``) needs.
+the system's temp directory) and reused while it has the right size. The mission-wide index an
+unscoped name (``visit front-bumper-1``) needs is reported apart (first unscoped resolve).
 """
 
 from __future__ import annotations
@@ -17,7 +20,9 @@ import contextlib
 import json
 import os
 import platform
+import random
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -145,32 +150,62 @@ def run(n: int = 2000, n_targets: int = 1000, cache: Path | None = None) -> dict
 
     path, built = _synthetic(cache, n_targets)
     results["synthetic"] = {"targets": n_targets, "path": str(path), "build_s": built}
-    t = time.perf_counter()
+    results["parse_first_ms"] = _parse_first(PARSE["paper query"])
+    k = n_targets // 2
+    big = {  # each form with the target (and part) it asks about: a new question per k
+        "paper query": lambda j: f"Visit front-bumper-{j % 3} in Level-0 of car-{j}",
+        "display label": lambda j: f"visit Target-I-car-{j}",
+        "path form": lambda j: f"visit car-{j}/Level-{j % 3}/hood-{j % 5}",
+        "return to base": lambda j: "return to base",
+    }
+    first: dict[str, float] = {}
+    open_s: list[float] = []
+    for name, text in big.items():  # a fresh open per form: its first resolve builds its indexes
+        t = time.perf_counter()
+        store = MissionStore.open(path, read_only=True)
+        open_s.append(time.perf_counter() - t)
+        try:
+            statement = dsl.parse(text(k))
+            assert isinstance(statement, (dsl.Visit, dsl.ReturnToBase))
+            first[name] = _once(lambda s=statement, st=store: dsl.Resolver(st).resolve(s))
+        finally:
+            store.close()
+    results["synthetic"]["open_s"] = statistics.median(open_s)
     store = MissionStore.open(path, read_only=True)
-    results["synthetic"]["open_s"] = time.perf_counter() - t
     try:
-        k = n_targets // 2
-        cold = dsl.Resolver(store)
-        scoped = dsl.parse(f"Visit front-bumper-1 in Level-0 of car-{k}")
-        assert isinstance(scoped, dsl.Visit)
-        results["synthetic"]["first_scoped_resolve_ms"] = _once(lambda: cold.resolve(scoped))
         unscoped = dsl.parse("visit front-bumper-1")
         assert isinstance(unscoped, dsl.Visit)
         results["synthetic"]["first_unscoped_resolve_ms"] = _once(
-            lambda: cold.resolve(unscoped))
+            lambda: dsl.Resolver(store).resolve(unscoped))
         r = dsl.Resolver(store)
-        big = {
-            "paper query": f"Visit front-bumper-1 in Level-0 of car-{k}",
-            "display label": f"visit Target-I-car-{k}",
-            "path form": f"visit car-{k}/Level-1/hood-3",
-            "return to base": "return to base",
-        }
-        results["resolve"][f"synthetic-{n_targets}"] = {
-            name: {"statement": text, **_percentiles(_resolve_work(r, text), n)}
-            for name, text in big.items()}
+        rng = random.Random(0)
+        picks = rng.sample(range(n_targets), min(n_targets, max(20, n // 10)))
+        rows: dict[str, Any] = {}
+        for name, text in big.items():
+            statements = [dsl.parse(text(j)) for j in picks]
+            cold = []
+            for statement in statements:
+                t = time.perf_counter_ns()
+                r.resolve(statement)  # type: ignore[arg-type]
+                cold.append((time.perf_counter_ns() - t) / 1e3)
+            cold.sort()
+            rows[name] = {"statement": text(k), "first_ms": first[name],
+                          "cold_p50_us": cold[len(cold) // 2],
+                          "cold_p99_us": cold[min(len(cold) - 1, int(len(cold) * 0.99))],
+                          "cold_n": len(cold), **_percentiles(_resolve_work(r, text(k)), n)}
+        results["resolve"][f"synthetic-{n_targets}"] = rows
     finally:
         store.close()
     return results
+
+
+def _parse_first(text: str) -> float:
+    """The first parse in a fresh process (the grammar loaded from lark's cache), ms."""
+    code = (f"import time, dsl; t = time.perf_counter(); dsl.parse({text!r}); "
+            "print((time.perf_counter() - t) * 1e3)")
+    runs = [float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                 check=True).stdout.split()[-1]) for _ in range(3)]
+    return statistics.median(runs)
 
 
 def table(results: dict[str, Any]) -> str:
@@ -187,11 +222,18 @@ def table(results: dict[str, Any]) -> str:
     target = results["parse_target"]
     lines.append(f"parse target p50 <= {target['p50_us_at_most']:.0f} µs for every form: "
                  f"{'met' if target['met'] else 'NOT met'} (worst {target['worst_p50_us']:.1f})")
+    lines.append(f"parse first (fresh process, grammar load included): "
+                 f"{results['parse_first_ms']:.1f} ms")
     syn = results["synthetic"]
     lines.append(f"synthetic-{syn['targets']}: open {syn['open_s']:.2f} s"
                  + (f", built in {syn['build_s']:.1f} s" if syn["build_s"] else " (cached)")
-                 + f"; first scoped resolve {syn['first_scoped_resolve_ms']:.1f} ms, first "
-                   f"unscoped (mission-wide index) {syn['first_unscoped_resolve_ms']:.0f} ms")
+                 + f"; first unscoped resolve (mission-wide index) "
+                   f"{syn['first_unscoped_resolve_ms']:.0f} ms")
+    lines.append(f"{'resolve synthetic (first after open / cold / warm)':<52} {'first ms':>9} "
+                 f"{'cold p50':>9} {'cold p99':>9} {'warm p50':>9}")
+    for name, row in results["resolve"][f"synthetic-{syn['targets']}"].items():
+        lines.append(f"{'  ' + name:<52} {row['first_ms']:>9.2f} {row['cold_p50_us']:>8.1f}µ "
+                     f"{row['cold_p99_us']:>8.1f}µ {row['p50_us']:>8.1f}µ")
     return "\n".join(lines)
 
 

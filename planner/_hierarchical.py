@@ -8,6 +8,12 @@ pose graph to the view pose nearest the next landmark; entering one starts at it
 nearest to where the robot comes from. Every search runs over one small local graph from the
 store's in-memory mirror: no Cypher on the planning path.
 
+What is kept between questions (with the view's graph, :meth:`lsg_db.LSGView.derived`, so a
+commit drops it): the KD-tree of view poses that :func:`localise` reads, each target's Level-0,
+the hand-over poses, and the walks whose ends are frontier nodes or hand-over poses (bounded
+in number by the graph, shared by routes between different pairs). Walks from the robot's pose
+or to the goal pose are planned anew each time.
+
 Choices the paper leaves open, and why:
 
 - A local graph's parent (a level node inside its pose graph) is a place to change layers, never
@@ -53,6 +59,7 @@ HANDOVER_STANDOFF = 2.5  # metres short of a detected target's position estimate
 _POSE_INDEX = "planner/pose-index"  # names of the planner's values in LSGView.derived
 _MEMO = "planner/handover-memo"
 _WALKS = "planner/landmark-walks"
+_LEVELS = "planner/levels"
 
 
 def shortest_path(
@@ -116,14 +123,27 @@ class _PoseIndex:
     targets: tuple[str, ...]
 
 
+def _build_levels(view: LSGView) -> dict[str, list[tuple[str, str]]]:
+    ids, labels, parents = view.nodes(Layer.LEVEL)
+    out: dict[str, list[tuple[str, str]]] = {}
+    for level, label, target in zip(ids, labels, parents, strict=True):
+        if target is not None:
+            out.setdefault(target, []).append((level, label))
+    return out
+
+
+def _levels(view: LSGView) -> dict[str, list[tuple[str, str]]]:
+    """Each target's (level id, label) pairs in creation order, as its Level graph lists them:
+    one bulk read of the mission's levels (:meth:`lsg_db.LSGView.nodes`), kept with the view's
+    graph."""
+    levels: dict[str, list[tuple[str, str]]] = view.derived(_LEVELS, _build_levels)
+    return levels
+
+
 def _build_pose_index(view: LSGView) -> _PoseIndex | None:
     inspected = view.targets(Status.INSPECTED)
-    levels_of: dict[str, list[str]] = {t: [] for t in inspected}
-    ids, _, parents = view.nodes(Layer.LEVEL)  # one bulk read, not a Level graph per target
-    for level, target in zip(ids, parents, strict=True):
-        found = levels_of.get(target) if target is not None else None
-        if found is not None:
-            found.append(level)
+    all_levels = _levels(view)
+    levels_of = {t: [level for level, _ in all_levels.get(t, ())] for t in inspected}
     poses: list[str] = []
     levels: list[str] = []
     targets: list[str] = []
@@ -227,19 +247,15 @@ class _Planner:
 
     # -------------------------------------------------------------- helpers
     def level0(self, target: str) -> str:
-        found = self.memo.get(("level0", target))
-        if found is None:
-            found = self.memo[("level0", target)] = self._level0(target)
-        return found
-
-    def _level0(self, target: str) -> str:
-        levels = self.view.local_graph(Layer.LEVEL, target)
-        if levels.order < 2:
+        """The target's Level-0 (its first level if none is labelled so), from one bulk read
+        of the mission's levels rather than a Level graph per target."""
+        levels = _levels(self.view).get(target)
+        if not levels:
             raise PlanningError(f"target {target!r} has no levels: it was not inspected")
-        for node, label in zip(levels.ids[1:], levels.labels[1:], strict=True):
+        for node, label in levels:
             if label == "Level-0":
                 return node
-        return levels.ids[1]
+        return levels[0][0]
 
     def nearest_pose(self, level: str, point: FloatArray) -> str:
         g = self.view.local_graph(Layer.POSE, level)

@@ -1,4 +1,5 @@
-"""The volumetric baseline on a real simulated scan: D*+ costs, paths avoid obstacles."""
+"""The volumetric baseline on a real simulated scan (D*+ costs, paths avoid obstacles) and on a
+small hand-made map (the goal-directed search on a prebuilt map against networkx)."""
 
 from __future__ import annotations
 

@@ -14,6 +14,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
+import pyarrow as pa
+import pyarrow.compute as pc
 
 from lsg_db import Layer, LSGView, Status, Terminal
 
@@ -72,7 +75,9 @@ class RowLabels(Labels):
             return []
         made = self._made.get(key)
         if made is None:
-            made = self._made[key] = [self._make(i) for i in self.by_label[key]]
+            rows = self.by_label[key]
+            made = self._made[key] = [self._make(i) for i in (
+                rows.tolist() if isinstance(rows, np.ndarray) else rows)]
         return made
 
 
@@ -168,30 +173,31 @@ class LabelIndex:
         return self._all_levels
 
     def all_contents(self) -> LevelIndex:
-        # one bulk read per layer: walking every local graph would build 100k+ of them
+        # one bulk read per layer (walking every local graph would build 100k+ of them), its
+        # filtering and grouping by label done in Arrow and numpy; Terminals are made only
+        # for the labels looked up
         if self._all_contents is None:
-            merged = LevelIndex()
             levels: dict[str | None, str] = {
                 t.level: t.target for ts in self.all_levels().by_label.values() for t in ts}
-            pose_level: dict[str | None, str] = {}
-            for pose, label, parent in zip(*self.view.nodes(Layer.POSE), strict=True):
-                target = levels.get(parent)
-                if target is not None and parent is not None:
-                    pose_level[pose] = parent
-                    merged.poses.add(label, Terminal(target, parent, pose))
+            pose_ids, pose_labels, pose_parents = self.view.nodes(Layer.POSE)
+            pose_rows = _rows_under(pose_parents, levels)
+            pose_level = {pose_ids[i]: pose_parents[i] for i in pose_rows.tolist()}
+
+            def make_pose(i: int) -> Terminal:
+                level = pose_parents[i]
+                return Terminal(levels[level], level, pose_ids[i])
+
             ids, labels, parents = self.view.nodes(Layer.FEATURE)
 
-            def make(i: int) -> Terminal:
+            def make_feature(i: int) -> Terminal:
                 level = pose_level[parents[i]]
                 return Terminal(levels[level], level, parents[i], ids[i])
 
-            features = RowLabels(make)
-            by_label = features.by_label
-            for i, (label, parent) in enumerate(zip(labels, parents, strict=True)):
-                if parent in pose_level:
-                    by_label.setdefault(label, []).append(i)
-            merged.features = features
-            self._all_contents = merged
+            poses = RowLabels(make_pose)
+            poses.by_label = _by_label(pose_labels, pose_rows)
+            features = RowLabels(make_feature)
+            features.by_label = _by_label(labels, _rows_under(parents, pose_level))
+            self._all_contents = LevelIndex(poses, features)
         return self._all_contents
 
     def pruned(self) -> set[str]:
@@ -223,3 +229,26 @@ class LabelIndex:
             cached = graph.position_of(node)
             self.positions[node] = cached
         return [float(x) for x in cached]
+
+
+def _rows_under(parents: list[str | None], keep: Any) -> npt.NDArray[np.int64]:
+    """Row numbers whose parent is a key of ``keep``, ascending."""
+    if not parents or not keep:
+        return np.empty(0, dtype=np.int64)
+    inside = pc.fill_null(pc.is_in(pa.array(parents, pa.string()),
+                                   value_set=pa.array(list(keep), pa.string())), False)
+    return np.flatnonzero(inside.to_numpy(zero_copy_only=False)).astype(np.int64)
+
+
+def _by_label(labels: list[str], rows: npt.NDArray[np.int64]) -> dict[str, Any]:
+    """label -> the ``rows`` carrying it (ascending), labels in order of first appearance."""
+    if not len(rows):
+        return {}
+    encoded = pa.array(labels, pa.string()).take(pa.array(rows)).dictionary_encode()
+    codes = encoded.indices.to_numpy(zero_copy_only=False)
+    order = np.argsort(codes, kind="stable")
+    ends = np.cumsum(np.bincount(codes, minlength=len(encoded.dictionary)))
+    grouped = rows[order]
+    names = encoded.dictionary.to_pylist()
+    return {name: grouped[end - count : end] for name, end, count in
+            zip(names, ends.tolist(), np.diff(ends, prepend=0).tolist(), strict=True)}

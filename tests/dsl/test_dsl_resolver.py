@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
-from dsl import Resolver, Session, Terminal, parse
+from dsl import AmbiguousReferenceError, Resolver, Session, Terminal, parse
 from lsg_db import Layer, MissionStore, Status
 
 
@@ -128,3 +130,36 @@ def test_session_navigation_result_json(session: Session, mission: MissionStore)
     assert result.to_json() == {"terminal": {"target": "car-1", "level": "car-1/Level-0",
                                              "pose": pose, "feature": feature}}
     assert session.run("return to base").to_json()["terminal"]["target"] == "spot"
+
+
+def test_bare_pose_and_feature_names_against_every_local_graph(tmp_path: Path) -> None:
+    """The mission-wide index (built in bulk) against a walk over every local graph: each
+    bare pose or feature label names its one node, or is ambiguous between exactly the nodes
+    that carry it (poses before features)."""
+    from lsg_db import synthetic_lsg
+
+    store = synthetic_lsg(tmp_path / "grid", 4, levels=2, poses=5, features=3)
+    try:
+        poses: dict[str, list[str]] = {}
+        features: dict[str, list[str]] = {}
+        for target in store.local_graph(Layer.TARGET).children:
+            for level in store.local_graph(Layer.LEVEL, target).children:
+                pg = store.local_graph(Layer.POSE, level)
+                for pose, label in zip(pg.ids[1:], pg.labels[1:], strict=True):
+                    poses.setdefault(label, []).append(pose)
+                    g = store.local_graph(Layer.FEATURE, pose)
+                    for feature, flabel in zip(g.ids[1:], g.labels[1:], strict=True):
+                        features.setdefault(flabel, []).append(feature)
+        resolver = Resolver(store)
+        for label in sorted({*poses, *features}):
+            want = poses.get(label) or features[label]
+            if len(want) == 1:
+                assert resolver.resolve(parse(f"visit {label}")).node == want[0]  # type: ignore[arg-type]
+            else:
+                with pytest.raises(AmbiguousReferenceError) as info:
+                    resolve(resolver, f"visit {label}")
+                assert sorted(info.value.candidates) == sorted(want)
+        named = set(resolver.labels("node"))
+        assert {*poses, *features} <= named
+    finally:
+        store.close()

@@ -8,6 +8,12 @@ pose graph to the view pose nearest the next landmark; entering one starts at it
 nearest to where the robot comes from. Every search runs over one small local graph from the
 store's in-memory mirror: no Cypher on the planning path.
 
+What is kept between questions (with the view's graph, :meth:`lsg_db.LSGView.derived`, so a
+commit drops it): the KD-tree of view poses that :func:`localise` reads, each target's Level-0,
+the hand-over poses, and the walks whose ends are frontier nodes or hand-over poses (bounded
+in number by the graph, shared by routes between different pairs). Walks from the robot's pose
+or to the goal pose are planned anew each time.
+
 Choices the paper leaves open, and why:
 
 - A local graph's parent (a level node inside its pose graph) is a place to change layers, never
@@ -52,6 +58,8 @@ FloatArray = npt.NDArray[np.float64]
 HANDOVER_STANDOFF = 2.5  # metres short of a detected target's position estimate
 _POSE_INDEX = "planner/pose-index"  # names of the planner's values in LSGView.derived
 _MEMO = "planner/handover-memo"
+_WALKS = "planner/landmark-walks"
+_LEVELS = "planner/levels"
 
 
 def shortest_path(
@@ -115,13 +123,33 @@ class _PoseIndex:
     targets: tuple[str, ...]
 
 
+def _build_levels(view: LSGView) -> dict[str, list[tuple[str, str]]]:
+    ids, labels, parents = view.nodes(Layer.LEVEL)
+    out: dict[str, list[tuple[str, str]]] = {}
+    for level, label, target in zip(ids, labels, parents, strict=True):
+        if target is not None:
+            out.setdefault(target, []).append((level, label))
+    return out
+
+
+def _levels(view: LSGView) -> dict[str, list[tuple[str, str]]]:
+    """Each target's (level id, label) pairs in creation order, as its Level graph lists them:
+    one bulk read of the mission's levels (:meth:`lsg_db.LSGView.nodes`), kept with the view's
+    graph."""
+    levels: dict[str, list[tuple[str, str]]] = view.derived(_LEVELS, _build_levels)
+    return levels
+
+
 def _build_pose_index(view: LSGView) -> _PoseIndex | None:
+    inspected = view.targets(Status.INSPECTED)
+    all_levels = _levels(view)
+    levels_of = {t: [level for level, _ in all_levels.get(t, ())] for t in inspected}
     poses: list[str] = []
     levels: list[str] = []
     targets: list[str] = []
     points: list[FloatArray] = []
-    for target in view.targets(Status.INSPECTED):
-        for level in view.local_graph(Layer.LEVEL, target).children:
+    for target in inspected:
+        for level in levels_of[target]:
             g = view.local_graph(Layer.POSE, level)
             poses += g.children
             levels += [level] * (g.order - 1)
@@ -129,8 +157,10 @@ def _build_pose_index(view: LSGView) -> _PoseIndex | None:
             points.append(g.positions[1:])
     if not poses:
         return None
-    return _PoseIndex(cKDTree(np.concatenate(points)), tuple(poses), tuple(levels),
-                      tuple(targets))
+    # an unbalanced tree with larger leaves builds ~3x faster and answers as fast here
+    tree = cKDTree(np.concatenate(points), leafsize=64, balanced_tree=False,
+                   compact_nodes=False)
+    return _PoseIndex(tree, tuple(poses), tuple(levels), tuple(targets))
 
 
 def _pose_index(view: LSGView) -> _PoseIndex | None:
@@ -145,6 +175,42 @@ def _memo(view: LSGView) -> dict[tuple[str, ...], str]:
     the view's graph like the pose index."""
     memo: dict[tuple[str, ...], str] = view.derived(_MEMO, lambda _view: {})
     return memo
+
+
+@dataclass(frozen=True, slots=True)
+class _Step:
+    """One local route as a segment needs it: node ids, length, the graph's |E| and |N|, and
+    for a pose graph the waypoint poses it drives through (the parent left out) with their
+    ids."""
+
+    nodes: tuple[str, ...]
+    length: float
+    size: int
+    order: int
+    block: FloatArray
+    block_ids: tuple[str, ...]
+
+
+def _step(graph: LocalGraph, source: str, target: str) -> _Step:
+    try:
+        i, j = graph.index[source], graph.index[target]
+    except KeyError as exc:
+        raise PlanningError(f"{exc.args[0]!r} is not in the {graph.layer.name.title()} graph "
+                            f"of {graph.parent!r}") from None
+    path, length = shortest_path(graph, i, j)
+    ids = graph.ids
+    rows = [k for k in path if k != 0] if graph.layer is Layer.POSE else []
+    block = graph.poses[rows] if rows else np.empty((0, 7))
+    block.flags.writeable = False
+    return _Step(tuple(ids[k] for k in path), float(length), graph.size, graph.order, block,
+                 tuple(ids[k] for k in rows))
+
+
+def _walks(view: LSGView) -> dict[tuple[Layer, str, str, str], _Step]:
+    """Local routes across intermediate landmarks (entry pose to exit pose), kept with the
+    view's graph: routes between different pairs share most of their landmarks."""
+    walks: dict[tuple[Layer, str, str, str], _Step] = view.derived(_WALKS, lambda _view: {})
+    return walks
 
 
 def localise(view: LSGView, position: Sequence[float], *, snap_radius: float = 1.0) -> Place:
@@ -174,25 +240,22 @@ class _Planner:
         self.view = view
         self.expand_landmarks = expand_landmarks
         self.memo = _memo(view)
+        self.walks = _walks(view)
         self.segments: list[Segment] = []
         self.blocks: list[FloatArray] = []  # waypoint poses, one block per move
         self.last_node: str | None = None
 
     # -------------------------------------------------------------- helpers
     def level0(self, target: str) -> str:
-        found = self.memo.get(("level0", target))
-        if found is None:
-            found = self.memo[("level0", target)] = self._level0(target)
-        return found
-
-    def _level0(self, target: str) -> str:
-        levels = self.view.local_graph(Layer.LEVEL, target)
-        if levels.order < 2:
+        """The target's Level-0 (its first level if none is labelled so), from one bulk read
+        of the mission's levels rather than a Level graph per target."""
+        levels = _levels(self.view).get(target)
+        if not levels:
             raise PlanningError(f"target {target!r} has no levels: it was not inspected")
-        for node, label in zip(levels.ids[1:], levels.labels[1:], strict=True):
+        for node, label in levels:
             if label == "Level-0":
                 return node
-        return levels.ids[1]
+        return levels[0][0]
 
     def nearest_pose(self, level: str, point: FloatArray) -> str:
         g = self.view.local_graph(Layer.POSE, level)
@@ -204,26 +267,30 @@ class _Planner:
     def position(self, layer: Layer, parent: str, node: str) -> FloatArray:
         return self.view.local_graph(layer, parent).position_of(node)
 
-    def walk(self, layer: Layer, parent: str, source: str, target: str) -> None:
+    def walk(self, layer: Layer, parent: str, source: str, target: str, *,
+             remember: bool = False) -> None:
+        """Plan one local route and append it. ``remember`` keeps the route with the view's
+        graph for later questions: routes whose ends are frontier nodes or hand-over poses
+        (crossings of intermediate landmarks, walks between levels), which depend on the graph
+        alone and are bounded in number; walks from the robot's pose or to the goal pose, which
+        differ with every question, are not kept."""
         start = time.perf_counter_ns()
-        graph = self.view.local_graph(layer, parent)
-        try:
-            i, j = graph.index[source], graph.index[target]
-        except KeyError as exc:
-            raise PlanningError(f"{exc.args[0]!r} is not in the {layer.name.title()} graph of "
-                                f"{parent!r}") from None
-        path, length = shortest_path(graph, i, j)
+        key = (layer, parent, source, target)
+        step = self.walks.get(key) if remember else None
+        if step is None:
+            step = _step(self.view.local_graph(layer, parent), source, target)
+            if remember:
+                self.walks[key] = step
         elapsed = (time.perf_counter_ns() - start) / 1e6
-        nodes = tuple(graph.ids[k] for k in path)
-        self.segments.append(Segment(layer, parent, nodes, float(length), elapsed, graph.size,
-                                     graph.order))
-        if layer is Layer.POSE:
-            rows = [k for k in path if k != 0]
-            if rows and graph.ids[rows[0]] == self.last_node:
-                rows = rows[1:]  # the previous move ended there
-            if rows:
-                self.blocks.append(graph.poses[rows])
-                self.last_node = graph.ids[rows[-1]]
+        self.segments.append(Segment(layer, parent, step.nodes, step.length, elapsed, step.size,
+                                     step.order))
+        if step.block_ids:
+            block, ids = step.block, step.block_ids
+            if ids[0] == self.last_node:
+                block, ids = block[1:], ids[1:]  # the previous move ended there
+            if ids:
+                self.blocks.append(block)
+                self.last_node = ids[-1]
 
     def add_waypoint(self, pose: FloatArray, node: str | None = None) -> None:
         if node is not None and node == self.last_node:
@@ -242,10 +309,10 @@ class _Planner:
         start = place.pose
         if place.level != level0:
             self.walk(Layer.POSE, place.level, place.pose, place.level)
-            self.walk(Layer.LEVEL, place.target, place.level, level0)
+            self.walk(Layer.LEVEL, place.target, place.level, level0, remember=True)
             start = level0
         exit_pose = self.nearest_pose(level0, toward)
-        self.walk(Layer.POSE, level0, start, exit_pose)
+        self.walk(Layer.POSE, level0, start, exit_pose, remember=start == level0)
         return exit_pose
 
     def within(self, target: str, entry: str, level: str | None, pose: str | None) -> None:
@@ -256,8 +323,8 @@ class _Planner:
             if pose is not None:
                 self.walk(Layer.POSE, level0, entry, pose)
             return
-        self.walk(Layer.POSE, level0, entry, level0)
-        self.walk(Layer.LEVEL, target, level0, goal_level)
+        self.walk(Layer.POSE, level0, entry, level0, remember=True)
+        self.walk(Layer.LEVEL, target, level0, goal_level, remember=True)
         here = self.position(Layer.POSE, level0, entry)
         self.walk(Layer.POSE, goal_level, goal_level,
                   pose if pose is not None else self.nearest_pose(goal_level, here))
@@ -303,7 +370,7 @@ class _Planner:
             if exit_pose is None:
                 exit_pose = memo[key] = self.nearest_pose(
                     level0, targets.position_of(route[k + 1]))
-            self.walk(Layer.POSE, level0, entry, exit_pose)
+            self.walk(Layer.POSE, level0, entry, exit_pose, remember=True)
         return self.nearest_pose(self.level0(route[-1]), self.current_position(fallback))
 
     def handover(self, point: FloatArray, orientation: FloatArray | None,
@@ -375,7 +442,8 @@ def plan_route(
                 landmarks, segment = p.landmarks(place.target, via)
                 entry = p.through(place, landmarks, segment)
                 level0 = p.level0(via)
-                p.walk(Layer.POSE, level0, entry, p.nearest_pose(level0, base[:3]))
+                p.walk(Layer.POSE, level0, entry, p.nearest_pose(level0, base[:3]),
+                       remember=True)
         handover_length = p.handover(base[:3], base[3:], here)
     else:
         target = terminal.target
@@ -413,7 +481,7 @@ def _local(p: _Planner, place: Place, terminal: Terminal) -> None:
         return
     here = np.asarray(place.position)
     p.walk(Layer.POSE, place.level, place.pose, place.level)
-    p.walk(Layer.LEVEL, place.target, place.level, goal_level)
+    p.walk(Layer.LEVEL, place.target, place.level, goal_level, remember=True)
     p.walk(Layer.POSE, goal_level, goal_level,
            terminal.pose if terminal.pose is not None else p.nearest_pose(goal_level, here))
 

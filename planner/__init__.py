@@ -20,7 +20,7 @@ from __future__ import annotations
 from lsg_db import Terminal
 
 from ._hierarchical import localise, plan_route, shortest_path
-from ._route import NoRouteError, Place, PlanningError, Route, Segment
+from ._route import Leg, NoRouteError, Place, PlanningError, Route, Segment
 from ._volumetric import (
     FREE,
     OCCUPIED,
@@ -45,6 +45,7 @@ __all__ = [
     "Frame",
     "Instance",
     "Intrinsics",
+    "Leg",
     "MoveResult",
     "NoRouteError",
     "OccupancyGrid",

@@ -322,6 +322,9 @@ class _Planner:
         if goal_level is None or goal_level == level0:
             if pose is not None:
                 self.walk(Layer.POSE, level0, entry, pose)
+            else:  # a bare target (or its Level-0) ends at its entry view pose
+                graph = self.view.local_graph(Layer.POSE, level0)
+                self.add_waypoint(graph.poses[graph.index[entry]], entry)
             return
         self.walk(Layer.POSE, level0, entry, level0, remember=True)
         self.walk(Layer.LEVEL, target, level0, goal_level, remember=True)
@@ -429,6 +432,7 @@ def plan_route(
     here = np.asarray(place.position, dtype=np.float64)
     handover: str | None = None
     handover_length = 0.0
+    approach_node: str | None = None
     landmarks: list[str] = []
     targets = view.local_graph(Layer.TARGET)
     if terminal.is_base:
@@ -455,7 +459,7 @@ def plan_route(
                 p.leave(place, targets.position_of(target))
             handover_length = p.handover(targets.position_of(target), None, here)
         elif place.target is None:
-            entry = p.nearest_pose(p.level0(target), here)
+            entry = approach_node = p.nearest_pose(p.level0(target), here)
             p.add_waypoint(view.local_graph(Layer.POSE, p.level0(target)).pose_of(entry), entry)
             p.within(target, entry, terminal.level, terminal.pose)
         elif place.target == target:
@@ -466,7 +470,7 @@ def plan_route(
             p.within(target, entry, terminal.level, terminal.pose)
     waypoints = np.concatenate(p.blocks) if p.blocks else np.empty((0, 7))
     return Route(place, terminal, tuple(p.segments), waypoints, handover, handover_length,
-                 tuple(landmarks))
+                 tuple(landmarks), approach_node=approach_node)
 
 
 def _local(p: _Planner, place: Place, terminal: Terminal) -> None:

@@ -16,7 +16,7 @@ def grown_catalogue():  # type: ignore[no-untyped-def]
     statements = []
     for s in schema.statements:
         if s.startswith("CREATE NODE TABLE Target("):
-            s = s.replace("image STRING", "image STRING,\n    model STRING,\n    seen INT64[]")
+            s = s.replace("mesh STRING", "mesh STRING,\n    model STRING,\n    seen INT64[]")
         if s.startswith("CREATE NODE TABLE Feature("):
             s = s.replace("mask_area INT64", "mask_area INT64,\n    colour STRING")
         statements.append(s)

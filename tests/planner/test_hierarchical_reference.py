@@ -371,10 +371,6 @@ def test_landmark_route_is_the_shortest_over_traversal_edges(lsgs: list[MissionS
             assert seg.length == pytest.approx(length)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: planner/_hierarchical.py _Planner.within (the "
-                   "'goal_level is None or goal_level == level0' branch) ends a route to a bare "
-                   "target or its Level-0 at the previous target's exit pose: the terminal "
-                   "target's entry view pose is never added as a waypoint")
 @pytest.mark.parametrize("with_level", [False, True])
 def test_a_route_to_a_target_or_its_level0_ends_at_its_entry_pose(
         lsgs: list[MissionStore], with_level: bool) -> None:

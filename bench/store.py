@@ -2,15 +2,20 @@
 
 Measures, per engine:
   * per-frame commit latency: 1 view pose + 6 features + their 7 edges in one transaction;
-  * bulk build of a synthetic LSG (default 1,000 targets x 3 levels x 40 poses x 6 features);
-  * reopen time (engine open + mirror rebuild from Arrow), and the mirror rebuild alone;
-  * ``local_graph`` latency, live (cached) and as of a past time (built on demand);
-  * resident memory after reopen, and bytes on disk per node;
-  * image storage: PNG files beside the database vs a BLOB column in it.
+  * per synthetic LSG size (default 10, 100 and 1,000 targets x 3 levels x 40 poses x 6
+    features; 1,000 targets = 844k nodes), each in fresh processes (medians over ``--repeats``):
+    reopen time with the mirror rebuild, resident memory per node above the imported libraries
+    (RSS after importing numpy, pyarrow, scipy, the engine and lsg_db, then after opening), and
+    for each read path (``local_graph`` live and as of a time ``t``, ``status`` and ``stats``
+    as of ``t``) three figures: the first read after opening, cold reads (distinct parents and
+    times, never read before: no cache hits) and warm reads (the same reads again);
+  * bytes on disk per node; image storage: PNG files beside the database vs a BLOB column.
 
-Prints one JSON document, then a table. Usage::
+The synthetic missions are generated once and cached under ``$LSG_BENCH_CACHE`` (default
+``/tmp/lsg-bench-store``); generating 1,000 targets takes about 30 s. Prints one JSON document,
+then a table. Usage::
 
-    python bench/store.py [--targets 1000] [--frames 300] [--engines ladybug,kuzu]
+    python bench/store.py [--targets 10,100,1000] [--repeats 3] [--engines ladybug,kuzu]
 """
 
 from __future__ import annotations
@@ -75,67 +80,140 @@ def _frames(root: Path, engine: str, n_frames: int) -> dict[str, Any]:
     return {"frame_commit_ms": _percentiles(samples)}
 
 
-def _bulk(root: Path, engine: str, n_targets: int) -> dict[str, Any]:
-    import psutil
+def _cached_mission(engine: str, n_targets: int) -> tuple[Path, float | None]:
+    """The synthetic mission of ``n_targets`` for ``engine``, generated once and kept under
+    ``$LSG_BENCH_CACHE`` (default ``/tmp/lsg-bench-store``) between runs. The cache key holds
+    the engine version and a hash of the generator's source, so a changed generator or engine
+    regenerates. Returns the path and the generation time (None when it came from the cache)."""
+    import hashlib
+    import importlib
+    import shutil
 
-    from lsg_db import Layer, MissionStore, synthetic_lsg
-    from lsg_db._engine import Engine, EngineConfig
-    from lsg_db._mirror import Mirror
+    import lsg_db._synthetic as synthetic
+    from lsg_db import synthetic_lsg
 
-    path = root / "synthetic"
+    source = Path(synthetic.__file__).read_bytes()
+    key = hashlib.sha256(source).hexdigest()[:12]
+    version = importlib.import_module(engine).__version__
+    root = Path(os.environ.get("LSG_BENCH_CACHE", "/tmp/lsg-bench-store"))
+    path = root / f"synthetic-{n_targets}-{engine}-{version}-{key}"
+    if (path / ".complete").exists():
+        return path, None
+    if path.exists():
+        shutil.rmtree(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    store = synthetic_lsg(path, n_targets, engine=engine)
+    synthetic_lsg(path, n_targets, engine=engine).close()
     build_s = time.perf_counter() - start
-    n_nodes = sum(s.order_union for s in store.stats().values())
-    store.close()
+    (path / ".complete").write_text("ok\n")
+    return path, build_s
 
+
+def _timed_us(fn: Any) -> float:
+    start = time.perf_counter_ns()
+    fn()
+    return (time.perf_counter_ns() - start) / 1e3
+
+
+def _open_worker(path: Path, engine: str, n_targets: int, n_queries: int) -> dict[str, Any]:
+    """One fresh process: RSS after the imports, open (mirror rebuild), RSS again, then the
+    first-after-open, cold (distinct parents, never read before) and warm (the same again)
+    timings of each read path."""
+    import gc
+    import importlib
+    import random
+
+    import numpy  # noqa: F401  (the libraries the mirror needs, imported before measuring)
+    import psutil
+    import pyarrow  # noqa: F401
+    import scipy.sparse  # noqa: F401
+
+    from lsg_db import Layer, MissionStore
+
+    importlib.import_module(engine)
+    proc = psutil.Process()
+    gc.collect()
+    rss_libraries = proc.memory_info().rss
     start = time.perf_counter()
     store = MissionStore.open(path, engine=engine, read_only=True)
     reopen_s = time.perf_counter() - start
-    rss = psutil.Process().memory_info().rss
-
-    eng = Engine(path / "lsg.db", name=engine, read_only=True, config=EngineConfig())
-    rebuild = []
-    for _ in range(3):
-        start = time.perf_counter()
-        Mirror.from_engine(eng, store.catalogue)
-        rebuild.append(time.perf_counter() - start)
-    eng.close()
-
-    import random
+    gc.collect()
+    rss_open = proc.memory_info().rss
+    stats = store.stats()
+    n_nodes = sum(s.order_union for s in stats.values())
 
     rng = random.Random(0)
-    parents = [f"car-{rng.randrange(n_targets)}/Level-{rng.randrange(3)}" for _ in range(2000)]
-    live, past = [], []
-    for parent in parents:
-        store.local_graph(Layer.POSE, parent)  # warm the cache once
-    for parent in parents:
-        start = time.perf_counter_ns()
-        store.local_graph(Layer.POSE, parent)
-        live.append((time.perf_counter_ns() - start) / 1e3)
-    view = store.at(store.t_last)
-    for parent in parents[:500]:
-        start = time.perf_counter_ns()
-        view.local_graph(Layer.POSE, parent)
-        past.append((time.perf_counter_ns() - start) / 1e3)
-    start = time.perf_counter()
-    store.stats()
-    stats_s = time.perf_counter() - start
+    levels = [f"car-{i}/Level-{lv}" for i in range(n_targets) for lv in range(3)]
+    rng.shuffle(levels)
+    poses = [f"{lv}/pose-{rng.randrange(40)}" for lv in levels]
+    t_last = store.t_last
+    # distinct parents, distinct times: as of a time after the graph was built, so the past
+    # graph equals the live one in shape (the cost is the build, not an empty graph)
+    times = [t_last - 1e-3 * (i + 1) for i in range(len(levels))]
+    n = min(n_queries, len(levels) - 1)
+    out: dict[str, Any] = {"nodes": n_nodes, "reopen_s": reopen_s,
+                           "rss_libraries_mb": rss_libraries / 2**20,
+                           "rss_open_mb": rss_open / 2**20,
+                           "rss_bytes_per_node": (rss_open - rss_libraries) / n_nodes}
+
+    def figures(name: str, read: Any) -> None:
+        """first (query 0), cold (queries 1..n on new arguments), warm (the same again)."""
+        first = _timed_us(lambda: read(0))
+        cold = [_timed_us(lambda i=i: read(i)) for i in range(1, n + 1)]
+        warm = [_timed_us(lambda i=i: read(i)) for i in range(1, n + 1)]
+        out[name] = {"first_us": first, "cold_us": _percentiles(cold),
+                     "warm_us": _percentiles(warm)}
+
+    figures("local_graph_live", lambda i: store.local_graph(Layer.POSE, levels[i]))
+    figures("local_graph_as_of_t",
+            lambda i: store.at(times[i]).local_graph(Layer.POSE, levels[i]))
+    figures("local_graph_feature_live", lambda i: store.local_graph(Layer.FEATURE, poses[i]))
+    figures("status_as_of_t",
+            lambda i: store.at(times[i]).status(levels[i].split("/")[0]))
+    n_stats = min(n, 10)
+    first = _timed_us(lambda: store.at(times[0]).stats())
+    cold = [_timed_us(lambda i=i: store.at(times[i]).stats()) for i in range(1, n_stats + 1)]
+    warm = [_timed_us(lambda i=i: store.at(times[i]).stats()) for i in range(1, n_stats + 1)]
+    out["stats_as_of_t"] = {"first_us": first, "cold_us": _percentiles(cold),
+                            "warm_us": _percentiles(warm)}
     store.close()
-    disk = _dir_bytes(path)
-    return {
-        "nodes": n_nodes,
-        "bulk_build_s": build_s,
-        "bulk_nodes_per_s": n_nodes / build_s,
-        "reopen_s": reopen_s,
-        "mirror_rebuild_s": statistics.median(rebuild),
-        "local_graph_live_us": _percentiles(live),
-        "local_graph_as_of_t_us": _percentiles(past),
-        "stats_s": stats_s,
-        "rss_after_reopen_mb": rss / 2**20,
-        "disk_bytes": disk,
-        "disk_bytes_per_node": disk / n_nodes,
-    }
+    return out
+
+
+def _median_of(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Field-wise median over runs (nested dicts of numbers)."""
+    out: dict[str, Any] = {}
+    for key, value in runs[0].items():
+        if isinstance(value, dict):
+            out[key] = _median_of([r[key] for r in runs])
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            out[key] = statistics.median(r[key] for r in runs)
+        else:
+            out[key] = value
+    return out
+
+
+def _sizes(root: Path, engine: str, sizes: list[int], n_queries: int, repeats: int
+           ) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for n_targets in sizes:
+        path, build_s = _cached_mission(engine, n_targets)
+        runs = []
+        for _ in range(repeats):  # each open in a fresh process: honest first-after-open, RSS
+            proc = subprocess.run(
+                [sys.executable, __file__, "--open-worker", engine, "--path", str(path),
+                 "--targets", str(n_targets), "--queries", str(n_queries)],
+                capture_output=True, text=True, env={**os.environ, "LSG_ENGINE": engine},
+            )
+            if proc.returncode != 0:
+                raise RuntimeError(f"open worker failed:\n{proc.stderr}")
+            runs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+        result = _median_of(runs)
+        result["repeats"] = repeats
+        result["bulk_build_s"] = build_s
+        result["disk_bytes_per_node"] = _dir_bytes(path) / result["nodes"]
+        out[str(n_targets)] = result
+    return out
 
 
 def _images(root: Path, engine: str, n_images: int = 40) -> dict[str, Any]:
@@ -194,75 +272,111 @@ def _images(root: Path, engine: str, n_images: int = 40) -> dict[str, Any]:
     }
 
 
-def worker(engine: str, n_targets: int, n_frames: int) -> dict[str, Any]:
+def worker(engine: str, sizes: list[int], n_frames: int, n_queries: int, repeats: int
+           ) -> dict[str, Any]:
+    import importlib
+
     with tempfile.TemporaryDirectory(prefix=f"lsg-bench-{engine}-") as tmp:
         root = Path(tmp)
-        out: dict[str, Any] = {"engine": engine}
+        out: dict[str, Any] = {"engine": engine,
+                               "engine_version": importlib.import_module(engine).__version__}
         out.update(_frames(root, engine, n_frames))
-        out.update(_bulk(root, engine, n_targets))
+        out["sizes"] = _sizes(root, engine, sizes, n_queries, repeats)
         out.update(_images(root, engine))
-        import importlib
-
-        out["engine_version"] = importlib.import_module(engine).__version__
     return out
 
 
-def _row(name: str, results: list[dict[str, Any]], fmt: str, get: Any) -> str:
-    cells = [format(get(r), fmt) for r in results]
-    return f"| {name:<40} | " + " | ".join(f"{c:>14}" for c in cells) + " |"
+_FIGURES = (
+    ("local_graph_live", "Pose graph, live"),
+    ("local_graph_as_of_t", "Pose graph as of t"),
+    ("local_graph_feature_live", "Feature graph, live"),
+    ("status_as_of_t", "status as of t"),
+    ("stats_as_of_t", "stats() as of t"),
+)
 
 
 def table(results: list[dict[str, Any]]) -> str:
-    head = "| " + f"{'measure':<40}" + " | " + " | ".join(
-        f"{r['engine'] + ' ' + r['engine_version']:>14}" for r in results) + " |"
-    rule = "|" + "-" * 42 + "|" + "|".join("-" * 16 for _ in results) + "|"
+    columns = [(r, n) for r in results for n in r["sizes"]]
+    head = "| " + f"{'measure':<44}" + " | " + " | ".join(
+        f"{r['engine'] + ' ' + n + ' tg':>16}" for r, n in columns) + " |"
+    rule = "|" + "-" * 46 + "|" + "|".join("-" * 18 for _ in columns) + "|"
+
+    def row(name: str, fmt: str, get: Any) -> str:
+        cells = []
+        for r, n in columns:
+            try:
+                value = get(r, r["sizes"][n])
+                cells.append("-" if value is None else format(value, fmt))
+            except KeyError:
+                cells.append("-")
+        return f"| {name:<44} | " + " | ".join(f"{c:>16}" for c in cells) + " |"
+
     rows = [
-        ("frame commit p50 (ms)", ".2f", lambda r: r["frame_commit_ms"]["p50"]),
-        ("frame commit p99 (ms)", ".2f", lambda r: r["frame_commit_ms"]["p99"]),
-        ("synthetic LSG nodes", ",d", lambda r: r["nodes"]),
-        ("bulk build (nodes/s)", ",.0f", lambda r: r["bulk_nodes_per_s"]),
-        ("bulk build (s)", ".1f", lambda r: r["bulk_build_s"]),
-        ("reopen incl. mirror rebuild (s)", ".2f", lambda r: r["reopen_s"]),
-        ("mirror rebuild alone, median (s)", ".2f", lambda r: r["mirror_rebuild_s"]),
-        ("local_graph live p50 (µs)", ".2f", lambda r: r["local_graph_live_us"]["p50"]),
-        ("local_graph live p99 (µs)", ".2f", lambda r: r["local_graph_live_us"]["p99"]),
-        ("local_graph as of t p50 (µs)", ".1f", lambda r: r["local_graph_as_of_t_us"]["p50"]),
-        ("stats over the whole LSG (s)", ".2f", lambda r: r["stats_s"]),
-        ("RSS after reopen (MiB)", ",.0f", lambda r: r["rss_after_reopen_mb"]),
-        ("disk bytes per node", ",.0f", lambda r: r["disk_bytes_per_node"]),
-        ("image: PNG size (bytes)", ",.0f", lambda r: r["image_png_bytes"]),
-        ("image: write as file (ms)", ".2f", lambda r: r["image_file_write_ms"]),
-        ("image: write as BLOB (ms)", ".2f", lambda r: r["image_blob_write_ms"]),
-        ("image: BLOB db bytes per image", ",.0f", lambda r: r["image_blob_db_bytes_per_image"]),
-        ("image: read file (ms)", ".3f", lambda r: r["image_file_read_ms"]),
-        ("image: read BLOB (ms)", ".3f", lambda r: r["image_blob_read_ms"]),
+        row("frame commit p50 (ms)", ".2f", lambda r, s: r["frame_commit_ms"]["p50"]),
+        row("frame commit p99 (ms)", ".2f", lambda r, s: r["frame_commit_ms"]["p99"]),
+        row("synthetic LSG nodes", ",d", lambda r, s: int(s["nodes"])),
+        row("bulk build, when not cached (s)", ".1f", lambda r, s: s["bulk_build_s"]),
+        row("reopen incl. mirror rebuild (s)", ".2f", lambda r, s: s["reopen_s"]),
+        row("RSS after the libraries (MiB)", ",.0f", lambda r, s: s["rss_libraries_mb"]),
+        row("RSS after open (MiB)", ",.0f", lambda r, s: s["rss_open_mb"]),
+        row("RSS per node above the libraries (B)", ",.0f",
+            lambda r, s: s["rss_bytes_per_node"]),
+        row("disk bytes per node", ",.0f", lambda r, s: s["disk_bytes_per_node"]),
     ]
-    return "\n".join([head, rule, *(_row(n, results, f, g) for n, f, g in rows)])
+    for key, name in _FIGURES:
+        rows += [
+            row(f"{name}: first after open (µs)", ",.1f", lambda r, s, k=key: s[k]["first_us"]),
+            row(f"{name}: cold p50 (µs)", ",.1f", lambda r, s, k=key: s[k]["cold_us"]["p50"]),
+            row(f"{name}: warm p50 (µs)", ",.1f", lambda r, s, k=key: s[k]["warm_us"]["p50"]),
+        ]
+    image_rows = [
+        ("image: PNG size (bytes)", ",.0f", "image_png_bytes"),
+        ("image: write as file (ms)", ".2f", "image_file_write_ms"),
+        ("image: write as BLOB (ms)", ".2f", "image_blob_write_ms"),
+        ("image: BLOB db bytes per image", ",.0f", "image_blob_db_bytes_per_image"),
+        ("image: read file (ms)", ".3f", "image_file_read_ms"),
+        ("image: read BLOB (ms)", ".3f", "image_blob_read_ms"),
+    ]
+    rows += [row(name, fmt, lambda r, s, k=key: r[k]) for name, fmt, key in image_rows]
+    return "\n".join([head, rule, *rows])
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--targets", type=int, default=1000)
+    parser.add_argument("--targets", default="10,100,1000",
+                        help="synthetic LSG sizes in targets, comma-separated "
+                             "(1,000 targets = 844k nodes)")
     parser.add_argument("--frames", type=int, default=300)
+    parser.add_argument("--queries", type=int, default=300,
+                        help="distinct parents per cold figure (capped by the LSG's size)")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="fresh processes per size; figures are medians over them")
     parser.add_argument("--engines", default="ladybug,kuzu")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
+    parser.add_argument("--open-worker", help=argparse.SUPPRESS)
+    parser.add_argument("--path", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    sizes = [int(x) for x in args.targets.split(",")]
+    if args.open_worker:
+        print(json.dumps(_open_worker(Path(args.path), args.open_worker, sizes[0],
+                                      args.queries)))
+        return 0
     if args.worker:
-        print(json.dumps(worker(args.worker, args.targets, args.frames)))
+        print(json.dumps(worker(args.worker, sizes, args.frames, args.queries, args.repeats)))
         return 0
     results = []
     for engine in args.engines.split(","):
         proc = subprocess.run(
-            [sys.executable, __file__, "--worker", engine, "--targets", str(args.targets),
-             "--frames", str(args.frames)],
+            [sys.executable, __file__, "--worker", engine, "--targets", args.targets,
+             "--frames", str(args.frames), "--queries", str(args.queries),
+             "--repeats", str(args.repeats)],
             capture_output=True, text=True, env={**os.environ, "LSG_ENGINE": engine},
         )
         if proc.returncode != 0:
             print(proc.stderr, file=sys.stderr)
             return proc.returncode
         results.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-    print(json.dumps({"benchmark": "store", "targets": args.targets, "results": results},
-                     indent=2))
+    print(json.dumps({"benchmark": "store", "targets": sizes, "results": results}, indent=2))
     print()
     print(table(results))
     return 0

@@ -6,7 +6,8 @@ Measures, per engine:
     features; 1,000 targets = 844k nodes), each in fresh processes (medians over ``--repeats``):
     reopen time with the mirror rebuild, resident memory per node above the imported libraries
     (RSS after importing numpy, pyarrow, scipy, the engine and lsg_db, then after opening), and
-    for each read path (``local_graph`` live and as of a time ``t``, ``status`` and ``stats``
+    for each read path (``local_graph`` live and as of a time ``t``; ``status``, ``targets``,
+    ``layer_nodes``, ``nodes`` and ``stats``
     as of ``t``) three figures: the first read after opening, cold reads (distinct parents and
     times, never read before: no cache hits) and warm reads (the same reads again);
   * bytes on disk per node; image storage: PNG files beside the database vs a BLOB column.
@@ -170,12 +171,20 @@ def _open_worker(path: Path, engine: str, n_targets: int, n_queries: int) -> dic
     figures("local_graph_feature_live", lambda i: store.local_graph(Layer.FEATURE, poses[i]))
     figures("status_as_of_t",
             lambda i: store.at(times[i]).status(levels[i].split("/")[0]))
-    n_stats = min(n, 10)
-    first = _timed_us(lambda: store.at(times[0]).stats())
-    cold = [_timed_us(lambda i=i: store.at(times[i]).stats()) for i in range(1, n_stats + 1)]
-    warm = [_timed_us(lambda i=i: store.at(times[i]).stats()) for i in range(1, n_stats + 1)]
-    out["stats_as_of_t"] = {"first_us": first, "cold_us": _percentiles(cold),
-                            "warm_us": _percentiles(warm)}
+    figures("targets_as_of_t", lambda i: store.at(times[i]).targets())
+
+    def few(name: str, read: Any, k: int = 10) -> None:  # whole-mission reads: fewer samples
+        first = _timed_us(lambda: read(0))
+        cold = [_timed_us(lambda i=i: read(i)) for i in range(1, min(n, k) + 1)]
+        warm = [_timed_us(lambda i=i: read(i)) for i in range(1, min(n, k) + 1)]
+        out[name] = {"first_us": first, "cold_us": _percentiles(cold),
+                     "warm_us": _percentiles(warm)}
+
+    if hasattr(store, "layer_nodes"):  # the arrays API (absent from older lsg-db)
+        few("layer_nodes_pose_as_of_t",
+            lambda i: store.at(times[i]).layer_nodes(Layer.POSE).positions)
+    few("nodes_feature_as_of_t", lambda i: store.at(times[i]).nodes(Layer.FEATURE))
+    few("stats_as_of_t", lambda i: store.at(times[i]).stats())
     store.close()
     return out
 
@@ -291,6 +300,9 @@ _FIGURES = (
     ("local_graph_as_of_t", "Pose graph as of t"),
     ("local_graph_feature_live", "Feature graph, live"),
     ("status_as_of_t", "status as of t"),
+    ("targets_as_of_t", "targets() as of t"),
+    ("layer_nodes_pose_as_of_t", "layer_nodes(POSE) as of t"),
+    ("nodes_feature_as_of_t", "nodes(FEATURE) as of t"),
     ("stats_as_of_t", "stats() as of t"),
 )
 
@@ -324,6 +336,8 @@ def table(results: list[dict[str, Any]]) -> str:
         row("disk bytes per node", ",.0f", lambda r, s: s["disk_bytes_per_node"]),
     ]
     for key, name in _FIGURES:
+        if not any(key in r["sizes"][n] for r, n in columns):
+            continue
         rows += [
             row(f"{name}: first after open (µs)", ",.1f", lambda r, s, k=key: s[k]["first_us"]),
             row(f"{name}: cold p50 (µs)", ",.1f", lambda r, s, k=key: s[k]["cold_us"]["p50"]),

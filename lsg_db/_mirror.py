@@ -1,20 +1,21 @@
 """The in-memory mirror of a mission's graph, and the local graphs served from it.
 
 Planning over the engine with Cypher per hop costs milliseconds; over this mirror it costs
-microseconds. The mirror holds, per node table, the columns planning and time
-travel need (id, label, parent, position, lifetime, class, status) in growable numpy buffers, and
-per layer the edges of each local graph. It is rebuilt in bulk from Arrow on open and updated by
-every commit. :class:`LocalGraph` objects are built on demand and cached until their graph changes.
+microseconds. The mirror holds, per node table, the columns planning and time travel need (id,
+label, parent, position, lifetime, class, status) in contiguous numpy buffers (see
+``_mirror_columns``: integer codes, parent rows, no Python object per cell but the id), and per
+layer the edges of each local graph as node codes grouped by their graph's parent row. It is
+rebuilt in bulk on open (one Arrow scan per node table and per edge pair, joined on the engine's
+internal node offsets, not on id strings) and updated by every commit. :class:`LocalGraph`
+objects are built on demand and cached until their graph changes.
 """
 
 from __future__ import annotations
 
 import functools
-import itertools
 import math
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -27,6 +28,15 @@ from ._derived import DerivedCache, new_token
 from ._engine import Engine
 from ._errors import UnknownNodeError, ValidationError
 from ._events import EventLog, MissionEvent
+from ._mirror_columns import (
+    ROW_BITS,
+    ROW_MASK,
+    EdgeCols,
+    Groups,
+    IdIndex,
+    NodeCols,
+    kinds_to_codes,
+)
 from ._model import AGENT_TABLE, EdgeKind, Layer, Status
 
 __all__ = ["MIRROR_COLUMNS", "LocalGraph", "Mirror", "mirror_columns"]
@@ -42,80 +52,6 @@ _KIND_CODES = {EdgeKind.SYMBOLIC: 0, EdgeKind.WEIGHTED: 1, EdgeKind.TRAVERSAL: 2
 _KINDS = tuple(_KIND_CODES)
 _NO_ORIENTATION = (math.nan, math.nan, math.nan, math.nan)
 _PAST_GRAPHS = 4096  # local graphs as of past times kept for repeated time-travel reads
-
-
-class _Floats:
-    """A growable float64 buffer of rows of width ``k`` with amortised O(1) append."""
-
-    __slots__ = ("_buf", "n")
-
-    def __init__(self, k: int, initial: FloatArray | None = None) -> None:
-        data = np.empty((0, k)) if initial is None else np.asarray(initial, dtype=np.float64)
-        data = data.reshape(-1, k)
-        self.n = len(data)
-        self._buf = np.empty((max(16, 2 * self.n), k))
-        self._buf[: self.n] = data
-
-    def append(self, row: Any) -> None:
-        if self.n == len(self._buf):
-            grown = np.empty((2 * len(self._buf), self._buf.shape[1]))
-            grown[: self.n] = self._buf[: self.n]
-            self._buf = grown
-        self._buf[self.n] = row
-        self.n += 1
-
-    def extend(self, rows: FloatArray) -> None:
-        rows = np.asarray(rows, dtype=np.float64).reshape(-1, self._buf.shape[1])
-        need = self.n + len(rows)
-        if need > len(self._buf):
-            grown = np.empty((max(need, 2 * len(self._buf)), self._buf.shape[1]))
-            grown[: self.n] = self._buf[: self.n]
-            self._buf = grown
-        self._buf[self.n : need] = rows
-        self.n = need
-
-    @property
-    def values(self) -> FloatArray:
-        """The filled rows (a view: do not keep it across appends)."""
-        return self._buf[: self.n]
-
-    def __getitem__(self, i: Any) -> Any:
-        return self._buf[: self.n][i]
-
-    def __setitem__(self, i: Any, value: Any) -> None:
-        self._buf[i] = value
-
-
-class _NodeCols:
-    """Columns of one node table."""
-
-    def __init__(self, table: str) -> None:
-        self.table = table
-        self.ids: list[str] = []
-        self.labels: list[str] = []
-        self.parents: list[str | None] = []
-        self.cls: list[str | None] = []
-        self.status: list[str | None] = []
-        self.position = _Floats(3)
-        self.orientation = _Floats(4)  # qx, qy, qz, qw of Agent and Pose nodes; NaN otherwise
-        self.times = _Floats(3)  # t_created, t_removed (nan: alive), t_inspected (nan: never)
-
-    def __len__(self) -> int:
-        return len(self.ids)
-
-
-class _EdgeCols:
-    """Edges of one layer; ``u`` is the FROM end (the parent, for parent-child edges)."""
-
-    def __init__(self) -> None:
-        self.u: list[str] = []
-        self.v: list[str] = []
-        self.kind: list[int] = []
-        self.graph: list[str] = []  # parent id of the local graph holding the edge
-        self.values = _Floats(2)  # weight (nan: symbolic), t_created
-
-    def __len__(self) -> int:
-        return len(self.u)
 
 
 @dataclass(frozen=True, eq=False)
@@ -238,16 +174,38 @@ def mirror_columns(data: pa.Table) -> pa.Table:
                      if column in data.column_names})
 
 
+def _floats(data: pa.Table, name: str, n: int) -> FloatArray:
+    if name not in data.column_names:
+        return np.full(n, np.nan)
+    return np.asarray(data.column(name).to_numpy(zero_copy_only=False), dtype=np.float64)
+
+
+def _flat(data: pa.Table, name: str, width: int) -> FloatArray:
+    column = data.column(name).combine_chunks()
+    flat = np.asarray(column.flatten().to_numpy(zero_copy_only=False), dtype=np.float64)
+    return flat.reshape(len(column), width)
+
+
 class Mirror:
     """The mission's graph in memory. Mutated only by the store's commits."""
 
     def __init__(self, catalogue: Catalogue) -> None:
         self.catalogue = catalogue
-        self.nodes = {table.name: _NodeCols(table.name) for table in catalogue.lsg_tables}
-        self.where: dict[str, tuple[str, int]] = {}
-        self.children: dict[Layer, _Groups] = {layer: _Groups() for layer in Layer}
-        self.edges = {layer: _EdgeCols() for layer in Layer}
-        self.graph_edges: dict[Layer, _Groups] = {layer: _Groups() for layer in Layer}
+        tables = [table.name for table in catalogue.lsg_tables]
+        self.tables = tuple(tables)
+        self._codes: dict[str, int] = {}  # id -> table number << 32 | row
+        self.where = IdIndex(self._codes, self.tables)
+        self.nodes: dict[str, NodeCols] = {}
+        for number, table in enumerate(catalogue.lsg_tables):
+            layer = None if table.name == AGENT_TABLE else Layer.of_table(table.name)
+            parent_ids = None if layer is None else self.nodes[layer.parent_table].ids
+            self.nodes[table.name] = NodeCols(table.name, number, parent_ids,
+                                              oriented=table.has("pose"))
+        self.children = {layer: Groups(functools.partial(self._row_in, layer.parent_table))
+                         for layer in Layer}
+        self.edges = {layer: EdgeCols(self._id_of) for layer in Layer}
+        self.graph_edges = {layer: Groups(functools.partial(self._row_in, layer.parent_table))
+                            for layer in Layer}
         self._cache: dict[tuple[Layer, str], LocalGraph] = {}  # live graphs, per-graph dropped
         self.token = new_token()  # never reused in this process: the mirror's cache identity
         self.derived = DerivedCache(past_limit=_PAST_GRAPHS)  # incl. local graphs as of a time
@@ -258,9 +216,20 @@ class Mirror:
     # ----------------------------------------------------------------- lookups
     def locate(self, node_id: str) -> tuple[str, int]:
         try:
-            return self.where[node_id]
+            code = self._codes[node_id]
         except KeyError:
             raise UnknownNodeError(f"no node {node_id!r} in this mission") from None
+        return self.tables[code >> ROW_BITS], code & ROW_MASK
+
+    def _id_of(self, code: int) -> str:
+        return self.nodes[self.tables[code >> ROW_BITS]].ids[code & ROW_MASK]
+
+    def _row_in(self, table: str, node_id: str) -> int | None:
+        """Row of ``node_id`` if it is a node of ``table``."""
+        code = self._codes.get(node_id)
+        if code is None or self.tables[code >> ROW_BITS] != table:
+            return None
+        return code & ROW_MASK
 
     def parent_of(self, node_id: str) -> str | None:
         table, row = self.locate(node_id)
@@ -274,30 +243,61 @@ class Mirror:
         """A target's status, as of ``t`` (now if None)."""
         table, row = self.locate(node_id)
         cols = self.nodes[table]
-        if cols.status[row] is None:
+        status = cols.status[row]
+        if status is None:
             return None
         if t is None:
-            return Status(cols.status[row])
-        created, removed, inspected = cols.times[row]
+            return Status(status)
+        created, removed, inspected = cols.times[row].tolist()
         if not math.isnan(removed) and removed <= t:
             return Status.PRUNED
         if not math.isnan(inspected) and inspected <= t:
             return Status.INSPECTED
         return Status.DETECTED if created <= t else None
 
+    def statuses(self, table: str, t: float | None = None) -> list[Status | None]:
+        """The status of every node of ``table`` as of ``t`` (None: not a target or not yet
+        created), in row order: :meth:`status` for the whole table at once."""
+        cols = self.nodes[table]
+        if t is None:
+            return [None if s is None else Status(s) for s in cols.status.tolist()]
+        times = cols.times.values
+        created, removed, inspected = times[:, 0], times[:, 1], times[:, 2]
+        has = cols.status.codes.values != 0
+        pruned = ~np.isnan(removed) & (removed <= t)
+        done = ~np.isnan(inspected) & (inspected <= t)
+        out: list[Status | None] = []
+        for h, p, d, c in zip(has.tolist(), pruned.tolist(), done.tolist(),
+                              (created <= t).tolist(), strict=True):
+            out.append(None if not h else Status.PRUNED if p else Status.INSPECTED if d
+                       else Status.DETECTED if c else None)
+        return out
+
+    def alive_rows(self, table: str, t: float | None = None) -> npt.NDArray[np.int64]:
+        """Rows of ``table`` alive at ``t`` (now if None), ascending."""
+        return np.flatnonzero(_alive(self.nodes[table].times.values, t)).astype(np.int64)
+
     def columns(self, table: str, t: float | None = None
                 ) -> tuple[list[str], list[str], list[str | None]]:
         """Ids, labels and parents of a table's nodes alive at ``t`` (now if None)."""
         cols = self.nodes[table]
-        keep = np.flatnonzero(_alive(cols.times.values, t)).tolist()
+        keep = self.alive_rows(table, t)
         if len(keep) == len(cols):
-            return list(cols.ids), list(cols.labels), list(cols.parents)
-        return ([cols.ids[i] for i in keep], [cols.labels[i] for i in keep],
-                [cols.parents[i] for i in keep])
+            return list(cols.ids), cols.labels.tolist(), cols.parents.tolist()
+        ids = cols.ids
+        return [ids[i] for i in keep.tolist()], cols.labels.take(keep), cols.parents.take(keep)
 
     def agent_id(self) -> str | None:
         agents = self.nodes[AGENT_TABLE].ids
         return agents[0] if agents else None
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes in the mirror's numpy buffers and pointer lists (not the id strings, the id
+        index or the engine)."""
+        return (sum(c.nbytes for c in self.nodes.values())
+                + sum(e.nbytes for e in self.edges.values())
+                + sum(g.nbytes for g in (*self.children.values(), *self.graph_edges.values())))
 
     # ----------------------------------------------------------------- mutation
     def add_node(
@@ -315,18 +315,26 @@ class Mirror:
     ) -> None:
         cols = self.nodes[table]
         self.version += 1
-        self.where[node_id] = (table, len(cols))
-        if parent is not None:
-            layer = Layer.of_table(table)
-            self.children[layer].append(parent, len(cols))
-            self._cache.pop((layer, parent), None)
+        row = len(cols)
+        self._codes[node_id] = cols.number << ROW_BITS | row
         cols.ids.append(node_id)
         cols.labels.append(label)
-        cols.parents.append(parent)
+        parent_row = -1
+        if parent is not None:
+            layer = Layer.of_table(table)
+            found = self._row_in(layer.parent_table, parent)
+            if found is None:
+                cols.parents.pending[row] = parent
+            else:
+                parent_row = found
+                self.children[layer].append(found, row)
+            self._cache.pop((layer, parent), None)
+        cols.parents.rows.append(parent_row)
         cols.cls.append(cls)
         cols.status.append(status)
         cols.position.append(position)
-        cols.orientation.append(orientation if orientation is not None else _NO_ORIENTATION)
+        if cols.orientation is not None:
+            cols.orientation.append(orientation if orientation is not None else _NO_ORIENTATION)
         cols.times.append((t, math.nan, math.nan))
 
     def add_event(self, node_id: str, t: float, event: MissionEvent) -> None:
@@ -344,13 +352,17 @@ class Mirror:
         self, layer: Layer, u: str, v: str, *, kind: EdgeKind, weight: float | None, t: float,
         graph: str,
     ) -> None:
+        grow = self._row_in(layer.parent_table, graph)
+        if grow is None:
+            raise ValidationError(f"{layer.edge_table} edge {u!r} -> {v!r}: its local graph's "
+                                  f"parent {graph!r} is no {layer.parent_table} node")
         cols = self.edges[layer]
         self.version += 1
-        self.graph_edges[layer].append(graph, len(cols))
-        cols.u.append(u)
-        cols.v.append(v)
+        self.graph_edges[layer].append(grow, len(cols))
+        cols.u.codes.append(self._codes[u])
+        cols.v.codes.append(self._codes[v])
         cols.kind.append(_KIND_CODES[kind])
-        cols.graph.append(graph)
+        cols.graph.append(grow)
         cols.values.append((math.nan if weight is None else weight, t))
         self._cache.pop((layer, graph), None)
 
@@ -382,11 +394,13 @@ class Mirror:
 
     def has_edge(self, layer: Layer, graph: str, u: str, v: str) -> bool:
         """Whether the local graph of ``layer`` nested in ``graph`` joins u and v already."""
+        cu, cv = self._codes.get(u), self._codes.get(v)
+        if cu is None or cv is None:
+            return False
         cols = self.edges[layer]
-        for e in self.graph_edges[layer].get(graph):
-            if (cols.u[e] == u and cols.v[e] == v) or (cols.u[e] == v and cols.v[e] == u):
-                return True
-        return False
+        rows = self.graph_edges[layer].get(graph)
+        eu, ev = cols.u.codes.values[rows], cols.v.codes.values[rows]
+        return bool(np.any(((eu == cu) & (ev == cv)) | ((eu == cv) & (ev == cu))))
 
     # ----------------------------------------------------------------- local graphs
     def local_graph(self, layer: Layer, parent: str, t: float | None = None) -> LocalGraph:
@@ -414,40 +428,41 @@ class Mirror:
             when = "now" if t is None else f"at t={t:g}"
             raise UnknownNodeError(f"node {parent!r} is not alive {when}")
         cols = self.nodes[layer.table]
-        rows = np.asarray(self.children[layer].get(parent), dtype=np.int64)
+        rows = self.children[layer].get(prow)
         if len(rows):
-            rows = rows[_alive(cols.times[rows], t)]
-        ids = (parent, *(cols.ids[r] for r in rows))
-        labels = (pcols.labels[prow], *(cols.labels[r] for r in rows))
+            rows = rows[_alive(cols.times.values[rows], t)]
+        all_ids = cols.ids
+        ids = (parent, *(all_ids[r] for r in rows.tolist()))
+        labels = (pcols.labels[prow], *cols.labels.take(rows))
         positions = np.empty((len(ids), 3))
         positions[0] = pcols.position[prow]
-        positions[1:] = cols.position[rows]
+        positions[1:] = cols.position.values[rows]
         positions.flags.writeable = False
         orientations = np.empty((len(ids), 4))
-        orientations[0] = pcols.orientation[prow]
-        orientations[1:] = cols.orientation[rows]
+        orientations[0] = pcols.orientations(np.asarray([prow]))[0]
+        orientations[1:] = cols.orientations(rows)
         orientations.flags.writeable = False
-        index = {node_id: i for i, node_id in enumerate(ids)}
+        # edges: node codes -> indices in this graph (0: the parent, 1..: the children)
+        codes = np.empty(len(ids), dtype=np.int64)
+        codes[0] = pcols.number << ROW_BITS | prow
+        codes[1:] = cols.number << ROW_BITS | rows
+        order = np.argsort(codes)
+        ordered = codes[order]
         ecols = self.edges[layer]
-        pairs: list[tuple[int, int]] = []
-        kinds: list[EdgeKind] = []
-        weights: list[float] = []
-        for e in self.graph_edges[layer].get(parent):
-            i = index.get(ecols.u[e])
-            j = index.get(ecols.v[e])
-            if i is None or j is None:
-                continue
-            w, created = ecols.values[e]
-            if t is not None and created > t:
-                continue
-            pairs.append((i, j))
-            kinds.append(_KINDS[ecols.kind[e]])
-            weights.append(w)
-        edge_index = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-        edge_weight = np.asarray(weights, dtype=np.float64)
+        erows = self.graph_edges[layer].get(prow)
+        eu = ecols.u.codes.values[erows]
+        ev = ecols.v.codes.values[erows]
+        iu = np.minimum(np.searchsorted(ordered, eu), len(ordered) - 1)
+        iv = np.minimum(np.searchsorted(ordered, ev), len(ordered) - 1)
+        keep = (ordered[iu] == eu) & (ordered[iv] == ev)
+        values = ecols.values.values[erows]
+        if t is not None:
+            keep &= values[:, 1] <= t
+        edge_index = np.column_stack([order[iu[keep]], order[iv[keep]]]).astype(np.int64)
+        edge_weight = np.ascontiguousarray(values[keep, 0])
         edge_index.flags.writeable = False
         edge_weight.flags.writeable = False
-        graph = LocalGraph(
+        return LocalGraph(
             layer=layer,
             parent=parent,
             ids=ids,
@@ -455,22 +470,25 @@ class Mirror:
             positions=positions,
             orientations=orientations,
             edge_index=edge_index,
-            edge_kind=tuple(kinds),
+            edge_kind=tuple(_KINDS[k] for k in ecols.kind.values[erows][keep].tolist()),
             edge_weight=edge_weight,
             t=t,
-            index=index,
+            index={node_id: i for i, node_id in enumerate(ids)},
         )
-        return graph
 
     # ----------------------------------------------------------------- bulk
     @classmethod
     def from_engine(cls, engine: Engine, catalogue: Catalogue) -> Mirror:
-        """Rebuild the mirror from the database in bulk (one Arrow scan per table)."""
+        """Rebuild the mirror from the database in bulk: one Arrow scan per node table (in
+        the engine's insertion order, so rows keep their creation order) and one per edge
+        pair, whose ends come back as the engine's node offsets, mapped to rows with numpy."""
         mirror = cls(catalogue)
+        offsets: dict[str, npt.NDArray[np.int64]] = {}
         for table in catalogue.lsg_tables:
-            mirror._load_nodes(table, engine)
+            offsets[table.name] = mirror._load_nodes(table, engine)
         for layer in Layer:
-            mirror._load_edges(layer, engine)
+            for rule in catalogue.edge_rules(layer):
+                mirror._load_edges(layer, rule.from_table, rule.to_table, engine, offsets)
         events = catalogue.events
         if events is not None:
             mirror.load_events(engine.arrow(
@@ -480,148 +498,155 @@ class Mirror:
             ))
         return mirror
 
-    def _load_nodes(self, table: NodeTable, engine: Engine) -> None:
+    def _load_nodes(self, table: NodeTable, engine: Engine) -> npt.NDArray[np.int64]:
+        """Load a table; returns the engine's offsets of its rows (ascending)."""
         fields = ", ".join(f"n.{column} AS {field}" for column, field in MIRROR_COLUMNS.items()
                            if table.has(column))
-        data = engine.arrow(f"MATCH (n:{table.name}) RETURN {fields}",
+        data = engine.arrow(f"MATCH (n:{table.name}) RETURN offset(id(n)) AS _offset, {fields}",
                             context=f"loading {table.name} nodes")
-        self.load_node_columns(table.name, data)
+        offsets = np.asarray(data.column("_offset").to_numpy(zero_copy_only=False),
+                             dtype=np.int64)
+        if len(offsets) and np.any(offsets[1:] < offsets[:-1]):  # a parallel scan's order
+            order = np.argsort(offsets, kind="stable")
+            data = data.take(pa.array(order))
+            offsets = offsets[order]
+        self.load_node_columns(table.name, data.drop_columns(["_offset"]))
+        return offsets
 
     def load_node_columns(self, table: str, data: pa.Table) -> None:
         """Append rows given as Arrow columns (id, label, parent, t_created, t_removed,
-        position, and cls / status / t_inspected where the table has them)."""
+        position, and cls / status / t_inspected / pose where the table has them)."""
         cols = self.nodes[table]
-        start = len(cols)
-        ids = data.column("id").to_pylist()
-        n = len(ids)
-        if n == 0:
-            return
-        cols.ids.extend(ids)
-        cols.labels.extend(data.column("label").to_pylist())
-        parents = data.column("parent").to_pylist()
-        cols.parents.extend(parents)
-        names = data.column_names
-        for name, target in (("cls", cols.cls), ("status", cols.status)):
-            target.extend(data.column(name).to_pylist() if name in names else [None] * n)
-        pos = data.column("position").combine_chunks().flatten().to_numpy(zero_copy_only=False)
-        cols.position.extend(pos.reshape(n, 3))
-        if "pose" in names:
-            pose = data.column("pose").combine_chunks().flatten().to_numpy(zero_copy_only=False)
-            cols.orientation.extend(pose.reshape(n, 7)[:, 3:])
-        else:
-            cols.orientation.extend(np.full((n, 4), np.nan))
-
-        def floats(name: str) -> FloatArray:
-            if name not in names:
-                return np.full(n, np.nan)
-            return np.asarray(
-                data.column(name).to_numpy(zero_copy_only=False), dtype=np.float64
-            )
-
-        times = np.column_stack([floats("t_created"), floats("t_removed"), floats("t_inspected")])
-        cols.times.extend(times)
-        rows = zip(itertools.repeat(table), range(start, start + n))
-        self.where.update(zip(ids, rows, strict=True))
-        if table != AGENT_TABLE:
-            self.children[Layer.of_table(table)].extend(
-                data.column("parent").combine_chunks(), start)
-        if n:
-            self.t_last = max(self.t_last, float(np.nanmax(times[:, :3])))
-        self._cache.clear()
-        self.version += 1
-
-    def _load_edges(self, layer: Layer, engine: Engine) -> None:
-        data = engine.arrow(
-            f"MATCH (a)-[e:{layer.edge_table}]->(b) RETURN a.id AS u, b.id AS v, "
-            f"e.kind AS kind, e.weight AS weight, e.t_created AS t_created",
-            context=f"loading {layer.edge_table} edges",
-        )
-        self.load_edge_columns(layer, data)
-
-    def load_edge_columns(self, layer: Layer, data: pa.Table) -> None:
-        """Append edges given as Arrow columns u, v, kind, weight, t_created."""
         n = data.num_rows
         if n == 0:
             return
-        u = data.column("u").combine_chunks()
-        v = data.column("v").combine_chunks()
-        # The local graph of an edge: u itself when u is v's parent, else u's parent.
-        all_ids, all_parents = self._id_parent_arrays(layer)
-        parent_u = all_parents.take(pc.index_in(u, value_set=all_ids))
-        parent_v = all_parents.take(pc.index_in(v, value_set=all_ids))
-        graph = pc.if_else(pc.fill_null(pc.equal(parent_v, u), False), u, parent_u)
-        if graph.null_count:
-            bad = pc.filter(u, pc.is_null(graph))[0].as_py()
-            raise ValidationError(f"{layer.edge_table} edge from {bad!r} is in no local graph")
-        codes = {k.value: c for k, c in _KIND_CODES.items()}
-        cols = self.edges[layer]
         start = len(cols)
-        cols.u.extend(u.to_pylist())
-        cols.v.extend(v.to_pylist())
-        cols.kind.extend(codes[k] for k in data.column("kind").to_pylist())
-        cols.graph.extend(graph.to_pylist())
-        weights = np.asarray(data.column("weight").to_numpy(zero_copy_only=False), dtype=float)
-        created = np.asarray(data.column("t_created").to_numpy(zero_copy_only=False), dtype=float)
-        cols.values.extend(np.column_stack([weights, created]))
-        self.graph_edges[layer].extend(graph, start)
-        self.t_last = max(self.t_last, float(np.nanmax(created)))
+        names = data.column_names
+        ids = data.column("id").to_pylist()
+        base = cols.number << ROW_BITS
+        cols.ids.extend(ids)
+        self._codes.update(zip(ids, range(base + start, base + start + n), strict=True))
+        cols.labels.extend_arrow(data.column("label"), n)
+        cols.cls.extend_arrow(data.column("cls") if "cls" in names else None, n)
+        cols.status.extend_arrow(data.column("status") if "status" in names else None, n)
+        cols.position.extend(_flat(data, "position", 3))
+        if cols.orientation is not None:
+            cols.orientation.extend(_flat(data, "pose", 7)[:, 3:] if "pose" in names
+                                    else np.full((n, 4), np.nan))
+        times = np.column_stack([_floats(data, "t_created", n), _floats(data, "t_removed", n),
+                                 _floats(data, "t_inspected", n)])
+        cols.times.extend(times)
+        parents = data.column("parent") if "parent" in names else pa.nulls(n, pa.string())
+        if table == AGENT_TABLE:
+            cols.parents.rows.extend(np.full(n, -1))
+        else:
+            layer = Layer.of_table(table)
+            pcols = self.nodes[layer.parent_table]
+            found = pc.index_in(parents, value_set=pcols.arrow_ids())
+            rows = np.asarray(found.fill_null(-1).to_numpy(zero_copy_only=False),
+                              dtype=np.int64)
+            cols.parents.rows.extend(rows)
+            missing = np.flatnonzero(rows < 0)
+            if len(missing):
+                named = parents.take(pa.array(missing)).to_pylist()
+                cols.parents.pending.update(
+                    (start + int(i), p) for i, p in zip(missing, named, strict=True)
+                    if p is not None)
+            self.children[layer].extend(rows, start)
+        self.t_last = max(self.t_last, float(np.nanmax(times)))
+        self.resolve_parents()
         self._cache.clear()
         self.version += 1
 
-    def _id_parent_arrays(self, layer: Layer) -> tuple[pa.Array, pa.Array]:
-        """Ids and parents of the tables an edge of ``layer`` can touch, as Arrow arrays."""
-        ids: list[str] = []
-        parents: list[str | None] = []
-        for table in (layer.parent_table, layer.table):
-            ids += self.nodes[table].ids
-            parents += self.nodes[table].parents
-        return pa.array(ids, pa.string()), pa.array(parents, pa.string())
+    def resolve_parents(self) -> None:
+        """Attach children whose parent arrived after them (see :class:`ParentColumn`)."""
+        for table, cols in self.nodes.items():
+            if table == AGENT_TABLE or not cols.parents.pending:
+                continue
+            layer = Layer.of_table(table)
+            for row, parent in list(cols.parents.pending.items()):
+                found = self._row_in(layer.parent_table, parent)
+                if found is not None:
+                    del cols.parents.pending[row]
+                    cols.parents.rows[row] = found
+                    self.children[layer].append(found, row)
 
-
-class _Groups:
-    """Row numbers grouped by key (a parent id): a bulk-built CSR part plus appended rows.
-
-    Bulk loads of hundreds of thousands of rows stay numpy arrays (no per-group Python lists);
-    commits append to small per-key lists.
-    """
-
-    __slots__ = ("_extra", "_index", "_offsets", "_rows")
-
-    def __init__(self) -> None:
-        self._index: dict[str, int] = {}
-        self._rows = np.empty(0, dtype=np.int64)
-        self._offsets = np.zeros(1, dtype=np.int64)
-        self._extra: dict[str, list[int]] = {}
-
-    def get(self, key: str) -> Sequence[int] | npt.NDArray[np.int64]:
-        i = self._index.get(key)
-        extra = self._extra.get(key)
-        if i is None:
-            return extra if extra is not None else ()
-        base = self._rows[self._offsets[i] : self._offsets[i + 1]]
-        return base if extra is None else np.concatenate([base, extra])
-
-    def keys(self) -> set[str]:
-        return set(self._index) | set(self._extra)
-
-    def append(self, key: str, row: int) -> None:
-        self._extra.setdefault(key, []).append(row)
-
-    def extend(self, keys: pa.Array, start: int) -> None:
-        """Add ``start + i`` under ``keys[i]`` for every i."""
-        if keys.null_count:
-            raise ValidationError("a node or edge without its local graph's parent")
-        encoded = pc.dictionary_encode(keys)
-        codes = encoded.indices.to_numpy(zero_copy_only=False)
-        names = encoded.dictionary.to_pylist()
-        order = np.argsort(codes, kind="stable")
-        counts = np.bincount(codes, minlength=len(names))
-        if not self._index and not self._extra:
-            self._index = dict(zip(names, range(len(names)), strict=True))
-            self._rows = (order + start).astype(np.int64)
-            self._offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    def _load_edges(self, layer: Layer, src: str, dst: str, engine: Engine,
+                    offsets: Mapping[str, npt.NDArray[np.int64]]) -> None:
+        data = engine.arrow(
+            f"MATCH (a:{src})-[e:{layer.edge_table}]->(b:{dst}) RETURN offset(id(a)) AS u, "
+            f"offset(id(b)) AS v, e.kind AS kind, e.weight AS weight, e.t_created AS t_created",
+            context=f"loading {layer.edge_table} edges {src} -> {dst}",
+        )
+        if not data.num_rows:
             return
-        offsets = np.concatenate([[0], np.cumsum(counts)])
-        rows = (order + start).tolist()
-        for k, name in enumerate(names):
-            self._extra.setdefault(name, []).extend(rows[offsets[k] : offsets[k + 1]])
+
+        def codes(name: str, table: str) -> npt.NDArray[np.int64]:
+            known = offsets[table]
+            got = np.asarray(data.column(name).to_numpy(zero_copy_only=False), dtype=np.int64)
+            rows = np.minimum(np.searchsorted(known, got), max(len(known) - 1, 0))
+            if not len(known) or np.any(known[rows] != got):
+                raise ValidationError(f"{layer.edge_table} edge {src} -> {dst} ends at a "
+                                      f"{table} node the mirror does not hold")
+            return self.nodes[table].number << ROW_BITS | rows
+
+        self._add_edges(layer, codes("u", src), codes("v", dst), data)
+
+    def load_edge_columns(self, layer: Layer, data: pa.Table) -> None:
+        """Append edges given as Arrow columns u, v (node ids), kind, weight, t_created."""
+        if data.num_rows == 0:
+            return
+        tables = (self.nodes[layer.parent_table], self.nodes[layer.table])
+        ids = pa.concat_arrays([t.arrow_ids() for t in tables])
+        numbers = np.repeat([t.number << ROW_BITS for t in tables], [len(t) for t in tables])
+        rows = np.concatenate([np.arange(len(t), dtype=np.int64) for t in tables])
+
+        def codes(name: str) -> npt.NDArray[np.int64]:
+            found = pc.index_in(data.column(name), value_set=ids)
+            if found.null_count:
+                bad = pc.filter(data.column(name), pc.is_null(found))[0].as_py()
+                raise ValidationError(f"{layer.edge_table} edge end {bad!r} is no "
+                                      f"{layer.parent_table} or {layer.table} node")
+            i = np.asarray(found.to_numpy(zero_copy_only=False), dtype=np.int64)
+            out: npt.NDArray[np.int64] = numbers[i] | rows[i]
+            return out
+
+        self._add_edges(layer, codes("u"), codes("v"), data)
+
+    def _parent_codes(self, codes: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+        """Codes of the parents of nodes given by code (-1: none)."""
+        out = np.full(len(codes), -1, dtype=np.int64)
+        numbers = codes >> ROW_BITS
+        for number in np.unique(numbers).tolist():
+            table = self.tables[number]
+            if table == AGENT_TABLE:
+                continue
+            pnumber = self.nodes[Layer.of_table(table).parent_table].number
+            sel = numbers == number
+            prow = self.nodes[table].parents.rows.values[codes[sel] & ROW_MASK]
+            out[sel] = np.where(prow >= 0, pnumber << ROW_BITS | prow, -1)
+        return out
+
+    def _add_edges(self, layer: Layer, u: npt.NDArray[np.int64], v: npt.NDArray[np.int64],
+                   data: pa.Table) -> None:
+        # The local graph of an edge: u itself when u is v's parent, else u's parent.
+        graph = np.where(self._parent_codes(v) == u, u, self._parent_codes(u))
+        pnumber = self.nodes[layer.parent_table].number
+        if np.any(graph >> ROW_BITS != pnumber) or np.any(graph < 0):
+            bad = int(np.flatnonzero((graph >> ROW_BITS != pnumber) | (graph < 0))[0])
+            raise ValidationError(f"{layer.edge_table} edge from {self._id_of(int(u[bad]))!r} "
+                                  "is in no local graph")
+        cols = self.edges[layer]
+        start = len(cols)
+        cols.u.codes.extend(u)
+        cols.v.codes.extend(v)
+        cols.kind.extend(kinds_to_codes(data.column("kind"), [k.value for k in _KINDS],
+                                        layer.edge_table))
+        grows = graph & ROW_MASK
+        cols.graph.extend(grows)
+        created = _floats(data, "t_created", data.num_rows)
+        cols.values.extend(np.column_stack([_floats(data, "weight", data.num_rows), created]))
+        self.graph_edges[layer].extend(grows, start)
+        self.t_last = max(self.t_last, float(np.nanmax(created)))
+        self._cache.clear()
+        self.version += 1

@@ -2,20 +2,82 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import functools
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from typing import TypeVar
 
+import numpy as np
+import numpy.typing as npt
 import pyarrow as pa
 
 from ._errors import UnknownNodeError, ValidationError
 from ._events import Phase
 from ._mirror import LocalGraph, Mirror
-from ._model import Layer, Status
+from ._model import AGENT_TABLE, Layer, Status
 from ._stats import LayerStats, layer_stats
 
-__all__ = ["LSGView"]
+__all__ = ["LSGView", "LayerNodes"]
 
 T = TypeVar("T")
+_LAYER_NODES = "lsg_db/layer-nodes/"
+
+
+@dataclass(frozen=True, eq=False)
+class LayerNodes:
+    """Every node of one layer's own table alive at a view's time, as arrays.
+
+    Node ``i`` (in creation order) has position ``positions[i]``, orientation
+    ``orientations[i]`` (qx, qy, qz, qw; NaN for nodes without one), creation time
+    ``t_created[i]`` and parent ``parent_index[i]``: its index in
+    ``view.layer_nodes(<the layer above>)`` of the same view (-1 for Target nodes, whose parent
+    is the agent). Ids, labels and parents as strings are built on first access only, so a
+    query that needs positions (a KD-tree over all poses) makes no Python object per node.
+    ``statuses`` holds the status of each Target node (empty for the other layers).
+
+    Examples
+    --------
+    >>> poses = store.layer_nodes(Layer.POSE)
+    >>> levels = store.layer_nodes(Layer.LEVEL)
+    >>> poses.positions.shape, levels.ids[poses.parent_index[0]]
+    ((45, 3), 'car-1/Level-0')
+    """
+
+    layer: Layer
+    t: float | None
+    positions: npt.NDArray[np.float64]
+    orientations: npt.NDArray[np.float64]
+    t_created: npt.NDArray[np.float64]
+    parent_index: npt.NDArray[np.int64]
+    statuses: tuple[Status, ...]
+    _mirror: Mirror = field(repr=False)
+    _rows: npt.NDArray[np.int64] = field(repr=False)
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    @functools.cached_property
+    def ids(self) -> tuple[str, ...]:
+        ids = self._mirror.nodes[self.layer.table].ids
+        return tuple(ids[r] for r in self._rows.tolist())
+
+    @functools.cached_property
+    def labels(self) -> tuple[str, ...]:
+        return tuple(self._mirror.nodes[self.layer.table].labels.take(self._rows))
+
+    @functools.cached_property
+    def parents(self) -> tuple[str | None, ...]:
+        return tuple(self._mirror.nodes[self.layer.table].parents.take(self._rows))
+
+    @functools.cached_property
+    def index(self) -> Mapping[str, int]:
+        """Node id -> index in these arrays."""
+        return {node_id: i for i, node_id in enumerate(self.ids)}
+
+
+def _readonly(array: npt.NDArray[T]) -> npt.NDArray[T]:  # type: ignore[type-var]
+    array.flags.writeable = False
+    return array
 
 
 class LSGView:
@@ -89,6 +151,38 @@ class LSGView:
         time, in creation order: a bulk read for indexes over the whole mission."""
         return self._mirror.columns(layer.table, self._t)
 
+    def layer_nodes(self, layer: Layer) -> LayerNodes:
+        """The nodes of ``layer``'s own table alive at this view's time, as arrays (see
+        :class:`LayerNodes`); built once per graph version and time, like :meth:`derived`."""
+        return self._mirror.derived.get(_LAYER_NODES + layer.value, self._mirror.version, self._t,
+                                        lambda: self._build_layer_nodes(layer))
+
+    def _build_layer_nodes(self, layer: Layer) -> LayerNodes:
+        mirror = self._mirror
+        cols = mirror.nodes[layer.table]
+        rows = mirror.alive_rows(layer.table, self._t)
+        parent_rows = cols.parents.rows.values[rows]
+        if layer.parent_table == AGENT_TABLE:
+            parent_index = np.full(len(rows), -1, dtype=np.int64)
+        else:  # parent row -> index among the parent table's alive rows
+            alive_parents = mirror.alive_rows(layer.parent_table, self._t)
+            at = np.minimum(np.searchsorted(alive_parents, parent_rows),
+                            max(len(alive_parents) - 1, 0))
+            found = (parent_rows >= 0) & (alive_parents[at] == parent_rows if len(alive_parents)
+                                          else np.zeros(len(rows), dtype=bool))
+            parent_index = np.where(found, at, -1).astype(np.int64)
+        statuses: tuple[Status, ...] = ()
+        if layer is Layer.TARGET:
+            every = mirror.statuses(layer.table, self._t)
+            statuses = tuple(every[r] or Status.DETECTED for r in rows.tolist())
+        return LayerNodes(
+            layer=layer, t=self._t, positions=_readonly(cols.position.values[rows]),
+            orientations=_readonly(cols.orientations(rows)),
+            t_created=_readonly(cols.times.values[rows, 0]),
+            parent_index=_readonly(parent_index), statuses=statuses, _mirror=mirror,
+            _rows=_readonly(rows),
+        )
+
     def alive(self, node_id: str) -> bool:
         """Whether the node exists and is not pruned (at this view's time)."""
         try:
@@ -111,15 +205,13 @@ class LSGView:
 
     def targets(self, status: Status | None = None) -> list[str]:
         """Ids of the targets alive at this view's time (or with ``status``, pruned included)."""
-        cols = self._mirror.nodes[Layer.TARGET.table]
-        out = []
-        for node_id in cols.ids:
-            s = self._mirror.status(node_id, self._t)
-            if s is None:
-                continue
-            if (status is None and s is not Status.PRUNED) or s is status:
-                out.append(node_id)
-        return out
+        table = Layer.TARGET.table
+        ids = self._mirror.nodes[table].ids
+        every = self._mirror.statuses(table, self._t)
+        if status is None:
+            return [i for i, s in zip(ids, every, strict=True)
+                    if s is not None and s is not Status.PRUNED]
+        return [i for i, s in zip(ids, every, strict=True) if s is status]
 
     def stats(self) -> dict[Layer, LayerStats]:
         """Order (cumulative and union) and size of each layer at this view's time."""

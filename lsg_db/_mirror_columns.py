@@ -1,0 +1,392 @@
+"""Column storage of the in-memory mirror: contiguous numpy buffers, no Python object per cell.
+
+A node is a row of its table's columns. Ids are the only per-node Python strings (one object,
+shared by the table's id list and the mission-wide id index); labels, classes and statuses are
+small integer codes into a table of distinct values; a node's parent is the row number of its
+parent in the parent table; an edge's ends are *codes* ``table_number << 32 | row``. Rows of one
+local graph are found through a compressed (CSR) grouping by parent row, built in bulk with numpy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from ._errors import ValidationError
+
+__all__ = ["ROW_BITS", "ROW_MASK", "Codes", "EdgeCols", "Floats", "Groups", "IdIndex", "Ints",
+           "Labels", "NodeCols", "ParentColumn", "RefColumn", "kinds_to_codes"]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+ROW_BITS = 32
+ROW_MASK = (1 << ROW_BITS) - 1
+
+
+class _Growable:
+    """A growable numpy buffer with amortised O(1) append."""
+
+    __slots__ = ("_buf", "n")
+
+    def __init__(self, shape: tuple[int, ...], dtype: Any, fill: Any) -> None:
+        self._buf: npt.NDArray[Any] = np.full((16, *shape), fill, dtype=dtype)
+        self.n = 0
+
+    def _reserve(self, need: int) -> None:
+        if need > len(self._buf):
+            grown = np.empty((max(need, 2 * len(self._buf)), *self._buf.shape[1:]),
+                             dtype=self._buf.dtype)
+            grown[: self.n] = self._buf[: self.n]
+            self._buf = grown
+
+    def append(self, row: Any) -> None:
+        self._reserve(self.n + 1)
+        self._buf[self.n] = row
+        self.n += 1
+
+    def extend(self, rows: Any) -> None:
+        rows = np.asarray(rows, dtype=self._buf.dtype).reshape(-1, *self._buf.shape[1:])
+        need = self.n + len(rows)
+        self._reserve(need)
+        self._buf[self.n : need] = rows
+        self.n = need
+
+    def __len__(self) -> int:
+        return self.n
+
+    @property
+    def values(self) -> npt.NDArray[Any]:
+        """The filled rows (a view: do not keep it across appends)."""
+        return self._buf[: self.n]
+
+    @property
+    def nbytes(self) -> int:
+        return int(self._buf.nbytes)
+
+    def __getitem__(self, i: Any) -> Any:
+        return self._buf[: self.n][i]
+
+    def __setitem__(self, i: Any, value: Any) -> None:
+        self._buf[: self.n][i] = value
+
+
+class Floats(_Growable):
+    """Rows of ``k`` float64 values."""
+
+    __slots__ = ()
+
+    def __init__(self, k: int) -> None:
+        super().__init__((k,), np.float64, np.nan)
+
+
+class Ints(_Growable):
+    """A column of int64 values."""
+
+    __slots__ = ()
+
+    def __init__(self) -> None:
+        super().__init__((), np.int64, -1)
+
+
+class Codes:
+    """A column of strings (or None) stored as int32 codes into a table of distinct values."""
+
+    __slots__ = ("_code_of", "codes", "values")
+
+    def __init__(self) -> None:
+        self.values: list[str | None] = [None]  # code 0 is None
+        self._code_of: dict[str | None, int] = {None: 0}
+        self.codes = _Growable((), np.int32, 0)
+
+    def code(self, value: str | None) -> int:
+        code = self._code_of.get(value)
+        if code is None:
+            code = self._code_of[value] = len(self.values)
+            self.values.append(value)
+        return code
+
+    def append(self, value: str | None) -> None:
+        self.codes.append(self.code(value))
+
+    def extend_arrow(self, data: pa.Array | pa.ChunkedArray | None, n: int) -> None:
+        """Append ``n`` values from an Arrow string column (None: ``n`` nulls)."""
+        if data is None:
+            self.codes.extend(np.zeros(n, dtype=np.int32))
+            return
+        encoded = pc.dictionary_encode(data)
+        if isinstance(encoded, pa.ChunkedArray):
+            encoded = encoded.combine_chunks()
+            if isinstance(encoded, pa.ChunkedArray):  # pragma: no cover  (old pyarrow)
+                encoded = encoded.chunk(0)
+        remap = np.asarray([self.code(v) for v in encoded.dictionary.to_pylist()] or [0],
+                           dtype=np.int32)
+        idx = encoded.indices.fill_null(-1).to_numpy(zero_copy_only=False).astype(np.int64)
+        self.codes.extend(np.where(idx < 0, 0, remap[np.maximum(idx, 0)]))
+
+    def __len__(self) -> int:
+        return len(self.codes)
+
+    def __getitem__(self, i: int) -> str | None:
+        return self.values[int(self.codes[i])]
+
+    def __setitem__(self, i: int, value: str | None) -> None:
+        self.codes[i] = self.code(value)
+
+    def take(self, rows: Sequence[int] | IntArray) -> list[str | None]:
+        values = self.values
+        return [values[c] for c in self.codes.values[np.asarray(rows, dtype=np.int64)].tolist()]
+
+    def tolist(self) -> list[str | None]:
+        values = self.values
+        return [values[c] for c in self.codes.values.tolist()]
+
+    def __iter__(self) -> Iterator[str | None]:
+        return iter(self.tolist())
+
+    def __arrow_array__(self, type: pa.DataType | None = None) -> pa.Array:
+        dictionary = pa.array(self.values, pa.string())
+        return dictionary.take(pa.array(self.codes.values))
+
+    @property
+    def nbytes(self) -> int:
+        return self.codes.nbytes
+
+
+class Labels(Codes):
+    """A column of labels: every node has one."""
+
+    __slots__ = ()
+
+    def __getitem__(self, i: int) -> str:
+        value = self.values[int(self.codes[i])]
+        return "" if value is None else value
+
+    def take(self, rows: Sequence[int] | IntArray) -> list[str]:  # type: ignore[override]
+        return [v or "" for v in super().take(rows)]
+
+    def tolist(self) -> list[str]:  # type: ignore[override]
+        return [v or "" for v in super().tolist()]
+
+
+class ParentColumn:
+    """Parents of a table's nodes: row numbers in the parent table, read back as ids.
+
+    A parent not yet in the mirror when its child arrives (a bulk load whose tables come in
+    another order) is kept as its id in ``pending`` until :meth:`Mirror.resolve_parents`.
+    """
+
+    __slots__ = ("ids", "pending", "rows")
+
+    def __init__(self, parent_ids: list[str] | None) -> None:
+        self.ids = parent_ids  # the parent table's id list (None: the table has no parents)
+        self.rows = Ints()
+        self.pending: dict[int, str] = {}
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def __getitem__(self, i: int) -> str | None:
+        i = int(i)
+        if i < 0:
+            i += len(self.rows)
+        r = int(self.rows[i])
+        if r >= 0 and self.ids is not None:
+            return self.ids[r]
+        return self.pending.get(i)
+
+    def take(self, rows: Sequence[int] | IntArray) -> list[str | None]:
+        return [self[i] for i in np.asarray(rows, dtype=np.int64).tolist()]
+
+    def tolist(self) -> list[str | None]:
+        ids = self.ids
+        out: list[str | None] = ([None] * len(self.rows) if ids is None
+                                 else [ids[r] if r >= 0 else None
+                                       for r in self.rows.values.tolist()])
+        for i, pid in self.pending.items():
+            out[i] = pid
+        return out
+
+    def __iter__(self) -> Iterator[str | None]:
+        return iter(self.tolist())
+
+    def __arrow_array__(self, type: pa.DataType | None = None) -> pa.Array:
+        return pa.array(self.tolist(), pa.string())
+
+
+class RefColumn:
+    """One end of a layer's edges: node codes, read back as ids."""
+
+    __slots__ = ("_id_of", "codes")
+
+    def __init__(self, id_of: Callable[[int], str]) -> None:
+        self.codes = Ints()
+        self._id_of = id_of
+
+    def __len__(self) -> int:
+        return len(self.codes)
+
+    def __getitem__(self, i: int) -> str:
+        return self._id_of(int(self.codes[i]))
+
+    def tolist(self) -> list[str]:
+        id_of = self._id_of
+        return [id_of(c) for c in self.codes.values.tolist()]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.tolist())
+
+    def __arrow_array__(self, type: pa.DataType | None = None) -> pa.Array:
+        return pa.array(self.tolist(), pa.string())
+
+
+class NodeCols:
+    """Columns of one node table."""
+
+    def __init__(self, table: str, number: int, parent_ids: list[str] | None, *,
+                 oriented: bool) -> None:
+        self.table = table
+        self.number = number  # the table's number in node codes
+        self.ids: list[str] = []
+        self.labels = Labels()
+        self.parents = ParentColumn(parent_ids)
+        self.cls = Codes()
+        self.status = Codes()
+        self.position = Floats(3)
+        # qx, qy, qz, qw of Agent and Pose nodes; other tables keep none (read as NaN)
+        self.orientation = Floats(4) if oriented else None
+        self.times = Floats(3)  # t_created, t_removed (nan: alive), t_inspected (nan: never)
+        self._arrow_ids: pa.Array | None = None
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def orientations(self, rows: IntArray) -> FloatArray:
+        if self.orientation is None:
+            return np.full((len(rows), 4), np.nan)
+        out: FloatArray = self.orientation.values[rows]
+        return out
+
+    def arrow_ids(self) -> pa.Array:
+        """The ids as one Arrow string array (cached until the table grows)."""
+        if self._arrow_ids is None or len(self._arrow_ids) != len(self.ids):
+            self._arrow_ids = pa.array(self.ids, pa.string())
+        return self._arrow_ids
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held in numpy buffers (the id strings and the index are not counted)."""
+        arrays: list[Codes | _Growable] = [self.labels, self.cls, self.status, self.position,
+                                           self.times, self.parents.rows]
+        if self.orientation is not None:
+            arrays.append(self.orientation)
+        return sum(a.nbytes for a in arrays) + 8 * len(self.ids)
+
+
+class EdgeCols:
+    """Edges of one layer; ``u`` is the FROM end (the parent, for parent-child edges)."""
+
+    def __init__(self, id_of: Callable[[int], str]) -> None:
+        self.u = RefColumn(id_of)
+        self.v = RefColumn(id_of)
+        self.kind = _Growable((), np.int8, 0)
+        self.graph = Ints()  # row of the local graph's parent in the layer's parent table
+        self.values = Floats(2)  # weight (nan: symbolic), t_created
+
+    def __len__(self) -> int:
+        return len(self.kind)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in (self.u.codes, self.v.codes, self.kind, self.graph,
+                                      self.values))
+
+
+class Groups:
+    """Row numbers grouped by an integer key (a parent's row): a bulk-built CSR part plus
+    appended rows. ``get`` also takes a parent id, resolved by ``resolve``."""
+
+    __slots__ = ("_extra", "_offsets", "_resolve", "_rows")
+
+    def __init__(self, resolve: Callable[[str], int | None]) -> None:
+        self._rows = np.empty(0, dtype=np.int64)
+        self._offsets = np.zeros(1, dtype=np.int64)
+        self._extra: dict[int, list[int]] = {}
+        self._resolve = resolve
+
+    def get(self, key: int | str) -> IntArray:
+        """Rows under ``key``, ascending."""
+        if isinstance(key, str):
+            found = self._resolve(key)
+            if found is None:
+                return np.empty(0, dtype=np.int64)
+            key = found
+        extra = self._extra.get(key)
+        if 0 <= key < len(self._offsets) - 1:
+            base = self._rows[self._offsets[key] : self._offsets[key + 1]]
+            return base if extra is None else np.concatenate([base, extra])
+        return np.asarray(extra if extra is not None else (), dtype=np.int64)
+
+    def append(self, key: int, row: int) -> None:
+        self._extra.setdefault(key, []).append(row)
+
+    def extend(self, keys: IntArray, start: int) -> None:
+        """Add ``start + i`` under ``keys[i]`` for every i (keys < 0 are skipped)."""
+        keys = np.asarray(keys, dtype=np.int64)
+        ok = keys >= 0
+        if not ok.all():
+            rows = np.flatnonzero(ok) + start
+            keys = keys[ok]
+        else:
+            rows = np.arange(start, start + len(keys), dtype=np.int64)
+        if not len(keys):
+            return
+        order = np.argsort(keys, kind="stable")
+        if len(self._rows) == 0 and not self._extra:
+            counts = np.bincount(keys, minlength=0)
+            self._rows = rows[order]
+            self._offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+            return
+        for key, row in zip(keys[order].tolist(), rows[order].tolist(), strict=True):
+            self._extra.setdefault(key, []).append(row)
+
+    @property
+    def nbytes(self) -> int:
+        return int(self._rows.nbytes + self._offsets.nbytes) + 64 * len(self._extra)
+
+
+class IdIndex(Mapping[str, tuple[str, int]]):
+    """The mission's ids -> (table, row), over one dict of id -> node code."""
+
+    __slots__ = ("_codes", "_tables")
+
+    def __init__(self, codes: dict[str, int], tables: Sequence[str]) -> None:
+        self._codes = codes
+        self._tables = tables
+
+    def __getitem__(self, node_id: str) -> tuple[str, int]:
+        code = self._codes[node_id]
+        return self._tables[code >> ROW_BITS], code & ROW_MASK
+
+    def __contains__(self, node_id: object) -> bool:
+        return node_id in self._codes
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._codes)
+
+    def __len__(self) -> int:
+        return len(self._codes)
+
+
+def kinds_to_codes(kinds: pa.Array | pa.ChunkedArray, names: Sequence[str], where: str
+                   ) -> npt.NDArray[np.int8]:
+    """Edge kinds (strings) as codes (their index in ``names``)."""
+    idx = pc.index_in(kinds, value_set=pa.array(list(names), pa.string()))
+    if idx.null_count:
+        bad = pc.filter(kinds, pc.is_null(idx))[0].as_py()
+        raise ValidationError(f"{where}: unknown edge kind {bad!r}")
+    return np.asarray(idx.to_numpy(zero_copy_only=False), dtype=np.int8)

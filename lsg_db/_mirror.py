@@ -12,22 +12,24 @@ objects are built on demand and cached until their graph changes.
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import math
-from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+import sys
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.compute as pc
-from scipy import sparse
 
 from ._catalogue import Catalogue, NodeTable
 from ._derived import DerivedCache, new_token
 from ._engine import Engine
 from ._errors import UnknownNodeError, ValidationError
 from ._events import EventLog, MissionEvent
+from ._local_graph import LocalGraph
 from ._mirror_columns import (
     ROW_BITS,
     ROW_MASK,
@@ -52,113 +54,6 @@ _KIND_CODES = {EdgeKind.SYMBOLIC: 0, EdgeKind.WEIGHTED: 1, EdgeKind.TRAVERSAL: 2
 _KINDS = tuple(_KIND_CODES)
 _NO_ORIENTATION = (math.nan, math.nan, math.nan, math.nan)
 _PAST_GRAPHS = 4096  # local graphs as of past times kept for repeated time-travel reads
-
-
-@dataclass(frozen=True, eq=False)
-class LocalGraph:
-    """One local graph ``G_l`` nested in its parent (frontier) node.
-
-    Node 0 is always the parent; ``ids[i]``, ``labels[i]`` and ``positions[i]`` describe node i;
-    ``orientations[i]`` is its quaternion (qx, qy, qz, qw) for Agent and Pose nodes, NaN otherwise.
-    ``edge_index[j]`` holds the two node indices of edge j, ``edge_kind[j]`` its kind and
-    ``edge_weight[j]`` its length in metres (NaN for symbolic edges).
-
-    Examples
-    --------
-    >>> from lsg_db import Layer
-    >>> g = store.local_graph(Layer.POSE, "car-1/Level-0")
-    >>> g.parent, g.order, g.size
-    ('car-1/Level-0', 23, 23)
-    """
-
-    layer: Layer
-    parent: str
-    ids: tuple[str, ...]
-    labels: tuple[str, ...]
-    positions: FloatArray
-    orientations: FloatArray
-    edge_index: npt.NDArray[np.int64]
-    edge_kind: tuple[EdgeKind, ...]
-    edge_weight: FloatArray
-    t: float | None = None
-    index: Mapping[str, int] = field(repr=False, default_factory=dict)
-
-    @property
-    def frontier(self) -> str:
-        """The layer frontier node ``v^H``: the parent, child in the layer above."""
-        return self.parent
-
-    @property
-    def order(self) -> int:
-        """|N|: nodes, the parent copy included (as the paper counts)."""
-        return len(self.ids)
-
-    @property
-    def size(self) -> int:
-        """|E|: edges."""
-        return len(self.edge_kind)
-
-    @property
-    def children(self) -> tuple[str, ...]:
-        return self.ids[1:]
-
-    @functools.cached_property
-    def adjacency(self) -> sparse.csr_matrix:
-        """Symmetric n×n matrix of the weighted and traversal edges' lengths (symbolic edges
-        carry no length and are left out); ready for ``scipy.sparse.csgraph``."""
-        n = self.order
-        keep = np.array([k is not EdgeKind.SYMBOLIC for k in self.edge_kind], dtype=bool)
-        ij = self.edge_index[keep] if len(keep) else self.edge_index
-        w = self.edge_weight[keep] if len(keep) else self.edge_weight
-        rows = np.concatenate([ij[:, 0], ij[:, 1]])
-        cols = np.concatenate([ij[:, 1], ij[:, 0]])
-        return sparse.csr_matrix((np.concatenate([w, w]), (rows, cols)), shape=(n, n))
-
-    @functools.cached_property
-    def neighbours(self) -> tuple[tuple[tuple[int, float], ...], ...]:
-        """For each node, its (neighbour index, length) pairs over weighted and traversal
-        edges: the adjacency lists a graph search walks."""
-        lists: list[list[tuple[int, float]]] = [[] for _ in self.ids]
-        for (i, j), kind, w in zip(self.edge_index.tolist(), self.edge_kind,
-                                   self.edge_weight.tolist(), strict=True):
-            if kind is not EdgeKind.SYMBOLIC:
-                lists[i].append((j, w))
-                lists[j].append((i, w))
-        return tuple(tuple(pairs) for pairs in lists)
-
-    @functools.cached_property
-    def poses(self) -> FloatArray:
-        """n×7 array of positions and orientations (NaN orientation where a node has none)."""
-        poses = np.concatenate([self.positions, self.orientations], axis=1)
-        poses.flags.writeable = False
-        return poses
-
-    @functools.cached_property
-    def is_metric(self) -> bool:
-        """Whether no weighted edge is shorter than the straight line between its ends, so the
-        Euclidean distance is an admissible A* heuristic on this graph."""
-        keep = np.array([k is not EdgeKind.SYMBOLIC for k in self.edge_kind], dtype=bool)
-        if not keep.any():
-            return True
-        ij = self.edge_index[keep]
-        straight = np.linalg.norm(self.positions[ij[:, 0]] - self.positions[ij[:, 1]], axis=1)
-        return bool(np.all(self.edge_weight[keep] >= straight - 1e-9))
-
-    def pose_of(self, node_id: str) -> FloatArray:
-        """7-D pose (x, y, z, qx, qy, qz, qw) of an Agent or Pose node of this graph."""
-        i = self.index[node_id]
-        pose: FloatArray = np.concatenate([self.positions[i], self.orientations[i]])
-        return pose
-
-    def position_of(self, node_id: str) -> FloatArray:
-        """3-D position of a node of this graph."""
-        position: FloatArray = self.positions[self.index[node_id]]
-        return position
-
-    def edges(self) -> Iterator[tuple[str, str, EdgeKind, float | None]]:
-        """Edges as (u, v, kind, weight) with node ids."""
-        for (i, j), kind, w in zip(self.edge_index, self.edge_kind, self.edge_weight, strict=True):
-            yield self.ids[i], self.ids[j], kind, None if math.isnan(w) else float(w)
 
 
 def _alive(times: FloatArray, t: float | None) -> npt.NDArray[np.bool_]:
@@ -186,6 +81,21 @@ def _flat(data: pa.Table, name: str, width: int) -> FloatArray:
     return flat.reshape(len(column), width)
 
 
+def _release_freed_memory() -> None:
+    """Hand the memory freed during a rebuild (the engine's Arrow results, temporaries) back
+    to the operating system: glibc keeps freed blocks in its heap otherwise, about 200 bytes
+    per node after a bulk rebuild. A no-op where the C library has no ``malloc_trim``."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None)
+    except OSError:  # pragma: no cover  (a static or exotic C runtime)
+        return
+    trim = getattr(libc, "malloc_trim", None)
+    if trim is not None:  # glibc; musl has none
+        trim(0)
+
+
 class Mirror:
     """The mission's graph in memory. Mutated only by the store's commits."""
 
@@ -198,12 +108,12 @@ class Mirror:
         self.nodes: dict[str, NodeCols] = {}
         for number, table in enumerate(catalogue.lsg_tables):
             layer = None if table.name == AGENT_TABLE else Layer.of_table(table.name)
-            parent_ids = None if layer is None else self.nodes[layer.parent_table].ids
-            self.nodes[table.name] = NodeCols(table.name, number, parent_ids,
+            parent = None if layer is None else self.nodes[layer.parent_table]
+            self.nodes[table.name] = NodeCols(table.name, number, parent,
                                               oriented=table.has("pose"))
         self.children = {layer: Groups(functools.partial(self._row_in, layer.parent_table))
                          for layer in Layer}
-        self.edges = {layer: EdgeCols(self._id_of) for layer in Layer}
+        self.edges = {layer: EdgeCols(self._id_of, self.arrow_ids) for layer in Layer}
         self.graph_edges = {layer: Groups(functools.partial(self._row_in, layer.parent_table))
                             for layer in Layer}
         self._cache: dict[tuple[Layer, str], LocalGraph] = {}  # live graphs, per-graph dropped
@@ -223,6 +133,19 @@ class Mirror:
 
     def _id_of(self, code: int) -> str:
         return self.nodes[self.tables[code >> ROW_BITS]].ids[code & ROW_MASK]
+
+    def arrow_ids(self, codes: npt.NDArray[np.int64]) -> pa.Array:
+        """The ids of nodes given by code, as an Arrow string array."""
+        if not len(codes):
+            return pa.array([], pa.string())
+        numbers = codes >> ROW_BITS
+        used = np.unique(numbers).tolist()
+        if len(used) == 1:
+            return self.nodes[self.tables[used[0]]].arrow_ids().take(pa.array(codes & ROW_MASK))
+        arrays = [self.nodes[self.tables[k]].arrow_ids() for k in used]
+        bases = np.zeros(len(self.tables), dtype=np.int64)
+        bases[used] = np.concatenate([[0], np.cumsum([len(a) for a in arrays])[:-1]])
+        return pa.concat_arrays(arrays).take(pa.array(bases[numbers] + (codes & ROW_MASK)))
 
     def _row_in(self, table: str, node_id: str) -> int | None:
         """Row of ``node_id`` if it is a node of ``table``."""
@@ -496,6 +419,7 @@ class Mirror:
                 + ", ".join(f"e.{c} AS {c}" for c in events.names),
                 context="loading mission events",
             ))
+        _release_freed_memory()
         return mirror
 
     def _load_nodes(self, table: NodeTable, engine: Engine) -> npt.NDArray[np.int64]:
@@ -506,16 +430,18 @@ class Mirror:
                             context=f"loading {table.name} nodes")
         offsets = np.asarray(data.column("_offset").to_numpy(zero_copy_only=False),
                              dtype=np.int64)
+        order = None
         if len(offsets) and np.any(offsets[1:] < offsets[:-1]):  # a parallel scan's order
             order = np.argsort(offsets, kind="stable")
-            data = data.take(pa.array(order))
             offsets = offsets[order]
-        self.load_node_columns(table.name, data.drop_columns(["_offset"]))
+        self.load_node_columns(table.name, data.drop_columns(["_offset"]), order=order)
         return offsets
 
-    def load_node_columns(self, table: str, data: pa.Table) -> None:
+    def load_node_columns(self, table: str, data: pa.Table, *,
+                          order: npt.NDArray[np.int64] | None = None) -> None:
         """Append rows given as Arrow columns (id, label, parent, t_created, t_removed,
-        position, and cls / status / t_inspected / pose where the table has them)."""
+        position, and cls / status / t_inspected / pose where the table has them), taken in
+        ``order`` (row numbers of ``data``) if given."""
         cols = self.nodes[table]
         n = data.num_rows
         if n == 0:
@@ -523,18 +449,26 @@ class Mirror:
         start = len(cols)
         names = data.column_names
         ids = data.column("id").to_pylist()
+
+        def take(a: npt.NDArray[Any]) -> npt.NDArray[Any]:
+            return a if order is None else a[order]
+
+        if order is not None:
+            ids = np.asarray(ids, dtype=object)[order].tolist()
         base = cols.number << ROW_BITS
         cols.ids.extend(ids)
         self._codes.update(zip(ids, range(base + start, base + start + n), strict=True))
-        cols.labels.extend_arrow(data.column("label"), n)
-        cols.cls.extend_arrow(data.column("cls") if "cls" in names else None, n)
-        cols.status.extend_arrow(data.column("status") if "status" in names else None, n)
-        cols.position.extend(_flat(data, "position", 3))
+        cols.labels.extend_arrow(data.column("label"), n, order)
+        cols.cls.extend_arrow(data.column("cls") if "cls" in names else None, n, order)
+        cols.status.extend_arrow(data.column("status") if "status" in names else None, n,
+                                 order)
+        cols.position.extend(take(_flat(data, "position", 3)))
         if cols.orientation is not None:
-            cols.orientation.extend(_flat(data, "pose", 7)[:, 3:] if "pose" in names
+            cols.orientation.extend(take(_flat(data, "pose", 7))[:, 3:] if "pose" in names
                                     else np.full((n, 4), np.nan))
-        times = np.column_stack([_floats(data, "t_created", n), _floats(data, "t_removed", n),
-                                 _floats(data, "t_inspected", n)])
+        times = take(np.column_stack([_floats(data, "t_created", n),
+                                      _floats(data, "t_removed", n),
+                                      _floats(data, "t_inspected", n)]))
         cols.times.extend(times)
         parents = data.column("parent") if "parent" in names else pa.nulls(n, pa.string())
         if table == AGENT_TABLE:
@@ -543,12 +477,13 @@ class Mirror:
             layer = Layer.of_table(table)
             pcols = self.nodes[layer.parent_table]
             found = pc.index_in(parents, value_set=pcols.arrow_ids())
-            rows = np.asarray(found.fill_null(-1).to_numpy(zero_copy_only=False),
-                              dtype=np.int64)
+            rows = take(np.asarray(found.fill_null(-1).to_numpy(zero_copy_only=False),
+                                   dtype=np.int64))
             cols.parents.rows.extend(rows)
             missing = np.flatnonzero(rows < 0)
             if len(missing):
-                named = parents.take(pa.array(missing)).to_pylist()
+                at = missing if order is None else order[missing]
+                named = parents.take(pa.array(at)).to_pylist()
                 cols.parents.pending.update(
                     (start + int(i), p) for i, p in zip(missing, named, strict=True)
                     if p is not None)

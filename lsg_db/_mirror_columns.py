@@ -113,8 +113,10 @@ class Codes:
     def append(self, value: str | None) -> None:
         self.codes.append(self.code(value))
 
-    def extend_arrow(self, data: pa.Array | pa.ChunkedArray | None, n: int) -> None:
-        """Append ``n`` values from an Arrow string column (None: ``n`` nulls)."""
+    def extend_arrow(self, data: pa.Array | pa.ChunkedArray | None, n: int,
+                     order: IntArray | None = None) -> None:
+        """Append ``n`` values from an Arrow string column (None: ``n`` nulls), taken in
+        ``order`` if given."""
         if data is None:
             self.codes.extend(np.zeros(n, dtype=np.int32))
             return
@@ -126,6 +128,8 @@ class Codes:
         remap = np.asarray([self.code(v) for v in encoded.dictionary.to_pylist()] or [0],
                            dtype=np.int32)
         idx = encoded.indices.fill_null(-1).to_numpy(zero_copy_only=False).astype(np.int64)
+        if order is not None:
+            idx = idx[order]
         self.codes.extend(np.where(idx < 0, 0, remap[np.maximum(idx, 0)]))
 
     def __len__(self) -> int:
@@ -137,13 +141,17 @@ class Codes:
     def __setitem__(self, i: int, value: str | None) -> None:
         self.codes[i] = self.code(value)
 
+    def _decode(self, codes: npt.NDArray[np.int32]) -> list[str | None]:
+        table = np.empty(len(self.values), dtype=object)
+        table[:] = self.values
+        out: list[str | None] = table[codes].tolist()
+        return out
+
     def take(self, rows: Sequence[int] | IntArray) -> list[str | None]:
-        values = self.values
-        return [values[c] for c in self.codes.values[np.asarray(rows, dtype=np.int64)].tolist()]
+        return self._decode(self.codes.values[np.asarray(rows, dtype=np.int64)])
 
     def tolist(self) -> list[str | None]:
-        values = self.values
-        return [values[c] for c in self.codes.values.tolist()]
+        return self._decode(self.codes.values)
 
     def __iter__(self) -> Iterator[str | None]:
         return iter(self.tolist())
@@ -167,10 +175,10 @@ class Labels(Codes):
         return "" if value is None else value
 
     def take(self, rows: Sequence[int] | IntArray) -> list[str]:  # type: ignore[override]
-        return [v or "" for v in super().take(rows)]
+        return super().take(rows)  # type: ignore[return-value]  # labels are never None
 
     def tolist(self) -> list[str]:  # type: ignore[override]
-        return [v or "" for v in super().tolist()]
+        return super().tolist()  # type: ignore[return-value]
 
 
 class ParentColumn:
@@ -180,10 +188,10 @@ class ParentColumn:
     another order) is kept as its id in ``pending`` until :meth:`Mirror.resolve_parents`.
     """
 
-    __slots__ = ("ids", "pending", "rows")
+    __slots__ = ("parent", "pending", "rows")
 
-    def __init__(self, parent_ids: list[str] | None) -> None:
-        self.ids = parent_ids  # the parent table's id list (None: the table has no parents)
+    def __init__(self, parent: NodeCols | None) -> None:
+        self.parent = parent  # the parent table (None: the table's nodes have no parent)
         self.rows = Ints()
         self.pending: dict[int, str] = {}
 
@@ -195,37 +203,52 @@ class ParentColumn:
         if i < 0:
             i += len(self.rows)
         r = int(self.rows[i])
-        if r >= 0 and self.ids is not None:
-            return self.ids[r]
+        if r >= 0 and self.parent is not None:
+            return self.parent.ids[r]
         return self.pending.get(i)
 
+    def _decode(self, positions: IntArray) -> list[str | None]:
+        rows = self.rows.values[positions]
+        if self.parent is None:
+            out: list[str | None] = [None] * len(rows)
+        else:
+            table = np.empty(len(self.parent.ids) + 1, dtype=object)
+            table[:-1] = self.parent.ids
+            table[-1] = None
+            out = table[rows].tolist()  # row -1: the None at the end
+        if self.pending:
+            at = {int(p): k for k, p in enumerate(positions.tolist())}
+            for i, pid in self.pending.items():
+                if i in at:
+                    out[at[i]] = pid
+        return out
+
     def take(self, rows: Sequence[int] | IntArray) -> list[str | None]:
-        return [self[i] for i in np.asarray(rows, dtype=np.int64).tolist()]
+        return self._decode(np.asarray(rows, dtype=np.int64))
 
     def tolist(self) -> list[str | None]:
-        ids = self.ids
-        out: list[str | None] = ([None] * len(self.rows) if ids is None
-                                 else [ids[r] if r >= 0 else None
-                                       for r in self.rows.values.tolist()])
-        for i, pid in self.pending.items():
-            out[i] = pid
-        return out
+        return self._decode(np.arange(len(self.rows), dtype=np.int64))
 
     def __iter__(self) -> Iterator[str | None]:
         return iter(self.tolist())
 
     def __arrow_array__(self, type: pa.DataType | None = None) -> pa.Array:
-        return pa.array(self.tolist(), pa.string())
+        if self.parent is None or self.pending:
+            return pa.array(self.tolist(), pa.string())
+        rows = self.rows.values
+        return self.parent.arrow_ids().take(pa.array(rows, mask=rows < 0))
 
 
 class RefColumn:
     """One end of a layer's edges: node codes, read back as ids."""
 
-    __slots__ = ("_id_of", "codes")
+    __slots__ = ("_arrow_of", "_id_of", "codes")
 
-    def __init__(self, id_of: Callable[[int], str]) -> None:
+    def __init__(self, id_of: Callable[[int], str],
+                 arrow_of: Callable[[IntArray], pa.Array]) -> None:
         self.codes = Ints()
         self._id_of = id_of
+        self._arrow_of = arrow_of
 
     def __len__(self) -> int:
         return len(self.codes)
@@ -234,26 +257,26 @@ class RefColumn:
         return self._id_of(int(self.codes[i]))
 
     def tolist(self) -> list[str]:
-        id_of = self._id_of
-        return [id_of(c) for c in self.codes.values.tolist()]
+        out: list[str] = self._arrow_of(self.codes.values).to_pylist()
+        return out
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.tolist())
 
     def __arrow_array__(self, type: pa.DataType | None = None) -> pa.Array:
-        return pa.array(self.tolist(), pa.string())
+        return self._arrow_of(self.codes.values)
 
 
 class NodeCols:
     """Columns of one node table."""
 
-    def __init__(self, table: str, number: int, parent_ids: list[str] | None, *,
+    def __init__(self, table: str, number: int, parent: NodeCols | None, *,
                  oriented: bool) -> None:
         self.table = table
         self.number = number  # the table's number in node codes
         self.ids: list[str] = []
         self.labels = Labels()
-        self.parents = ParentColumn(parent_ids)
+        self.parents = ParentColumn(parent)
         self.cls = Codes()
         self.status = Codes()
         self.position = Floats(3)
@@ -290,9 +313,10 @@ class NodeCols:
 class EdgeCols:
     """Edges of one layer; ``u`` is the FROM end (the parent, for parent-child edges)."""
 
-    def __init__(self, id_of: Callable[[int], str]) -> None:
-        self.u = RefColumn(id_of)
-        self.v = RefColumn(id_of)
+    def __init__(self, id_of: Callable[[int], str],
+                 arrow_of: Callable[[IntArray], pa.Array]) -> None:
+        self.u = RefColumn(id_of, arrow_of)
+        self.v = RefColumn(id_of, arrow_of)
         self.kind = _Growable((), np.int8, 0)
         self.graph = Ints()  # row of the local graph's parent in the layer's parent table
         self.values = Floats(2)  # weight (nan: symbolic), t_created
@@ -335,24 +359,31 @@ class Groups:
         self._extra.setdefault(key, []).append(row)
 
     def extend(self, keys: IntArray, start: int) -> None:
-        """Add ``start + i`` under ``keys[i]`` for every i (keys < 0 are skipped)."""
+        """Add ``start + i`` under ``keys[i]`` for every i (keys < 0 are skipped). A bulk
+        extend rebuilds the CSR part with numpy (appended rows folded in); a few rows go to
+        the per-key lists."""
         keys = np.asarray(keys, dtype=np.int64)
+        rows = np.arange(start, start + len(keys), dtype=np.int64)
         ok = keys >= 0
         if not ok.all():
-            rows = np.flatnonzero(ok) + start
-            keys = keys[ok]
-        else:
-            rows = np.arange(start, start + len(keys), dtype=np.int64)
+            rows, keys = rows[ok], keys[ok]
         if not len(keys):
             return
-        order = np.argsort(keys, kind="stable")
-        if len(self._rows) == 0 and not self._extra:
-            counts = np.bincount(keys, minlength=0)
-            self._rows = rows[order]
-            self._offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        if len(keys) < 256 and len(self._rows):
+            for key, row in zip(keys.tolist(), rows.tolist(), strict=True):
+                self._extra.setdefault(key, []).append(row)
             return
-        for key, row in zip(keys[order].tolist(), rows[order].tolist(), strict=True):
-            self._extra.setdefault(key, []).append(row)
+        counts = np.diff(self._offsets)
+        parts_k = [np.repeat(np.arange(len(counts), dtype=np.int64), counts), keys]
+        parts_r = [self._rows, rows]
+        for key, extra in self._extra.items():
+            parts_k.append(np.full(len(extra), key, dtype=np.int64))
+            parts_r.append(np.asarray(extra, dtype=np.int64))
+        all_k, all_r = np.concatenate(parts_k), np.concatenate(parts_r)
+        order = np.lexsort((all_r, all_k))
+        self._rows = all_r[order]
+        self._offsets = np.concatenate([[0], np.cumsum(np.bincount(all_k))]).astype(np.int64)
+        self._extra = {}
 
     @property
     def nbytes(self) -> int:

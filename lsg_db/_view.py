@@ -21,6 +21,7 @@ __all__ = ["LSGView", "LayerNodes"]
 
 T = TypeVar("T")
 _LAYER_NODES = "lsg_db/layer-nodes/"
+_NODES = "lsg_db/nodes/"
 
 
 @dataclass(frozen=True, eq=False)
@@ -149,7 +150,10 @@ class LSGView:
     def nodes(self, layer: Layer) -> tuple[list[str], list[str], list[str | None]]:
         """(ids, labels, parents) of every node of a layer's own table alive at this view's
         time, in creation order: a bulk read for indexes over the whole mission."""
-        return self._mirror.columns(layer.table, self._t)
+        ids, labels, parents = self._mirror.derived.get(
+            _NODES + layer.value, self._mirror.version, self._t,
+            lambda: self._mirror.columns(layer.table, self._t))
+        return list(ids), list(labels), list(parents)  # copies: the caller may change them
 
     def layer_nodes(self, layer: Layer) -> LayerNodes:
         """The nodes of ``layer``'s own table alive at this view's time, as arrays (see

@@ -70,6 +70,21 @@ class LayerNodes:
     def parents(self) -> tuple[str | None, ...]:
         return tuple(self._mirror.nodes[self.layer.table].parents.take(self._rows))
 
+    def table(self) -> pa.Table:
+        """The nodes as an Arrow table: ``id``, ``label`` (dictionary-encoded), ``parent``
+        and ``parent_index``, made without a Python object per node."""
+        cols = self._mirror.nodes[self.layer.table]
+        rows = pa.array(self._rows)
+        labels = pa.DictionaryArray.from_arrays(
+            pa.array(cols.labels.codes.values[self._rows]), pa.array(cols.labels.values,
+                                                                     pa.string()))
+        parent_rows = cols.parents.rows.values[self._rows]
+        parents = pa.array(cols.parents.take(self._rows), pa.string()) if (
+            cols.parents.pending or cols.parents.parent is None) else (
+            cols.parents.parent.arrow_ids().take(pa.array(parent_rows, mask=parent_rows < 0)))
+        return pa.table({"id": cols.arrow_ids().take(rows), "label": labels,
+                         "parent": parents, "parent_index": pa.array(self.parent_index)})
+
     @functools.cached_property
     def index(self) -> Mapping[str, int]:
         """Node id -> index in these arrays."""

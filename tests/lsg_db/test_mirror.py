@@ -148,6 +148,10 @@ def test_layer_nodes_match_the_engine_rows(mission: tuple[MissionStore, Referenc
                 else:
                     above = view.layer_nodes(list(Layer)[layer.depth - 1])
                     assert above.ids[arrays.parent_index[i]] == row["parent"]
+            table = arrays.table()
+            assert table.column("id").to_pylist() == list(arrays.ids)
+            assert table.column("label").to_pylist() == list(arrays.labels)
+            assert table.column("parent").to_pylist() == list(arrays.parents)
             assert not arrays.positions.flags.writeable
             assert view.layer_nodes(layer) is arrays  # kept for the view's version and time
 
@@ -223,3 +227,30 @@ def test_mirror_python_memory_per_node(tmp_path: Path) -> None:
         n = sum(s.order_union for s in store.stats().values())
         assert n == 1 + 8 * (1 + 3 * (1 + 40 * (1 + 6)))
         assert allocated / n < 400, f"{allocated / n:.0f} bytes per node"
+
+
+def test_row_groups_against_a_dict_of_lists() -> None:
+    """Grouped rows (the children of each parent, the edges of each graph) under any mix of
+    bulk extends (CSR rebuilt in numpy) and single appends (per-key lists)."""
+    from lsg_db._mirror_columns import Groups
+
+    rng = np.random.default_rng(7)
+    groups = Groups(lambda _: None)
+    reference: dict[int, list[int]] = {}
+    n = 0
+    for step in range(60):
+        if step % 3 == 0:
+            size = int(rng.choice([5, 300, 2000]))
+            keys = rng.integers(-1, 50, size)
+            groups.extend(keys, n)
+            for i, key in enumerate(keys.tolist()):
+                if key >= 0:
+                    reference.setdefault(key, []).append(n + i)
+            n += size
+        else:
+            key = int(rng.integers(0, 60))
+            groups.append(key, n)
+            reference.setdefault(key, []).append(n)
+            n += 1
+        for key in range(-2, 62):
+            assert groups.get(key).tolist() == reference.get(key, []), (step, key)

@@ -15,12 +15,13 @@ import os
 import shutil
 import stat
 from collections.abc import Callable
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ._errors import ValidationError
+from ._validate import as_mission_path
 
 __all__ = ["IMAGES_DIR", "MAX_IMAGE_PATH", "PENDING_SUFFIX", "check_image_path", "image_file",
            "leftover_files", "pending_path", "sweep_pending_images", "write_image",
@@ -51,23 +52,8 @@ def check_image_path(value: object, *, record: str | None = None, field: str = "
     ...
     lsg_db._errors.ValidationError: car-0.image: must be a path inside the mission's images/ ...
     """
-    why = None
-    if not isinstance(value, str):
-        why = f"must be a string, got {type(value).__name__}"
-    elif len(value) > MAX_IMAGE_PATH:
-        why = f"is {len(value)} characters long (at most {MAX_IMAGE_PATH})"
-    elif any(c < " " or c == "\x7f" for c in value) or "\\" in value:
-        why = "contains a control character or a backslash"
-    else:
-        parts = value.split("/")
-        if (value.startswith("/") or PurePosixPath(value).is_absolute() or len(parts) < 2
-                or parts[0] != IMAGES_DIR or any(p in ("", ".", "..") for p in parts)):
-            why = "must be a path inside the mission's images/ folder (relative, no '..')"
-    if why is not None:
-        shown = value if not isinstance(value, str) or len(value) <= 120 else value[:120] + "..."
-        raise ValidationError(f"{why}, got {shown!r}", record=record, field=field)
-    assert isinstance(value, str)
-    return value
+    return as_mission_path(value, folder=IMAGES_DIR, max_length=MAX_IMAGE_PATH,
+                           record=record, field=field)
 
 
 def _refuse_links(root: Path, rel: str, *, record: str | None, field: str) -> Path:

@@ -12,7 +12,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
-from pathlib import PurePosixPath
 from typing import Any, ClassVar, TypeAlias
 
 from ._errors import ValidationError
@@ -21,6 +20,7 @@ from ._validate import (
     as_count,
     as_image,
     as_label,
+    as_mission_path,
     as_node_id,
     as_number,
     as_pose_tuple,
@@ -77,25 +77,8 @@ def check_mesh_path(value: object, *, record: str | None = None, field: str = "m
     ...
     lsg_db._errors.ValidationError: car-0.mesh: must be a path inside the mission's meshes/ ...
     """
-    why = None
-    if not isinstance(value, str):
-        why = f"must be a string, got {type(value).__name__}"
-    elif len(value) > _MAX_MESH_PATH:
-        why = f"is {len(value)} characters long (at most {_MAX_MESH_PATH})"
-    elif any(c < " " or c == "\x7f" for c in value) or "\\" in value:
-        why = "contains a control character or a backslash"
-    else:
-        parts = value.split("/")
-        if (value.startswith("/") or PurePosixPath(value).is_absolute() or len(parts) < 2
-                or parts[0] != MESHES_DIR or any(p in ("", ".", "..") for p in parts)):
-            why = "must be a path inside the mission's meshes/ folder (relative, no '..')"
-        elif not value.endswith(".ply") or parts[-1] == ".ply":
-            why = "must name a .ply file"
-    if why is not None:
-        shown = value if not isinstance(value, str) or len(value) <= 120 else value[:120] + "..."
-        raise ValidationError(f"{why}, got {shown!r}", record=record, field=field)
-    assert isinstance(value, str)
-    return value
+    return as_mission_path(value, folder=MESHES_DIR, suffix=".ply", max_length=_MAX_MESH_PATH,
+                           record=record, field=field)
 
 
 class Layer(Enum):

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import re
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import TypeAlias
 
 import numpy as np
@@ -31,6 +31,7 @@ __all__ = [
     "as_count",
     "as_image",
     "as_label",
+    "as_mission_path",
     "as_node_id",
     "as_number",
     "as_polygon",
@@ -219,3 +220,42 @@ def as_image(value: object, *, record: str | None = None, field: str = "image") 
         f"must be a uint8 numpy array, a path to an image file or None, got "
         f"{type(value).__name__}", record=record, field=field,
     )
+
+
+def as_mission_path(value: object, *, folder: str, suffix: str | None = None,
+                    max_length: int = 1024, record: str | None = None, field: str) -> str:
+    """A file path as a node stores it: ``<folder>/<name>...``, relative, POSIX separators.
+
+    The one rule of every path a mission names (images, meshes). Refused: anything not a
+    string, an absolute path, a ``..``, ``.`` or empty part, a backslash, a control character,
+    a path not under ``folder/``, longer than ``max_length``, or (with ``suffix``) not naming a
+    ``suffix`` file.
+
+    Examples
+    --------
+    >>> as_mission_path("meshes/car-0.ply", folder="meshes", suffix=".ply", field="mesh")
+    'meshes/car-0.ply'
+    >>> as_mission_path("images/../x", folder="images", field="image")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    lsg_db._errors.ValidationError: image: must be a path inside the mission's images/ ...
+    """
+    why = None
+    if not isinstance(value, str):
+        why = f"must be a string, got {type(value).__name__}"
+    elif len(value) > max_length:
+        why = f"is {len(value)} characters long (at most {max_length})"
+    elif any(c < " " or "\x7f" <= c <= "\x9f" for c in value) or "\\" in value:
+        why = "contains a control character or a backslash"
+    else:
+        parts = value.split("/")
+        if (value.startswith("/") or PurePosixPath(value).is_absolute() or len(parts) < 2
+                or parts[0] != folder or any(p in ("", ".", "..") for p in parts)):
+            why = f"must be a path inside the mission's {folder}/ folder (relative, no '..')"
+        elif suffix is not None and (not value.endswith(suffix) or parts[-1] == suffix):
+            why = f"must name a {suffix} file"
+    if why is not None:
+        shown = value if not isinstance(value, str) or len(value) <= 120 else value[:120] + "..."
+        raise ValidationError(f"{why}, got {shown!r}", record=record, field=field)
+    assert isinstance(value, str)
+    return value

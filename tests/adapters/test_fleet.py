@@ -18,6 +18,7 @@ from lsg_db import (
     MissionStore,
     SchemaVersionError,
     build_two_car_example,
+    default_schema,
     import_parquet,
 )
 
@@ -105,7 +106,7 @@ def test_a_dataset_of_another_schema_version(fleet: tuple[Path, list[str]],
     assert main(["fleet", str(dataset), "SELECT 1"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"lsg: error: dataset {dataset} holds mission {ids[1]} of schema version 1;"
-                   " this lsg-db reads version 2: re-export it with a matching lsg-db "
+                   f" this lsg-db reads version {default_schema().version}: re-export it with a matching lsg-db "
                    "(`lsg import` then `lsg migrate`)"]
     with MissionStore.open(two_car_path, read_only=True) as store, \
             pytest.raises(SchemaVersionError):

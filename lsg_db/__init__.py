@@ -77,7 +77,7 @@ from ._terminal import Terminal
 from ._transaction import Transaction
 from ._validate import as_pose
 from ._verify import Invariant, Violation, repair_mission, verify_mission
-from ._view import LSGView
+from ._view import LayerNodes, LSGView
 from .construction import (
     Candidate,
     ConstructionState,
@@ -122,6 +122,7 @@ __all__ = [
     "LSGError",
     "LSGView",
     "Layer",
+    "LayerNodes",
     "LayerStats",
     "Level",
     "LevelEdge",

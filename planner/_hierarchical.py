@@ -42,6 +42,7 @@ from scipy.spatial import cKDTree
 
 from lsg_db import (
     Layer,
+    LayerNodes,
     LocalGraph,
     LSGView,
     Status,
@@ -117,10 +118,20 @@ def shortest_path(
 
 @dataclass(frozen=True)
 class _PoseIndex:
+    """Point ``k`` of ``tree`` is pose ``rows[k]`` of ``poses`` (the view's Pose nodes)."""
+
     tree: cKDTree
-    poses: tuple[str, ...]
-    levels: tuple[str, ...]
-    targets: tuple[str, ...]
+    rows: npt.NDArray[np.int64]
+    poses: LayerNodes
+    levels: LayerNodes
+    targets: LayerNodes
+
+    def place(self, k: int) -> tuple[str, str, str]:
+        """(target, level, pose) ids of point ``k``."""
+        row = int(self.rows[k])
+        level = int(self.poses.parent_index[row])
+        target = int(self.levels.parent_index[level])
+        return self.targets.ids[target], self.levels.ids[level], self.poses.ids[row]
 
 
 def _build_levels(view: LSGView) -> dict[str, list[tuple[str, str]]]:
@@ -141,26 +152,29 @@ def _levels(view: LSGView) -> dict[str, list[tuple[str, str]]]:
 
 
 def _build_pose_index(view: LSGView) -> _PoseIndex | None:
-    inspected = view.targets(Status.INSPECTED)
-    all_levels = _levels(view)
-    levels_of = {t: [level for level, _ in all_levels.get(t, ())] for t in inspected}
-    poses: list[str] = []
-    levels: list[str] = []
-    targets: list[str] = []
-    points: list[FloatArray] = []
-    for target in inspected:
-        for level in levels_of[target]:
-            g = view.local_graph(Layer.POSE, level)
-            poses += g.children
-            levels += [level] * (g.order - 1)
-            targets += [target] * (g.order - 1)
-            points.append(g.positions[1:])
-    if not poses:
+    """Every view pose (of every level) of the inspected targets, from the layers' node arrays
+    (:meth:`lsg_db.LSGView.layer_nodes`): no local graph and no Python object per pose."""
+    targets = view.layer_nodes(Layer.TARGET)
+    levels = view.layer_nodes(Layer.LEVEL)
+    poses = view.layer_nodes(Layer.POSE)
+    inspected = np.fromiter((s is Status.INSPECTED for s in targets.statuses), dtype=bool,
+                            count=len(targets))
+    level_of = poses.parent_index
+    target_of = np.full(len(poses), -1, dtype=np.int64)
+    has_level = level_of >= 0
+    target_of[has_level] = levels.parent_index[level_of[has_level]]
+    keep = target_of >= 0
+    keep[keep] = inspected[target_of[keep]]
+    rows = np.flatnonzero(keep).astype(np.int64)
+    if not len(rows):
         return None
+    # target by target, each target's levels in creation order, each level's poses in order
+    rows = rows[np.lexsort((rows, level_of[rows], target_of[rows]))]
+    rows.flags.writeable = False
     # an unbalanced tree with larger leaves builds ~3x faster and answers as fast here
-    tree = cKDTree(np.concatenate(points), leafsize=64, balanced_tree=False,
+    tree = cKDTree(poses.positions[rows], leafsize=64, balanced_tree=False,
                    compact_nodes=False)
-    return _PoseIndex(tree, tuple(poses), tuple(levels), tuple(targets))
+    return _PoseIndex(tree, rows, poses, levels, targets)
 
 
 def _pose_index(view: LSGView) -> _PoseIndex | None:
@@ -229,8 +243,8 @@ def localise(view: LSGView, position: Sequence[float], *, snap_radius: float = 1
     distance, i = index.tree.query(p)
     if distance > snap_radius:
         return Place(xyz, distance=float(distance))
-    return Place(xyz, target=index.targets[i], level=index.levels[i], pose=index.poses[i],
-                 distance=float(distance))
+    target, level, pose = index.place(int(i))
+    return Place(xyz, target=target, level=level, pose=pose, distance=float(distance))
 
 
 class _Planner:

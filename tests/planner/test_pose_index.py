@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -32,14 +33,14 @@ from planner import localise
 EVENT_TIMES = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0)
 
 
-def _ring(tx: object, level: str, centre: tuple[float, float], z: float, k: int,
+def _ring(tx: Any, level: str, centre: tuple[float, float], z: float, k: int,
           phase: float) -> list[tuple[float, float]]:
     out = []
     for j in range(k):
         a = phase + 2 * math.pi * j / k
         x, y = centre[0] + 3.0 * math.cos(a), centre[1] + 3.0 * math.sin(a)
-        tx.add(Pose(level, j, (x, y, z, 0, 0, 0, 1)))  # type: ignore[attr-defined]
-        tx.add(PoseEdge(f"{level}/pose-{j - 1}" if j else level,  # type: ignore[attr-defined]
+        tx.add(Pose(level, j, (x, y, z, 0, 0, 0, 1)))
+        tx.add(PoseEdge(f"{level}/pose-{j - 1}" if j else level,
                         f"{level}/pose-{j}"))
         out.append((x, y))
     return out
@@ -82,26 +83,28 @@ def mission(tmp_path: Path) -> Iterator[MissionStore]:
     store.close()
 
 
-def _alive(row: dict[str, object], t: float | None) -> bool:
+def _alive(row: dict[str, Any], t: float | None) -> bool:
     removed = row["t_removed"]
     if t is None:
         return removed is None
-    return float(row["t_created"]) <= t and (removed is None or t < float(removed))  # type: ignore[arg-type]
+    return float(row["t_created"]) <= t and (removed is None or t < float(removed))
 
 
-def _reference(store: MissionStore, t: float | None) -> tuple[np.ndarray, list[tuple[str, ...]]]:
+def _reference(store: MissionStore, t: float | None) -> tuple[Any, list[tuple[str, str, str]]]:
     """(points, (target, level, pose)) of every alive view pose of every inspected target."""
-    def rows(table: str, extra: str = "") -> list[dict[str, object]]:
-        return store.query(f"MATCH (n:{table}) RETURN n.id AS id, n.parent AS parent, "
-                           f"n.t_created AS t_created, n.t_removed AS t_removed, "
-                           f"n.position AS position{extra}").to_pylist()
+    def rows(table: str, extra: str = "") -> list[dict[str, Any]]:
+        got: list[dict[str, Any]] = store.query(
+            f"MATCH (n:{table}) RETURN n.id AS id, n.parent AS parent, "
+            f"n.t_created AS t_created, n.t_removed AS t_removed, "
+            f"n.position AS position{extra}").to_pylist()
+        return got
 
     inspected = set()
     for row in rows("Target", ", n.t_inspected AS t_inspected, n.status AS status"):
         if not _alive(row, t):
             continue
         if (row["status"] == "inspected") if t is None else (
-                row["t_inspected"] is not None and float(row["t_inspected"]) <= t):  # type: ignore[arg-type]
+                row["t_inspected"] is not None and float(row["t_inspected"]) <= t):
             inspected.add(row["id"])
     level_target = {r["id"]: r["parent"] for r in rows("Level")
                     if _alive(r, t) and r["parent"] in inspected}
@@ -110,7 +113,7 @@ def _reference(store: MissionStore, t: float | None) -> tuple[np.ndarray, list[t
         if _alive(r, t) and r["parent"] in level_target:
             points.append(r["position"])
             owners.append((level_target[r["parent"]], r["parent"], r["id"]))
-    return np.asarray(points, dtype=np.float64).reshape(-1, 3), owners  # type: ignore[arg-type]
+    return np.asarray(points, dtype=np.float64).reshape(-1, 3), owners
 
 
 def _check(view: LSGView, store: MissionStore, t: float | None) -> int:
@@ -120,7 +123,7 @@ def _check(view: LSGView, store: MissionStore, t: float | None) -> int:
     if len(xyz):
         probes += [xyz[k] + rng.normal(0, 0.05, 3) for k in range(len(xyz))]
     for p in probes:
-        place = localise(view, p, snap_radius=math.inf)
+        place = localise(view, p.tolist(), snap_radius=math.inf)
         if not len(xyz):
             assert place.pose is None, (t, p)
             continue

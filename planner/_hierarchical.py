@@ -118,20 +118,23 @@ def shortest_path(
 
 @dataclass(frozen=True)
 class _PoseIndex:
-    """Point ``k`` of ``tree`` is pose ``rows[k]`` of ``poses`` (the view's Pose nodes)."""
+    """Point ``k`` of ``tree`` is pose ``rows[k]`` of ``poses`` (the view's Pose nodes), child
+    ``rank[k]`` of its level's pose graph (siblings in creation order, as the graph lists
+    them), so that naming it builds one Pose graph, not the id of every pose."""
 
     tree: cKDTree
     rows: npt.NDArray[np.int64]
+    rank: npt.NDArray[np.int64]
     poses: LayerNodes
     levels: LayerNodes
     targets: LayerNodes
 
-    def place(self, k: int) -> tuple[str, str, str]:
+    def place(self, view: LSGView, k: int) -> tuple[str, str, str]:
         """(target, level, pose) ids of point ``k``."""
-        row = int(self.rows[k])
-        level = int(self.poses.parent_index[row])
-        target = int(self.levels.parent_index[level])
-        return self.targets.ids[target], self.levels.ids[level], self.poses.ids[row]
+        level = int(self.poses.parent_index[self.rows[k]])
+        level_id = self.levels.ids[level]
+        pose = view.local_graph(Layer.POSE, level_id).children[int(self.rank[k])]
+        return self.targets.ids[int(self.levels.parent_index[level])], level_id, pose
 
 
 def _build_levels(view: LSGView) -> dict[str, list[tuple[str, str]]]:
@@ -170,11 +173,16 @@ def _build_pose_index(view: LSGView) -> _PoseIndex | None:
         return None
     # target by target, each target's levels in creation order, each level's poses in order
     rows = rows[np.lexsort((rows, level_of[rows], target_of[rows]))]
+    # every alive pose of a kept level is kept: its rank among them is its place in the graph
+    level = level_of[rows]
+    starts = np.flatnonzero(np.concatenate(([True], level[1:] != level[:-1])))
+    rank = np.arange(len(rows)) - np.repeat(starts, np.diff(np.append(starts, len(rows))))
     rows.flags.writeable = False
+    rank.flags.writeable = False
     # an unbalanced tree with larger leaves builds ~3x faster and answers as fast here
     tree = cKDTree(poses.positions[rows], leafsize=64, balanced_tree=False,
                    compact_nodes=False)
-    return _PoseIndex(tree, rows, poses, levels, targets)
+    return _PoseIndex(tree, rows, rank, poses, levels, targets)
 
 
 def _pose_index(view: LSGView) -> _PoseIndex | None:
@@ -243,7 +251,7 @@ def localise(view: LSGView, position: Sequence[float], *, snap_radius: float = 1
     distance, i = index.tree.query(p)
     if distance > snap_radius:
         return Place(xyz, distance=float(distance))
-    target, level, pose = index.place(int(i))
+    target, level, pose = index.place(view, int(i))
     return Place(xyz, target=target, level=level, pose=pose, distance=float(distance))
 
 

@@ -2,8 +2,10 @@
 baseline (VP), all in one run, each with three figures:
 
 - **first**: the first query after opening (HP: a fresh process opens the mission and answers
-  one question; flat planners and VP: the first query after their graph or map is built, the
-  build reported apart);
+  one question; the query grammar, loaded once per process and not per mission, is loaded
+  before the open and reported apart, with the first question that loads it itself; flat
+  planners and VP: the first query after their graph or map is built, the build reported
+  apart);
 - **cold**: a new start/goal pair each time (a user asks a new question each time); caches that
   earlier, different questions filled are kept, as in a session;
 - **warm**: the same query again (median of three repeats right after its cold run).
@@ -203,28 +205,49 @@ def hp_query(store: MissionStore, query: Query) -> tuple[Route, dict[str, float]
                    "resolve": (t2 - t1) / 1e6, "plan": (t3 - t2) / 1e6}
 
 
-def first_child(path: Path, query: Query) -> dict[str, Any]:
-    """Run in a fresh process: open the mission, answer one question (stage times)."""
-    t0 = time.perf_counter()
+def first_child(path: Path, query: Query, *, grammar_first: bool) -> dict[str, Any]:
+    """Run in a fresh process: open the mission, answer one question (stage times).
+
+    The query grammar is loaded once per process (lark, from its cache file), not per mission:
+    with ``grammar_first`` it is loaded before the mission is opened (a warm-up parse of
+    another statement, timed as ``grammar_ms``), so the question's figure is what opening the
+    mission costs it; without, the question's parse stage pays for it too.
+    """
+    grammar_ms = None
+    if grammar_first:
+        t0 = time.perf_counter_ns()
+        dsl.parse("visit front-bumper-0 in Level-0 of car-0")
+        grammar_ms = (time.perf_counter_ns() - t0) / 1e6
+    t0 = time.perf_counter_ns()
     store = MissionStore.open(path, read_only=True)
-    open_s = time.perf_counter() - t0
+    open_s = (time.perf_counter_ns() - t0) / 1e9
     try:
         _, times = hp_query(store, query)
     finally:
         store.close()
-    return {"open_s": open_s, **times}
+    return {"open_s": open_s, "grammar_ms": grammar_ms, **times}
 
 
 def hp_first(path: Path, queries: list[Query]) -> dict[str, Any]:
-    runs = []
+    """HP's first question after opening, one fresh process per query and way: with the
+    grammar loaded at process start (``p50``: what opening a mission costs the first question)
+    and with the grammar loaded by the question itself (``p50_with_grammar_load``)."""
+    runs: dict[str, list[dict[str, Any]]] = {"grammar_first": [], "grammar_in_query": []}
     for query in queries:
-        out = subprocess.run([sys.executable, __file__, "--first-child", str(path),
-                              json.dumps(query)], capture_output=True, text=True, check=True)
-        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
-    return {"runs": runs, "p50": statistics.median(r["total"] for r in runs),
-            "open_s": statistics.median(r["open_s"] for r in runs),
-            "stages_p50": {k: statistics.median(r[k] for r in runs)
-                           for k in ("parse", "resolve", "plan")}}
+        for way, flag in (("grammar_first", "1"), ("grammar_in_query", "0")):
+            out = subprocess.run([sys.executable, __file__, "--first-child", str(path),
+                                  json.dumps(query), flag], capture_output=True, text=True,
+                                 check=True)
+            runs[way].append(json.loads(out.stdout.strip().splitlines()[-1]))
+    main, loading = runs["grammar_first"], runs["grammar_in_query"]
+    return {"runs": runs, "p50": statistics.median(r["total"] for r in main),
+            "p50_with_grammar_load": statistics.median(r["total"] for r in loading),
+            "grammar_ms_p50": statistics.median(r["grammar_ms"] for r in main),
+            "open_s": statistics.median(r["open_s"] for r in main),
+            "stages_p50": {k: statistics.median(r[k] for r in main)
+                           for k in ("parse", "resolve", "plan")},
+            "stages_with_grammar_load_p50": {k: statistics.median(r[k] for r in loading)
+                                             for k in ("parse", "resolve", "plan")}}
 
 
 def three(first: float, cold: list[float], warm: list[float]) -> dict[str, Any]:
@@ -610,11 +633,14 @@ def main() -> int:
     parser.add_argument("--cache", type=Path,
                         default=Path(tempfile.gettempdir()) / "lsg-bench-planning",
                         help="where synthetic missions are kept between runs")
-    parser.add_argument("--first-child", nargs=2, metavar=("MISSION", "QUERY"),
+    parser.add_argument("--first-child", nargs=3,
+                        metavar=("MISSION", "QUERY", "GRAMMAR_FIRST"),
                         help=argparse.SUPPRESS)  # internal: one fresh-process first query
     args = parser.parse_args()
     if args.first_child:
-        print(json.dumps(first_child(Path(args.first_child[0]), json.loads(args.first_child[1]))))
+        mission, query, grammar_first = args.first_child
+        print(json.dumps(first_child(Path(mission), json.loads(query),
+                                     grammar_first=grammar_first == "1")))
         return 0
     with tempfile.TemporaryDirectory(prefix="lsg-bench-planning-") as tmp:
         root = Path(tmp)
@@ -682,8 +708,11 @@ def print_tables(result: dict[str, Any]) -> None:
         hp = r["hp"]
         print(f"{'':>7} HP stages cold p50: " + ", ".join(
             f"{k} {v:.3f}" for k, v in hp["cold_stages_p50"].items())
-            + f"; first in a fresh process (open {r['hp_first']['open_s']:.2f} s): " + ", ".join(
-            f"{k} {v:.1f}" for k, v in r["hp_first"]["stages_p50"].items())
+            + f"; first in a fresh process (open {r['hp_first']['open_s']:.2f} s, grammar "
+            f"loaded at process start in {r['hp_first']['grammar_ms_p50']:.1f} ms): "
+            + ", ".join(f"{k} {v:.1f}" for k, v in r["hp_first"]["stages_p50"].items())
+            + f"; first with the grammar load in the question "
+            f"{r['hp_first']['p50_with_grammar_load']:.1f}"
             + f"; cold later in the session (after {hp['settle_questions']} other questions) "
             f"p50 {hp['cold_settled']['p50']:.3f}"
             + f"; HP/flat length p50 {r['hp_over_flat_length']['p50']:.3f} "

@@ -7,7 +7,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-__all__ = ["false_positives", "findings", "format_summary", "score"]
+__all__ = ["duplicates", "false_positives", "findings", "format_summary", "score"]
 
 
 def score(truth: Sequence[Any], targets: Sequence[Mapping[str, Any]], *, match_m: float = 3.0,
@@ -90,6 +90,26 @@ def false_positives(truth: Sequence[Any], targets: Sequence[Mapping[str, Any]], 
     return out
 
 
+def duplicates(truth: Sequence[Any], targets: Sequence[Mapping[str, Any]],
+               rows: Sequence[Mapping[str, Any]], *, match_m: float = 3.0
+               ) -> list[dict[str, Any]]:
+    """Inspected targets that are a second inspection of a ground-truth target another
+    inspected target already matches (e.g. one car registered once as a car and once as a
+    truck, from positions far enough apart to escape pruning)."""
+    matched = {r["inspected"]: r["truth"] for r in rows if r["inspected"] is not None}
+    fps = {f["id"] for f in false_positives(truth, targets, match_m=match_m)}
+    out = []
+    for t in targets:
+        if t["status"] != "inspected" or t["id"] in matched or t["id"] in fps:
+            continue
+        xy = _where(t)
+        near = min(truth, key=lambda tt: math.dist(xy, tt.position[:2]))
+        first = next((k for k, v in matched.items() if v == near.label), None)
+        out.append({"id": t["id"], "class": t["class"], "truth": near.label,
+                    "distance_m": math.dist(xy, near.position[:2]), "duplicate_of": first})
+    return out
+
+
 def findings(truth: Sequence[Any], targets: Sequence[Mapping[str, Any]],
               rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """What the mission missed and why, and what it found that is not there."""
@@ -102,6 +122,7 @@ def findings(truth: Sequence[Any], targets: Sequence[Mapping[str, Any]],
                            "as": r["misclassified_as"]} for r in rows
                           if r.get("misclassified_as")],
         "false_positives": false_positives(truth, targets),
+        "duplicates": duplicates(truth, targets, rows),
         "false_detections": len(far),
     }
 
@@ -135,6 +156,10 @@ def format_summary(report: Mapping[str, Any]) -> str:
                  if fp["nearest_truth"] is not None else "no target in the scenario")
         lines.append(f"  false positive {fp['id']} ({fp['class']}): inspected, but no target "
                      f"is there ({where})")
+    for dup in report.get("duplicates", []):
+        lines.append(f"  duplicate {dup['id']} ({dup['class']}): a second inspection of "
+                     f"{dup['truth']} ({dup['distance_m']:.2f} m), already inspected as "
+                     f"{dup['duplicate_of']}")
     if "false_detections" in report:
         lines.append(f"  {report['false_detections']} detection(s) registered more than 5 m "
                      "from every target")

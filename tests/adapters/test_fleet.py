@@ -106,8 +106,8 @@ def test_a_dataset_of_another_schema_version(fleet: tuple[Path, list[str]],
     assert main(["fleet", str(dataset), "SELECT 1"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"lsg: error: dataset {dataset} holds mission {ids[1]} of schema version 1;"
-                   f" this lsg-db reads version {default_schema().version}: re-export it with a matching lsg-db "
-                   "(`lsg import` then `lsg migrate`)"]
+                   f" this lsg-db reads version {default_schema().version}: re-export it with a "
+                   "matching lsg-db (`lsg import` then `lsg migrate`)"]
     with MissionStore.open(two_car_path, read_only=True) as store, \
             pytest.raises(SchemaVersionError):
         append_mission(store, dataset, replace=True)

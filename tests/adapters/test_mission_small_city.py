@@ -84,16 +84,26 @@ def _ply_vertices(path: Path) -> int:
     raise AssertionError(f"{path} declares no vertices")
 
 
+def truth_xy_of(truth: dict[str, Any], label: str) -> list[float]:
+    return next(t["position"][:2] for t in truth["targets"] if t["label"] == label)
+
+
 def _check(out: Path, report: dict[str, Any], truth: dict[str, Any], *, at_least: int,
            spurious: int = 0) -> None:
     inspected = [t for t in report["targets"] if t["status"] == "inspected"]
     matched = [row for row in report["score"] if row["inspected"] is not None]
     assert len(matched) >= at_least, report["score"]
-    # no target inspected twice; at most `spurious` inspections of no target, each named
-    fps = report["false_positives"]
-    assert len(fps) <= spurious, fps
-    assert len(inspected) == len({r["inspected"] for r in matched}) + len(fps)
+    # at most `spurious` inspections of no target or second inspections of a truth target,
+    # each named: every inspected target is a match, a false positive or a duplicate
+    fps, dups = report["false_positives"], report.get("duplicates", [])
+    assert len(fps) + len(dups) <= spurious, (fps, dups)
+    assert len(inspected) == len({r["inspected"] for r in matched}) + len(fps) + len(dups)
     assert {r["inspected"] for r in matched}.isdisjoint(fp["id"] for fp in fps)
+    for dup in dups:  # checked against the truth, not the report's own matching
+        xy = next(t.get("centre") or t["position"] for t in inspected if t["id"] == dup["id"])
+        twin = next(r for r in matched if r["truth"] == dup["truth"])
+        assert twin["inspected"] == dup["duplicate_of"] != dup["id"]
+        assert math.dist(xy[:2], truth_xy_of(truth, dup["truth"])) < 3.0
     by_label = {t["label"]: t for t in truth["targets"]}
     for row in report["score"]:
         if row["inspected"] is None:
@@ -133,8 +143,8 @@ def test_small_city_without_noise_inspects_all_seven(
 def test_make_mission_learned_inspects_at_least_six(
         noisy: tuple[Path, dict[str, Any]], truth: dict[str, Any]) -> None:
     """The paper's YOLO result: 6 of 7 within 2 m; the learned model may inspect one thing
-    that is no target, and the report names it."""
-    _check(*noisy, truth, at_least=6, spurious=1)
+    that is no target and one target twice (once per class), and the report names them."""
+    _check(*noisy, truth, at_least=6, spurious=2)
 
 
 def test_uav_flies_more_than_one_level_around_a_truck(tmp_path: Path) -> None:

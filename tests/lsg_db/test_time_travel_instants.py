@@ -396,3 +396,28 @@ def test_stats_while_a_local_graph_is_empty_between_two_children(tmp_path: Path)
             s = store.at(t).stats()[Layer.FEATURE]
             assert (s.order, s.order_union, s.size, s.local_graphs) == \
                 expected_stats(rows, t)[Layer.FEATURE], t
+
+
+def test_stats_while_a_long_lived_child_spans_a_short_one(tmp_path: Path) -> None:
+    """hood-0 lives throughout, hood-1 lives over [2, 3), hood-2 appears at 4: the pose's
+    Feature graph is never empty, so its parent copy counts once at every instant."""
+    with MissionStore.create(tmp_path / "m") as store:
+        with store.transaction(t=1) as tx:
+            tx.add(Target("car-0", "car", (5, 0, 0.7), 0.9, 10, (64, 48)))
+            tx.add(TargetEdge("agent", "car-0", EdgeKind.SYMBOLIC))
+            level = tx.add(Level("car-0", 0, (5, 0, 0.7)))
+            tx.add(LevelEdge("car-0", level, EdgeKind.SYMBOLIC))
+            pose = tx.add(Pose(level, 0, (2, 0, 0.7, 0, 0, 0, 1)))
+            tx.add(PoseEdge(level, pose))
+            tx.add(Feature(pose, "hood-0", "hood", (5, 0, 1), 0.8, 5))
+        with store.transaction(t=2) as tx:
+            tx.add(Feature(pose, "hood-1", "hood", (5, 0.5, 1), 0.8, 5))
+        with store.transaction(t=3) as tx:
+            tx.prune(f"{pose}/hood-1", reason="misdetection")
+        with store.transaction(t=4) as tx:
+            tx.add(Feature(pose, "hood-2", "hood", (5, -0.5, 1), 0.9, 6))
+        rows = read_rows(store)
+        for t in (1.0, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0):
+            s = store.at(t).stats()[Layer.FEATURE]
+            assert (s.order, s.order_union, s.size, s.local_graphs) == \
+                expected_stats(rows, t)[Layer.FEATURE], t

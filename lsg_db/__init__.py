@@ -23,6 +23,7 @@ from ._catalogue import (
     catalogue_of,
     default_catalogue,
 )
+from ._cypher_lex import CypherLexError, CypherToken, tokenize_cypher
 from ._engine import ENGINES, EngineConfig, engine_name, writing_statement
 from ._errors import (
     CypherError,
@@ -104,7 +105,9 @@ __all__ = [
     "Column",
     "ConstructionState",
     "CypherError",
+    "CypherLexError",
     "CypherSyntaxError",
+    "CypherToken",
     "Detection",
     "DuplicateLabelError",
     "Edge",
@@ -177,6 +180,7 @@ __all__ = [
     "remove_mission",
     "repair_mission",
     "synthetic_lsg",
+    "tokenize_cypher",
     "verify_mission",
     "writing_statement",
 ]

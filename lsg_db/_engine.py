@@ -22,6 +22,7 @@ from typing import Any
 
 import pyarrow as pa
 
+from ._cypher_lex import CypherLexError, tokenize_cypher
 from ._errors import (
     EngineError,
     LSGError,
@@ -126,35 +127,22 @@ _PREFIX_WORDS = frozenset({"EXPLAIN", "PROFILE"})
 def _statement_heads(query: str) -> list[tuple[str, str]]:
     """(first keyword, second keyword) of each ``;``-separated statement of ``query``, upper
     case; strings, quoted names and comments are skipped, never split."""
+    try:
+        tokens = tokenize_cypher(query)
+    except CypherLexError as exc:
+        # the engine refuses an unclosed string or comment; the statements before it are
+        # still judged (the prefix up to where it opened lexes cleanly)
+        tokens = tokenize_cypher(query[: exc.start])
     heads: list[tuple[str, str]] = []
     words: list[str] = []
-    i, n = 0, len(query)
-    while i < n:
-        c = query[i]
-        if c in "'\"`":
-            j = i + 1
-            while j < n and query[j] != c:
-                j += 2 if query[j] == "\\" and c != "`" else 1
-            i = j + 1
-            words.append("")  # a literal or quoted name is never a keyword
-        elif query.startswith("//", i):
-            j = query.find("\n", i)
-            i = n if j < 0 else j + 1
-        elif query.startswith("/*", i):
-            j = query.find("*/", i + 2)
-            i = n if j < 0 else j + 2
-        elif c == ";":
+    for token in tokens:
+        if token.kind == "punct" and token.text == ";":
             heads.append(_head(words))
             words = []
-            i += 1
-        elif c.isalpha() or c == "_":
-            j = i
-            while j < n and (query[j].isalnum() or query[j] == "_"):
-                j += 1
-            words.append(query[i:j].upper())
-            i = j
-        else:
-            i += 1
+        elif token.kind == "word":
+            words.append(token.text.upper())
+        elif token.kind in ("string", "name"):
+            words.append("")  # a literal or quoted name is never a keyword
     heads.append(_head(words))
     return heads
 

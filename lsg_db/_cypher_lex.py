@@ -11,6 +11,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+from ._errors import LSGError
+
 __all__ = ["CypherLexError", "CypherToken", "tokenize_cypher"]
 
 
@@ -29,7 +31,7 @@ _WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _NUMBER = re.compile(r"[0-9]+(?:\.[0-9]*)?(?:[eE][+-]?[0-9]+)?|\.[0-9]+(?:[eE][+-]?[0-9]+)?")
 
 
-class CypherLexError(ValueError):
+class CypherLexError(LSGError, ValueError):
     """An unterminated string, quoted name or comment (``start`` is where it began)."""
 
     def __init__(self, message: str, start: int) -> None:

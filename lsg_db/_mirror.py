@@ -16,8 +16,8 @@ import ctypes
 import functools
 import math
 import sys
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Callable, Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 import numpy.typing as npt
@@ -27,7 +27,7 @@ import pyarrow.compute as pc
 from ._catalogue import Catalogue, NodeTable
 from ._derived import DerivedCache, new_token
 from ._engine import Engine
-from ._errors import UnknownNodeError, ValidationError
+from ._errors import UnknownNodeError, ValidationError, engine_error
 from ._events import EventLog, MissionEvent
 from ._local_graph import LocalGraph
 from ._mirror_columns import (
@@ -35,6 +35,7 @@ from ._mirror_columns import (
     ROW_MASK,
     EdgeCols,
     Groups,
+    IdCodes,
     IdIndex,
     NodeCols,
     kinds_to_codes,
@@ -81,6 +82,68 @@ def _flat(data: pa.Table, name: str, width: int) -> FloatArray:
     return flat.reshape(len(column), width)
 
 
+_SCAN_CHUNK = 1 << 20  # rows per Arrow chunk of a bulk scan
+
+
+def _scan(engine: Engine, query: str, *, context: str) -> pa.Table:
+    """Rows of a read-only bulk scan as Arrow, through the engine's native Arrow collector
+    where it has one (ladybug's ``query_as_arrow``: about 40% less CPU than building the
+    result and converting it), else :meth:`Engine.arrow`.
+
+    The native collector of ladybug 0.22 drops the validity of nullable columns (a null comes
+    back as 0.0 or ``''``), so every column named ``<c>__null`` in the result is taken as the
+    ``IS NULL`` flags of column ``<c>``: those rows are set back to null, and the flag columns
+    dropped. Queries return such a flag for every nullable column.
+    """
+    native = getattr(getattr(engine, "_conn", None), "query_as_arrow", None)
+    if native is None:
+        data = engine.arrow(query, context=context)
+    else:
+        with engine.lock:
+            try:
+                data = native(query, _SCAN_CHUNK).get_as_arrow()
+            except RuntimeError as exc:
+                raise engine_error(exc, context=context) from exc
+    flags = [name for name in data.column_names if name.endswith("__null")]
+    for flag in flags:
+        name = flag[: -len("__null")]
+        mask = data.column(flag)
+        if name in data.column_names and pc.any(mask).as_py():
+            i = data.column_names.index(name)
+            column = data.column(name)
+            data = data.set_column(i, name, pc.if_else(mask, pa.nulls(len(column), column.type),
+                                                       column))
+    return data.drop_columns(flags) if flags else data
+
+
+def _returns(var: str, fields: Mapping[str, str]) -> str:
+    """``var.column AS field`` for each field, and an ``IS NULL`` flag for each but the id
+    (see :func:`_scan`)."""
+    parts = []
+    for column, field in fields.items():
+        parts.append(f"{var}.{column} AS {field}")
+        if column != "id":
+            parts.append(f"{var}.{column} IS NULL AS {field}__null")
+    return ", ".join(parts)
+
+
+def _sorting_order(offsets: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    """The permutation that sorts distinct non-negative ``offsets``: a scatter when they are
+    dense (a table's node offsets, without gaps but for deletions), else an argsort."""
+    n = len(offsets)
+    if not n:
+        return np.empty(0, dtype=np.int64)
+    top = int(offsets.max()) + 1
+    if offsets.min() < 0 or top > 2 * n:
+        return np.argsort(offsets, kind="stable")
+    at = np.full(top, -1, dtype=np.int64)
+    at[offsets] = np.arange(n, dtype=np.int64)
+    order = at[at >= 0]
+    if len(order) != n:  # repeated offsets: not a table's
+        return np.argsort(offsets, kind="stable")
+    return order
+
+
 def _release_freed_memory() -> None:
     """Hand the memory freed during a rebuild (the engine's Arrow results, temporaries) back
     to the operating system: glibc keeps freed blocks in its heap otherwise, about 200 bytes
@@ -103,7 +166,7 @@ class Mirror:
         self.catalogue = catalogue
         tables = [table.name for table in catalogue.lsg_tables]
         self.tables = tuple(tables)
-        self._codes: dict[str, int] = {}  # id -> table number << 32 | row
+        self._codes = IdCodes(self._id_of)  # id -> table number << 32 | row
         self.where = IdIndex(self._codes, self.tables)
         self.nodes: dict[str, NodeCols] = {}
         for number, table in enumerate(catalogue.lsg_tables):
@@ -404,36 +467,71 @@ class Mirror:
     def from_engine(cls, engine: Engine, catalogue: Catalogue) -> Mirror:
         """Rebuild the mirror from the database in bulk: one Arrow scan per node table (in
         the engine's insertion order, so rows keep their creation order) and one per edge
-        pair, whose ends come back as the engine's node offsets, mapped to rows with numpy."""
+        pair, whose ends come back as the engine's node offsets, mapped to rows with numpy.
+
+        The scans run in order on one worker thread, each while the previous result is
+        loaded (the engine releases the GIL), so the engine's work and numpy's overlap."""
         mirror = cls(catalogue)
         offsets: dict[str, npt.NDArray[np.int64]] = {}
+        steps: list[tuple[Callable[[], pa.Table], Callable[[pa.Table], None]]] = []
         for table in catalogue.lsg_tables:
-            offsets[table.name] = mirror._load_nodes(table, engine)
-        for layer in Layer:
+            fields = _returns("n", {column: field for column, field in MIRROR_COLUMNS.items()
+                                    if table.has(column)})
+
+            def nodes(data: pa.Table, table: NodeTable = table) -> None:
+                offsets[table.name] = mirror._load_nodes(table, data)
+
+            steps.append((functools.partial(
+                _scan, engine, f"MATCH (n:{table.name}) RETURN offset(id(n)) AS _offset, {fields}",
+                context=f"loading {table.name} nodes"), nodes))
+        edge_fields = _returns("e", {"kind": "kind", "weight": "weight",
+                                     "t_created": "t_created"})
+        for layer in reversed(Layer):  # the largest first: its load overlaps the others' scans
             for rule in catalogue.edge_rules(layer):
-                mirror._load_edges(layer, rule.from_table, rule.to_table, engine, offsets)
+                src, dst = rule.from_table, rule.to_table
+
+                def edges(data: pa.Table, layer: Layer = layer, src: str = src,
+                          dst: str = dst) -> None:
+                    mirror._load_edges(layer, src, dst, data, offsets)
+
+                steps.append((functools.partial(
+                    _scan, engine, f"MATCH (a:{src})-[e:{layer.edge_table}]->(b:{dst}) RETURN "
+                    f"offset(id(a)) AS u, offset(id(b)) AS v, {edge_fields}",
+                    context=f"loading {layer.edge_table} edges {src} -> {dst}"), edges))
         events = catalogue.events
-        if events is not None:
-            mirror.load_events(engine.arrow(
-                f"MATCH (e:{events.name}) RETURN "
+        if events is not None:  # through Engine.arrow: few rows, nullable columns
+            steps.append((functools.partial(
+                engine.arrow, f"MATCH (e:{events.name}) RETURN "
                 + ", ".join(f"e.{c} AS {c}" for c in events.names),
-                context="loading mission events",
-            ))
+                context="loading mission events"), mirror.load_events))
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="lsg-mirror-scan") as pool:
+            pending: Future[pa.Table] = pool.submit(steps[0][0])
+            for i, (_, load) in enumerate(steps):
+                data = pending.result()
+                if i + 1 < len(steps):
+                    pending = pool.submit(steps[i + 1][0])
+                load(data)
+                del data
         _release_freed_memory()
         return mirror
 
-    def _load_nodes(self, table: NodeTable, engine: Engine) -> npt.NDArray[np.int64]:
-        """Load a table; returns the engine's offsets of its rows (ascending)."""
-        fields = ", ".join(f"n.{column} AS {field}" for column, field in MIRROR_COLUMNS.items()
-                           if table.has(column))
-        data = engine.arrow(f"MATCH (n:{table.name}) RETURN offset(id(n)) AS _offset, {fields}",
-                            context=f"loading {table.name} nodes")
+    def _load_nodes(self, table: NodeTable, data: pa.Table) -> npt.NDArray[np.int64]:
+        """Load a table's scanned rows; returns the engine's offsets of its rows (ascending)."""
         offsets = np.asarray(data.column("_offset").to_numpy(zero_copy_only=False),
                              dtype=np.int64)
         order = None
         if len(offsets) and np.any(offsets[1:] < offsets[:-1]):  # a parallel scan's order
-            order = np.argsort(offsets, kind="stable")
-            offsets = offsets[order]
+            starts = np.flatnonzero(np.diff(offsets) != 1) + 1
+            if len(starts) < 4096:  # a few runs of consecutive offsets (one per morsel):
+                bounds = np.concatenate([[0], starts, [len(offsets)]])  # put them in order,
+                runs = np.argsort(offsets[bounds[:-1]])  # a zero-copy slice each
+                data = pa.concat_tables([data.slice(bounds[r], bounds[r + 1] - bounds[r])
+                                         for r in runs.tolist()])
+                offsets = np.concatenate([offsets[bounds[r] : bounds[r + 1]]
+                                          for r in runs.tolist()])
+            if np.any(offsets[1:] < offsets[:-1]):
+                order = _sorting_order(offsets)
+                offsets = offsets[order]
         self.load_node_columns(table.name, data.drop_columns(["_offset"]), order=order)
         return offsets
 
@@ -446,29 +544,28 @@ class Mirror:
         n = data.num_rows
         if n == 0:
             return
+        if order is not None:  # one take in Arrow, then every column is in row order
+            data = data.take(pa.array(order))
         start = len(cols)
         names = data.column_names
-        ids = data.column("id").to_pylist()
-
-        def take(a: npt.NDArray[Any]) -> npt.NDArray[Any]:
-            return a if order is None else a[order]
-
-        if order is not None:
-            ids = np.asarray(ids, dtype=object)[order].tolist()
+        id_column = data.column("id").combine_chunks()
+        if isinstance(id_column, pa.ChunkedArray):  # pragma: no cover  (old pyarrow)
+            id_column = pa.concat_arrays(id_column.chunks)
+        ids = id_column.to_pylist()
+        arrow_ids = id_column if start == 0 else None
         base = cols.number << ROW_BITS
         cols.ids.extend(ids)
-        self._codes.update(zip(ids, range(base + start, base + start + n), strict=True))
-        cols.labels.extend_arrow(data.column("label"), n, order)
-        cols.cls.extend_arrow(data.column("cls") if "cls" in names else None, n, order)
-        cols.status.extend_arrow(data.column("status") if "status" in names else None, n,
-                                 order)
-        cols.position.extend(take(_flat(data, "position", 3)))
+        cols.set_arrow_ids(arrow_ids)
+        self._codes.extend(ids, np.arange(base + start, base + start + n, dtype=np.int64))
+        cols.labels.extend_arrow(data.column("label"), n)
+        cols.cls.extend_arrow(data.column("cls") if "cls" in names else None, n)
+        cols.status.extend_arrow(data.column("status") if "status" in names else None, n)
+        cols.position.extend(_flat(data, "position", 3))
         if cols.orientation is not None:
-            cols.orientation.extend(take(_flat(data, "pose", 7))[:, 3:] if "pose" in names
+            cols.orientation.extend(_flat(data, "pose", 7)[:, 3:] if "pose" in names
                                     else np.full((n, 4), np.nan))
-        times = take(np.column_stack([_floats(data, "t_created", n),
-                                      _floats(data, "t_removed", n),
-                                      _floats(data, "t_inspected", n)]))
+        times = np.column_stack([_floats(data, "t_created", n), _floats(data, "t_removed", n),
+                                 _floats(data, "t_inspected", n)])
         cols.times.extend(times)
         parents = data.column("parent") if "parent" in names else pa.nulls(n, pa.string())
         if table == AGENT_TABLE:
@@ -477,13 +574,12 @@ class Mirror:
             layer = Layer.of_table(table)
             pcols = self.nodes[layer.parent_table]
             found = pc.index_in(parents, value_set=pcols.arrow_ids())
-            rows = take(np.asarray(found.fill_null(-1).to_numpy(zero_copy_only=False),
-                                   dtype=np.int64))
+            rows = np.asarray(found.fill_null(-1).to_numpy(zero_copy_only=False),
+                              dtype=np.int64)
             cols.parents.rows.extend(rows)
             missing = np.flatnonzero(rows < 0)
             if len(missing):
-                at = missing if order is None else order[missing]
-                named = parents.take(pa.array(at)).to_pylist()
+                named = parents.take(pa.array(missing)).to_pylist()
                 cols.parents.pending.update(
                     (start + int(i), p) for i, p in zip(missing, named, strict=True)
                     if p is not None)
@@ -506,21 +602,21 @@ class Mirror:
                     cols.parents.rows[row] = found
                     self.children[layer].append(found, row)
 
-    def _load_edges(self, layer: Layer, src: str, dst: str, engine: Engine,
+    def _load_edges(self, layer: Layer, src: str, dst: str, data: pa.Table,
                     offsets: Mapping[str, npt.NDArray[np.int64]]) -> None:
-        data = engine.arrow(
-            f"MATCH (a:{src})-[e:{layer.edge_table}]->(b:{dst}) RETURN offset(id(a)) AS u, "
-            f"offset(id(b)) AS v, e.kind AS kind, e.weight AS weight, e.t_created AS t_created",
-            context=f"loading {layer.edge_table} edges {src} -> {dst}",
-        )
         if not data.num_rows:
             return
 
         def codes(name: str, table: str) -> npt.NDArray[np.int64]:
             known = offsets[table]
             got = np.asarray(data.column(name).to_numpy(zero_copy_only=False), dtype=np.int64)
-            rows = np.minimum(np.searchsorted(known, got), max(len(known) - 1, 0))
-            if not len(known) or np.any(known[rows] != got):
+            if len(known) and known[-1] == len(known) - 1:  # offsets 0..n-1: rows themselves
+                rows = got
+                bad = bool(np.any((got < 0) | (got >= len(known))))
+            else:
+                rows = np.minimum(np.searchsorted(known, got), max(len(known) - 1, 0))
+                bad = not len(known) or bool(np.any(known[rows] != got))
+            if bad:
                 raise ValidationError(f"{layer.edge_table} edge {src} -> {dst} ends at a "
                                       f"{table} node the mirror does not hold")
             return self.nodes[table].number << ROW_BITS | rows

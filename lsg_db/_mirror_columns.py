@@ -1,7 +1,8 @@
 """Column storage of the in-memory mirror: contiguous numpy buffers, no Python object per cell.
 
-A node is a row of its table's columns. Ids are the only per-node Python strings (one object,
-shared by the table's id list and the mission-wide id index); labels, classes and statuses are
+A node is a row of its table's columns. Ids are the only per-node Python strings (the table's
+id list); the mission-wide id index keeps no Python object per node but a sorted array of the
+ids' hashes beside their node codes (:class:`IdCodes`); labels, classes and statuses are
 small integer codes into a table of distinct values; a node's parent is the row number of its
 parent in the parent table; an edge's ends are *codes* ``table_number << 32 | row``. Rows of one
 local graph are found through a compressed (CSR) grouping by parent row, built in bulk with numpy.
@@ -19,7 +20,8 @@ import pyarrow.compute as pc
 
 from ._errors import ValidationError
 
-__all__ = ["ROW_BITS", "ROW_MASK", "Codes", "EdgeCols", "Floats", "Groups", "IdIndex", "Ints",
+__all__ = ["ROW_BITS", "ROW_MASK", "Codes", "EdgeCols", "Floats", "Groups", "IdCodes", "IdIndex",
+           "Ints",
            "Labels", "NodeCols", "ParentColumn", "RefColumn", "kinds_to_codes"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -294,6 +296,11 @@ class NodeCols:
         out: FloatArray = self.orientation.values[rows]
         return out
 
+    def set_arrow_ids(self, ids: pa.Array | None) -> None:
+        """Keep ``ids`` (equal to :attr:`ids`, e.g. the Arrow column they were read from) as the
+        cached :meth:`arrow_ids`; None drops the cache."""
+        self._arrow_ids = ids
+
     def arrow_ids(self) -> pa.Array:
         """The ids as one Arrow string array (cached until the table grows)."""
         if self._arrow_ids is None or len(self._arrow_ids) != len(self.ids):
@@ -373,6 +380,11 @@ class Groups:
             for key, row in zip(keys.tolist(), rows.tolist(), strict=True):
                 self._extra.setdefault(key, []).append(row)
             return
+        if not len(self._rows) and not self._extra:  # the first bulk load (a reopen): rows
+            order = np.argsort(keys, kind="stable")  # ascend already; most keys do too
+            self._rows = rows[order]
+            self._offsets = np.concatenate([[0], np.cumsum(np.bincount(keys))]).astype(np.int64)
+            return
         counts = np.diff(self._offsets)
         parts_k = [np.repeat(np.arange(len(counts), dtype=np.int64), counts), keys]
         parts_r = [self._rows, rows]
@@ -390,12 +402,99 @@ class Groups:
         return int(self._rows.nbytes + self._offsets.nbytes) + 64 * len(self._extra)
 
 
+class IdCodes:
+    """Node id -> node code (``table_number << 32 | row``), dict-like, without a Python object
+    per node: the codes of bulk-loaded ids sit beside the sorted array of the ids' ``hash``
+    (two int64 per node, against ~80 bytes for a dict entry and its int), found by binary search
+    and checked against the id itself (``id_of``), so equal hashes cannot mix ids up. Ids added
+    one at a time go to a small dict, folded into the arrays when it grows large.
+
+    Ids are unique: setting an id that is present already replaces its code, as a dict does.
+    """
+
+    __slots__ = ("_codes", "_hashes", "_id_of", "_tail")
+
+    def __init__(self, id_of: Callable[[int], str]) -> None:
+        self._id_of = id_of
+        self._hashes = np.empty(0, dtype=np.int64)  # ascending
+        self._codes = np.empty(0, dtype=np.int64)  # the code of the id of each hash
+        self._tail: dict[str, int] = {}
+
+    def _find(self, node_id: str) -> int:
+        """Position of ``node_id`` in the bulk arrays, or -1."""
+        h = hash(node_id)
+        hashes = self._hashes
+        i = int(hashes.searchsorted(h))
+        n = len(hashes)
+        while i < n and hashes[i] == h:
+            if self._id_of(int(self._codes[i])) == node_id:
+                return i
+            i += 1
+        return -1
+
+    def get(self, node_id: str, default: int | None = None) -> int | None:
+        code = self._tail.get(node_id)
+        if code is not None:
+            return code
+        i = self._find(node_id)
+        return default if i < 0 else int(self._codes[i])
+
+    def __getitem__(self, node_id: str) -> int:
+        code = self.get(node_id)
+        if code is None:
+            raise KeyError(node_id)
+        return code
+
+    def __contains__(self, node_id: object) -> bool:
+        return isinstance(node_id, str) and self.get(node_id) is not None
+
+    def __setitem__(self, node_id: str, code: int) -> None:
+        i = self._find(node_id)
+        if i >= 0:
+            self._codes[i] = code
+            return
+        self._tail[node_id] = code
+        if len(self._tail) > max(1 << 16, len(self._hashes) // 2):  # amortised O(1)
+            tail, self._tail = self._tail, {}
+            self.extend(list(tail), np.fromiter(tail.values(), dtype=np.int64, count=len(tail)))
+
+    def extend(self, ids: Sequence[str], codes: IntArray) -> None:
+        """Add new ids (not present yet) with their codes, in bulk: hashes in one pass, one
+        sort of the new part, then a linear merge with the sorted part (two runs)."""
+        if not len(ids):
+            return
+        hashes = np.fromiter(map(hash, ids), dtype=np.int64, count=len(ids))
+        order = np.argsort(hashes)
+        if not len(self._hashes):
+            self._hashes, self._codes = hashes[order], np.asarray(codes, dtype=np.int64)[order]
+            return
+        all_h = np.concatenate([self._hashes, hashes[order]])
+        merge = np.argsort(all_h, kind="stable")  # timsort: a merge of the two sorted runs
+        self._hashes = all_h[merge]
+        self._codes = np.concatenate([self._codes, np.asarray(codes, dtype=np.int64)[order]])[merge]
+
+    def codes(self) -> IntArray:
+        """Every id's code, ascending (tables in number order, rows in order)."""
+        tail = np.fromiter(self._tail.values(), dtype=np.int64, count=len(self._tail))
+        return np.sort(np.concatenate([self._codes, tail]))
+
+    def __iter__(self) -> Iterator[str]:
+        return map(self._id_of, self.codes().tolist())
+
+    def __len__(self) -> int:
+        return len(self._hashes) + len(self._tail)
+
+    @property
+    def nbytes(self) -> int:
+        return int(self._hashes.nbytes + self._codes.nbytes) + 100 * len(self._tail)
+
+
 class IdIndex(Mapping[str, tuple[str, int]]):
-    """The mission's ids -> (table, row), over one dict of id -> node code."""
+    """The mission's ids -> (table, row), over the id codes."""
 
     __slots__ = ("_codes", "_tables")
 
-    def __init__(self, codes: dict[str, int], tables: Sequence[str]) -> None:
+    def __init__(self, codes: IdCodes, tables: Sequence[str]) -> None:
         self._codes = codes
         self._tables = tables
 

@@ -1,6 +1,6 @@
 """Graph order and size per layer, at any time and over the whole mission.
 
-Every count comes from lifetimes, so "now", "as of t" and the timeline share one mechanism:
+Every count comes from lifetimes, so "now", "as of t" and the timeline share one definition:
 
 - a node lives over ``[t_created, t_removed)``;
 - an edge lives from its ``t_created`` while both its ends live;
@@ -20,9 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 import pyarrow as pa
-import pyarrow.compute as pc
 
 from ._mirror import Mirror
+from ._mirror_columns import ROW_BITS, ROW_MASK
 from ._model import Layer
 
 __all__ = ["LayerStats", "layer_stats", "timeline"]
@@ -64,46 +64,78 @@ def _end(removed: FloatArray) -> FloatArray:
     return np.where(np.isnan(removed), np.inf, removed)
 
 
-def _intervals(mirror: Mirror, layer: Layer) -> _Intervals:
-    cols = mirror.nodes[layer.table]
-    times = cols.times.values
-    starts = times[:, 0]
-    ends = _end(times[:, 1])
+def _node_times(mirror: Mirror, layer: Layer) -> tuple[FloatArray, FloatArray]:
+    """Starts and ends of the layer's own nodes (the Agent's in the Target layer)."""
+    times = mirror.nodes[layer.table].times.values
+    starts, ends = times[:, 0], _end(times[:, 1])
     if layer is Layer.TARGET:  # the Agent is a node of the Target layer itself
         agent = mirror.nodes[Layer.TARGET.parent_table].times.values
         starts = np.concatenate([agent[:, 0], starts])
         ends = np.concatenate([_end(agent[:, 1]), ends])
+    return starts, ends
+
+
+def _edge_times(mirror: Mirror, layer: Layer) -> tuple[FloatArray, FloatArray]:
+    """Starts and ends of the layer's edges: from ``t_created`` until an end is removed. The
+    ends are node codes (table number, row): their removal times are read by row, no id."""
+    ecols = mirror.edges[layer]
+    if not len(ecols):
+        return np.empty(0), np.empty(0)
+    removed = [cols.times.values[:, 1] for cols in mirror.nodes.values()]
+    numbers = [cols.number for cols in mirror.nodes.values()]
+    bases = np.zeros(max(numbers) + 1, dtype=np.int64)
+    bases[numbers] = np.concatenate([[0], np.cumsum([len(r) for r in removed])[:-1]])
+    flat = np.concatenate(removed)
+
+    def removal(codes: npt.NDArray[np.int64]) -> FloatArray:
+        out: FloatArray = flat[bases[codes >> ROW_BITS] + (codes & ROW_MASK)]
+        return out
+
+    e_end = np.fmin(removal(ecols.u.codes.values), removal(ecols.v.codes.values))
+    return ecols.values.values[:, 1], _end(e_end)
+
+
+def _intervals(mirror: Mirror, layer: Layer) -> _Intervals:
+    cols = mirror.nodes[layer.table]
+    starts, ends = _node_times(mirror, layer)
     copy_starts = np.empty(0)
     copy_ends = np.empty(0)
     if layer is not Layer.TARGET and len(cols):
         # a parent's copy counts while at least one child lives (not before the parent's birth,
         # not after its removal): the union of its children's intervals, which has gaps when a
-        # local graph empties and later gains a child
-        encoded = pc.dictionary_encode(pa.array(cols.parents, pa.string()))
-        codes = encoded.indices.to_numpy(zero_copy_only=False)
-        ptable = mirror.nodes[layer.parent_table]
-        prow = [mirror.where[p][1] for p in encoded.dictionary.to_pylist()]
-        ptimes = ptable.times[np.asarray(prow, dtype=np.int64)]
-        seg_code, seg_start, seg_end = _union_per_group(codes, starts, ends)
+        # local graph empties and later gains a child; children grouped by their parent's row
+        prow = cols.parents.rows.values
+        has = prow >= 0
+        ptimes = mirror.nodes[layer.parent_table].times.values
+        seg_code, seg_start, seg_end = _union_per_group(prow[has], starts[has], ends[has])
         copy_starts = np.maximum(seg_start, ptimes[seg_code, 0])
         copy_ends = np.minimum(seg_end, _end(ptimes[seg_code, 1]))
         keep = copy_starts < copy_ends
         copy_starts, copy_ends = copy_starts[keep], copy_ends[keep]
-    ecols = mirror.edges[layer]
-    evals = ecols.values.values
-    e_end = np.empty(0)
-    if len(ecols):
-        tables = [mirror.nodes[layer.parent_table], cols]
-        ids = pa.array(tables[0].ids + tables[1].ids, pa.string())
-        removed = np.concatenate([tables[0].times.values[:, 1], tables[1].times.values[:, 1]])
-        iu = pc.index_in(pa.array(ecols.u, pa.string()), value_set=ids).to_numpy()
-        iv = pc.index_in(pa.array(ecols.v, pa.string()), value_set=ids).to_numpy()
-        e_end = np.fmin(removed[iu], removed[iv])
     return _Intervals(
         nodes=(starts, ends),
         copies=(copy_starts, copy_ends),
-        edges=(evals[:, 1], _end(e_end)),
+        edges=_edge_times(mirror, layer),
     )
+
+
+def _alive_at(starts: FloatArray, ends: FloatArray, at: float) -> int:
+    """Intervals begun by ``at`` less those ended by it (as :func:`_count`, for one time)."""
+    return int(np.count_nonzero(starts <= at)) - int(np.count_nonzero(ends <= at))
+
+
+def _copies_at(mirror: Mirror, layer: Layer, at: float) -> int:
+    """Parent copies alive at ``at``: parents alive then with a child alive then (the union
+    of the children's intervals, cut to the parent's, contains ``at``)."""
+    cols = mirror.nodes[layer.table]
+    times = cols.times.values
+    prow = cols.parents.rows.values
+    alive = (times[:, 0] <= at) & (at < _end(times[:, 1])) & (prow >= 0)
+    ptimes = mirror.nodes[layer.parent_table].times.values
+    copy = np.zeros(len(ptimes), dtype=bool)
+    copy[prow[alive]] = True
+    copy &= (ptimes[:, 0] <= at) & (at < _end(ptimes[:, 1]))
+    return int(np.count_nonzero(copy))
 
 
 def _union_per_group(codes: npt.NDArray[np.int64], starts: FloatArray,
@@ -139,17 +171,16 @@ def _count(interval: tuple[FloatArray, FloatArray], at: FloatArray) -> npt.NDArr
 
 def layer_stats(mirror: Mirror, t: float | None = None) -> dict[Layer, LayerStats]:
     """Order and size of every layer, now (``t=None``) or as of mission time ``t``."""
-    at = np.asarray([np.finfo(np.float64).max if t is None else t])
+    at = float(np.finfo(np.float64).max if t is None else t)
     out = {}
-    for layer in Layer:
-        iv = _intervals(mirror, layer)
-        union = int(_count(iv.nodes, at)[0])
-        copies = int(_count(iv.copies, at)[0])
+    for layer in Layer:  # one time: count with masks over the columns, no sort, no id
+        union = _alive_at(*_node_times(mirror, layer), at)
+        copies = _copies_at(mirror, layer, at) if layer is not Layer.TARGET else 0
         out[layer] = LayerStats(
             layer=layer,
             order=union + copies,
             order_union=union,
-            size=int(_count(iv.edges, at)[0]),
+            size=_alive_at(*_edge_times(mirror, layer), at),
             local_graphs=copies if layer is not Layer.TARGET else int(union > 0),
         )
     return out

@@ -12,11 +12,13 @@ Measures, per engine:
     times, never read before: no cache hits) and warm reads (the same reads again);
   * bytes on disk per node; image storage: PNG files beside the database vs a BLOB column.
 
-The synthetic missions are generated once and cached under ``$LSG_BENCH_CACHE`` (default
-``/tmp/lsg-bench-store``); generating 1,000 targets takes about 30 s. Prints one JSON document,
-then a table. Usage::
+The synthetic missions are generated once and cached under ``--cache DIR`` (default
+``$LSG_BENCH_CACHE``, else ``/tmp/lsg-bench-store``); generating 1,000 targets takes about a
+minute. Each open also times ``stats()`` right after opening (cold: nothing derived yet) and
+again (warm). Prints one JSON document, then a table. Usage::
 
     python bench/store.py [--targets 10,100,1000] [--repeats 3] [--engines ladybug,kuzu]
+                          [--cache DIR]
 """
 
 from __future__ import annotations
@@ -140,7 +142,12 @@ def _open_worker(path: Path, engine: str, n_targets: int, n_queries: int) -> dic
     reopen_s = time.perf_counter() - start
     gc.collect()
     rss_open = proc.memory_info().rss
+    start = time.perf_counter()
     stats = store.stats()
+    stats_first_s = time.perf_counter() - start
+    start = time.perf_counter()
+    store.stats()
+    stats_again_s = time.perf_counter() - start
     n_nodes = sum(s.order_union for s in stats.values())
 
     rng = random.Random(0)
@@ -153,6 +160,8 @@ def _open_worker(path: Path, engine: str, n_targets: int, n_queries: int) -> dic
     times = [t_last - 1e-3 * (i + 1) for i in range(len(levels))]
     n = min(n_queries, len(levels) - 1)
     out: dict[str, Any] = {"nodes": n_nodes, "reopen_s": reopen_s,
+                           "stats_first_ms": stats_first_s * 1e3,
+                           "stats_again_ms": stats_again_s * 1e3,
                            "rss_libraries_mb": rss_libraries / 2**20,
                            "rss_open_mb": rss_open / 2**20,
                            "rss_bytes_per_node": (rss_open - rss_libraries) / n_nodes}
@@ -218,6 +227,8 @@ def _sizes(root: Path, engine: str, sizes: list[int], n_queries: int, repeats: i
                 raise RuntimeError(f"open worker failed:\n{proc.stderr}")
             runs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
         result = _median_of(runs)
+        result["reopen_first_s"] = runs[0]["reopen_s"]  # the first open (OS file cache cold-ish)
+        result["reopen_all_s"] = [r["reopen_s"] for r in runs]
         result["repeats"] = repeats
         result["bulk_build_s"] = build_s
         result["disk_bytes_per_node"] = _dir_bytes(path) / result["nodes"]
@@ -328,7 +339,10 @@ def table(results: list[dict[str, Any]]) -> str:
         row("frame commit p99 (ms)", ".2f", lambda r, s: r["frame_commit_ms"]["p99"]),
         row("synthetic LSG nodes", ",d", lambda r, s: int(s["nodes"])),
         row("bulk build, when not cached (s)", ".1f", lambda r, s: s["bulk_build_s"]),
-        row("reopen incl. mirror rebuild (s)", ".2f", lambda r, s: s["reopen_s"]),
+        row("reopen incl. mirror rebuild, first (s)", ".2f", lambda r, s: s["reopen_first_s"]),
+        row("reopen incl. mirror rebuild, median (s)", ".2f", lambda r, s: s["reopen_s"]),
+        row("stats() first after open (ms)", ",.1f", lambda r, s: s["stats_first_ms"]),
+        row("stats() again (ms)", ",.1f", lambda r, s: s["stats_again_ms"]),
         row("RSS after the libraries (MiB)", ",.0f", lambda r, s: s["rss_libraries_mb"]),
         row("RSS after open (MiB)", ",.0f", lambda r, s: s["rss_open_mb"]),
         row("RSS per node above the libraries (B)", ",.0f",
@@ -366,11 +380,16 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=3,
                         help="fresh processes per size; figures are medians over them")
     parser.add_argument("--engines", default="ladybug,kuzu")
+    parser.add_argument("--cache", help="folder of the generated synthetic missions, kept "
+                                        "between runs (default $LSG_BENCH_CACHE, else "
+                                        "/tmp/lsg-bench-store)")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     parser.add_argument("--open-worker", help=argparse.SUPPRESS)
     parser.add_argument("--path", help=argparse.SUPPRESS)
     args = parser.parse_args()
     sizes = [int(x) for x in args.targets.split(",")]
+    if args.cache:  # the workers read it from the environment
+        os.environ["LSG_BENCH_CACHE"] = str(Path(args.cache).resolve())
     if args.open_worker:
         print(json.dumps(_open_worker(Path(args.path), args.open_worker, sizes[0],
                                       args.queries)))

@@ -413,6 +413,7 @@ class IdCodes:
     """
 
     __slots__ = ("_codes", "_hashes", "_id_of", "_tail")
+    TAIL_LIMIT = 1 << 16  # ids in the dict before it is folded (at least half the arrays)
 
     def __init__(self, id_of: Callable[[int], str]) -> None:
         self._id_of = id_of
@@ -454,7 +455,7 @@ class IdCodes:
             self._codes[i] = code
             return
         self._tail[node_id] = code
-        if len(self._tail) > max(1 << 16, len(self._hashes) // 2):  # amortised O(1)
+        if len(self._tail) > max(self.TAIL_LIMIT, len(self._hashes) // 2):  # amortised
             tail, self._tail = self._tail, {}
             self.extend(list(tail), np.fromiter(tail.values(), dtype=np.int64, count=len(tail)))
 

@@ -82,49 +82,28 @@ def _flat(data: pa.Table, name: str, width: int) -> FloatArray:
     return flat.reshape(len(column), width)
 
 
-_SCAN_CHUNK = 1 << 20  # rows per Arrow chunk of a bulk scan
-
-
 def _scan(engine: Engine, query: str, *, context: str) -> pa.Table:
-    """Rows of a read-only bulk scan as Arrow, through the engine's native Arrow collector
-    where it has one (ladybug's ``query_as_arrow``: about 40% less CPU than building the
-    result and converting it), else :meth:`Engine.arrow`.
+    """Rows of a read-only bulk scan as Arrow; the engine's result is closed here, on the
+    thread that ran it, so no open result is left for the garbage collector to close on
+    another thread while the next scan runs (see :meth:`Mirror.from_engine`).
 
-    The native collector of ladybug 0.22 drops the validity of nullable columns (a null comes
-    back as 0.0 or ``''``), so every column named ``<c>__null`` in the result is taken as the
-    ``IS NULL`` flags of column ``<c>``: those rows are set back to null, and the flag columns
-    dropped. Queries return such a flag for every nullable column.
+    ladybug's native collector (``Connection.query_as_arrow``) costs about 20% less CPU, but
+    ladybug 0.22 loses nulls there (a null comes back as 0.0 or ``''``): not used.
     """
-    native = getattr(getattr(engine, "_conn", None), "query_as_arrow", None)
-    if native is None:
-        data = engine.arrow(query, context=context)
-    else:
-        with engine.lock:
-            try:
-                data = native(query, _SCAN_CHUNK).get_as_arrow()
-            except RuntimeError as exc:
-                raise engine_error(exc, context=context) from exc
-    flags = [name for name in data.column_names if name.endswith("__null")]
-    for flag in flags:
-        name = flag[: -len("__null")]
-        mask = data.column(flag)
-        if name in data.column_names and pc.any(mask).as_py():
-            i = data.column_names.index(name)
-            column = data.column(name)
-            data = data.set_column(i, name, pc.if_else(mask, pa.nulls(len(column), column.type),
-                                                       column))
-    return data.drop_columns(flags) if flags else data
+    with engine.lock:
+        result = engine.execute(query, context=context)
+        try:
+            table: pa.Table = result.get_as_arrow()
+        except RuntimeError as exc:
+            raise engine_error(exc, context=context) from exc
+        finally:
+            result.close()
+    return table
 
 
 def _returns(var: str, fields: Mapping[str, str]) -> str:
-    """``var.column AS field`` for each field, and an ``IS NULL`` flag for each but the id
-    (see :func:`_scan`)."""
-    parts = []
-    for column, field in fields.items():
-        parts.append(f"{var}.{column} AS {field}")
-        if column != "id":
-            parts.append(f"{var}.{column} IS NULL AS {field}__null")
-    return ", ".join(parts)
+    """``var.column AS field`` for each field."""
+    return ", ".join(f"{var}.{column} AS {field}" for column, field in fields.items())
 
 
 def _sorting_order(offsets: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:

@@ -1,8 +1,8 @@
 """The bulk rebuild on open against the engine's own rows, read back with Cypher.
 
-The rebuild reads the tables through the engine's native Arrow collector (whose nulls are
-restored from ``IS NULL`` flags), puts a parallel scan's rows back in insertion order, and keeps
-the ids in a hash index without a dict; ``stats()`` counts from parent rows and edge codes. The
+The rebuild reads each table in one scan (pipelined on a worker thread), puts a parallel scan's
+rows back in insertion order, and keeps the ids in a hash index without a dict; ``stats()``
+counts from parent rows and edge codes. The
 references here read the database with plain ``MATCH ... RETURN`` queries and apply the
 definitions in Python sets, sharing no code with the mirror.
 """
@@ -14,10 +14,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 import pytest
 
-from lsg_db import Layer, MissionStore, build_two_car_example
+from lsg_db import Layer, MissionStore
 from lsg_db import _mirror_columns as mirror_columns
 
 NodeRow = tuple[str, str | None, float, float | None]  # table, parent, t_created, t_removed
@@ -72,8 +71,7 @@ def reopened(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Mission
     """72,000 features (a parallel scan returns them out of order), then a frame that adds a
     target with a level and poses, one that prunes a level, one that prunes the new target
     (both with everything nested in them)."""
-    from lsg_db import (EdgeKind, Level, LevelEdge, Pose, PoseEdge, Target, TargetEdge,
-                        synthetic_lsg)
+    from lsg_db import EdgeKind, Level, LevelEdge, Pose, PoseEdge, Target, TargetEdge, synthetic_lsg
 
     path = tmp_path_factory.mktemp("reopen") / "m"
     with synthetic_lsg(path, 4, features=150) as store:
@@ -130,34 +128,6 @@ def test_stats_and_timeline_after_reopening_match_the_rows(
         if r["t"] in instants[2:]:
             order, union, size, _ = rows.stats(r["t"])[Layer(r["layer"])]
             assert (r["order"], r["order_union"], r["size"]) == (order, union, size), r
-
-
-def test_native_scan_keeps_nulls_and_values(tmp_path: Path) -> None:
-    """The native Arrow path against the engine's ordinary result conversion, on nullable
-    columns (never-removed nodes, symbolic edges without weight, targets' classes)."""
-    from lsg_db._mirror import MIRROR_COLUMNS, _returns, _scan
-
-    build_two_car_example(tmp_path / "m", images=False).close()
-    with MissionStore.open(tmp_path / "m", read_only=True) as store:
-        engine = store._engine
-        for table in store.catalogue.lsg_tables:
-            fields = {c: f for c, f in MIRROR_COLUMNS.items() if table.has(c)}
-            plain = ", ".join(f"n.{c} AS {f}" for c, f in fields.items())
-            order = "ORDER BY n.id"
-            got = _scan(engine, f"MATCH (n:{table.name}) RETURN {_returns('n', fields)} {order}",
-                        context="test")
-            want = store.query(f"MATCH (n:{table.name}) RETURN {plain} {order}")
-            assert got.to_pylist() == want.to_pylist(), table.name
-        assert any(r["t_removed"] is None for r in want.to_pylist())
-        weights = []
-        for layer in Layer:
-            q = f"MATCH (a)-[e:{layer.edge_table}]->(b) RETURN a.id AS u, b.id AS v, "
-            got = _scan(engine, q + _returns("e", {"weight": "weight", "kind": "kind"})
-                        + " ORDER BY u, v", context="test")
-            want = store.query(q + "e.weight AS weight, e.kind AS kind ORDER BY u, v")
-            assert got.to_pylist() == want.to_pylist(), layer
-            weights += want.column("weight").to_pylist()
-        assert None in weights and any(w is not None for w in weights)
 
 
 def _weak_hash(value: object) -> int:

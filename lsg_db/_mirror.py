@@ -531,7 +531,10 @@ class Mirror:
         if isinstance(id_column, pa.ChunkedArray):  # pragma: no cover  (old pyarrow)
             id_column = pa.concat_arrays(id_column.chunks)
         ids = id_column.to_pylist()
-        arrow_ids = id_column if start == 0 else None
+        # kept for the tables whose ids children look up on load (a leaf table's would cost
+        # ~40 bytes a node more; it is made again when asked for)
+        is_parent = any(layer.parent_table == table for layer in Layer)
+        arrow_ids = id_column if start == 0 and is_parent else None
         base = cols.number << ROW_BITS
         cols.ids.extend(ids)
         cols.set_arrow_ids(arrow_ids)

@@ -21,11 +21,12 @@ from typing import Any
 import numpy as np
 
 from ._errors import ValidationError
+from ._model import check_mesh_path
 from ._validate import as_mission_path
 
 __all__ = ["IMAGES_DIR", "MAX_IMAGE_PATH", "PENDING_SUFFIX", "check_image_path", "image_file",
-           "leftover_files", "pending_path", "sweep_pending_images", "write_image",
-           "write_image_bytes"]
+           "leftover_files", "mesh_file", "pending_path", "sweep_pending_images", "write_image",
+           "write_image_bytes", "write_mesh_bytes"]
 
 #: The folder of a mission that holds every image file.
 IMAGES_DIR = "images"
@@ -57,7 +58,8 @@ def check_image_path(value: object, *, record: str | None = None, field: str = "
 
 
 def _refuse_links(root: Path, rel: str, *, record: str | None, field: str) -> Path:
-    """``root / rel``, refusing a symbolic link (or a non-directory) at any part below root."""
+    """``root / rel``, refusing a symbolic link (or a non-directory) at any part below root
+    (``field`` names what the file is: ``image`` or ``mesh``)."""
     path = root
     parts = rel.split("/")
     for i, part in enumerate(parts):
@@ -67,7 +69,7 @@ def _refuse_links(root: Path, rel: str, *, record: str | None, field: str) -> Pa
         except FileNotFoundError:
             break
         if stat.S_ISLNK(mode):
-            raise ValidationError(f"{path} is a symbolic link; images are never read or "
+            raise ValidationError(f"{path} is a symbolic link; {_kind(field)} are never read or "
                                   "written through links", record=record, field=field)
         last = i == len(parts) - 1
         if not last and not stat.S_ISDIR(mode):
@@ -75,6 +77,25 @@ def _refuse_links(root: Path, rel: str, *, record: str | None, field: str) -> Pa
         if last and not stat.S_ISREG(mode):
             raise ValidationError(f"{path} is not a regular file", record=record, field=field)
     return root / rel
+
+
+def _kind(field: str) -> str:
+    return "meshes" if field == "mesh" else "images"
+
+
+def mesh_file(root: Path, rel: object, *, record: str | None = None,
+              field: str = "mesh") -> Path:
+    """The file of mesh path ``rel`` in the mission (or dataset partition) at ``root``; the
+    rules of :func:`image_file` for ``meshes/`` (``check_mesh_path``, no link below ``root``).
+
+    Raises
+    ------
+    ValidationError
+        ``rel`` breaks ``check_mesh_path``, or a part of the path below ``root`` is a symbolic
+        link or of the wrong kind.
+    """
+    return _refuse_links(root, check_mesh_path(rel, record=record, field=field),
+                         record=record, field=field)
 
 
 def image_file(root: Path, rel: object, *, record: str | None = None,
@@ -165,9 +186,20 @@ def write_image(path: Path, image: Any, *, pending: bool = False) -> Path:
 def write_image_bytes(root: Path, rel: str, data: bytes, *, record: str | None = None) -> Path:
     """Write ``data`` as image ``rel`` of the mission at ``root``, atomically, never through a
     link (checked again just before writing; the new file replaces whatever name is there)."""
-    target = image_file(root, rel, record=record)
+    return _write_bytes(root, rel, data, image_file, record=record)
+
+
+def write_mesh_bytes(root: Path, rel: str, data: bytes, *, record: str | None = None) -> Path:
+    """Write ``data`` as mesh ``rel`` (``meshes/<name>.ply``) of the mission at ``root``, by
+    the rules of :func:`write_image_bytes`."""
+    return _write_bytes(root, rel, data, mesh_file, record=record)
+
+
+def _write_bytes(root: Path, rel: str, data: bytes, where: Callable[..., Path], *,
+                 record: str | None) -> Path:
+    target = where(root, rel, record=record)
     target.parent.mkdir(parents=True, exist_ok=True)
-    image_file(root, rel, record=record)  # a link made while the folders were created
+    where(root, rel, record=record)  # a link made while the folders were created
     tmp = target.with_name(f".{target.name}.tmp")
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o644)
     try:

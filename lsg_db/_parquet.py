@@ -10,12 +10,16 @@ A dataset holds one folder per table, Hive-partitioned by mission id::
         level_edge/ pose_edge/ feature_edge/           kind, weight, t_created
         missionevent/mission_id=<id>/part-0.parquet    mission events, ordered by (t, id)
         images/mission_id=<id>/...                     image files (unless embedded)
+        meshes/mission_id=<id>/...                     the mesh file every target's mesh names
 
 Each file's Arrow metadata carries ``lsg_db.schema_version`` and ``lsg_db.engine``. Image paths
 in ``image`` stay relative to the mission directory (``images/car-0.png`` lives at
 ``OUT/images/mission_id=<id>/car-0.png``); ``embed_images=True`` adds an ``image_png`` binary
-column instead of copying files. DuckDB (``read_parquet('OUT/target/*/*.parquet',
-hive_partitioning=true)``), polars and pandas read it as it is.
+column instead of copying files. Mesh paths in a target's ``mesh`` work the same way
+(``meshes/car-0.ply`` lives at ``OUT/meshes/mission_id=<id>/car-0.ply``); a mesh is always a
+file, and a dataset's ``meshes/`` holds exactly the files its targets name. DuckDB
+(``read_parquet('OUT/target/*/*.parquet', hive_partitioning=true)``), polars and pandas read it
+as it is.
 """
 
 from __future__ import annotations
@@ -37,9 +41,16 @@ from ._bulk import conform_edges, conform_nodes, edge_columns, validate_bulk
 from ._catalogue import Catalogue, NodeTable, catalogue_of
 from ._errors import MissionExistsError, MissionNotFoundError, ValidationError
 from ._events import validate_events
-from ._images import IMAGES_DIR, check_image_path, image_file, write_image_bytes
+from ._images import (
+    IMAGES_DIR,
+    check_image_path,
+    image_file,
+    mesh_file,
+    write_image_bytes,
+    write_mesh_bytes,
+)
 from ._mission import MissionPaths, check_mission_id, writer_holds
-from ._model import AGENT_TABLE, Agent, Layer, check_mesh_path
+from ._model import AGENT_TABLE, MESHES_DIR, Agent, Layer, check_mesh_path
 from ._schema import Schema, default_schema
 from ._store import MissionStore
 from ._validate import as_label, as_node_id
@@ -94,7 +105,7 @@ def export_parquet(
     nodes, edges = read_mission_tables(store)
     partition = f"mission_id={mission}"
     edge_folders = [layer.edge_table.lower() for layer in Layer]
-    folders = [*map(_folder, nodes), *edge_folders, "images"]
+    folders = [*map(_folder, nodes), *edge_folders, "images", MESHES_DIR]
     if (out / "missions" / partition).exists():
         raise MissionExistsError(f"{out / 'missions' / partition} exists: mission {mission} is "
                                  "already exported")
@@ -116,6 +127,7 @@ def export_parquet(
         _no_link(images)
         if images.is_dir():
             files = _image_files(images)
+    meshes = _mission_meshes(store.path, nodes.get(Layer.TARGET.table))
     _no_link(out)
     out.mkdir(parents=True, exist_ok=True)
     _sweep_export_leftovers(out, mission, folders)
@@ -133,6 +145,10 @@ def export_parquet(
             dest = stage / "images" / partition / rel.removeprefix(IMAGES_DIR + "/")
             dest.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(source_file, dest)
+        for source_file, rel in meshes:
+            dest = stage / MESHES_DIR / partition / rel.removeprefix(MESHES_DIR + "/")
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(source_file, dest, follow_symlinks=False)
         _write(manifest, stage / "missions" / partition, meta)
         for folder in [*folders, "missions"]:
             if (stage / folder / partition).is_dir():
@@ -181,6 +197,79 @@ def _agreed_mission_id(store: MissionStore) -> str:
     return mission
 
 
+def _named_meshes(targets: pa.Table | None) -> dict[str, str]:
+    """Mesh path -> the target naming it, for the targets of a mission or dataset (checked
+    paths; two targets naming one file are refused)."""
+    if targets is None or "mesh" not in targets.column_names:
+        return {}
+    named: dict[str, str] = {}
+    for tid, rel in zip(targets.column("id").to_pylist(), targets.column("mesh").to_pylist(),
+                        strict=True):
+        if rel is None:
+            continue
+        record = f"{Layer.TARGET.table} {_short(tid)}"
+        rel = check_mesh_path(rel, record=record)
+        if rel in named:
+            raise ValidationError(f"mesh path {rel!r} belongs to more than one target "
+                                  f"({_short(named[rel])} too)", record=record, field="mesh")
+        named[rel] = str(tid)
+    return named
+
+
+def _mission_meshes(root: Path, targets: pa.Table | None) -> list[tuple[Path, str]]:
+    """(file, mesh path) of every mesh the mission's targets name: each a regular file of the
+    mission's ``meshes/``, reached without following a link. Files no target names (what a
+    crash between writing a mesh and naming it leaves) are not exported."""
+    found = []
+    for rel, tid in sorted(_named_meshes(targets).items()):
+        record = f"{Layer.TARGET.table} {_short(tid)}"
+        path = mesh_file(root, rel, record=record)
+        if not path.is_file():
+            raise ValidationError(f"names mesh {rel}, which is missing from the mission at "
+                                  f"{root} (run lsg verify {root})", record=record, field="mesh")
+        found.append((path, rel))
+    return found
+
+
+def _dataset_meshes(dataset: Path, partition: str,
+                    targets: pa.Table | None) -> list[tuple[Path, str]]:
+    """(file, mesh path) of every mesh a dataset's targets name: each must be a regular file of
+    ``meshes/<partition>/`` (no links on the way), and that folder must hold nothing else."""
+    named = _named_meshes(targets)
+    root = dataset / MESHES_DIR / partition
+    _no_link(dataset / MESHES_DIR)
+    _no_link(root)
+    present: dict[str, Path] = {}
+    if os.path.lexists(root):
+        if not root.is_dir():
+            raise ValidationError(f"{root} is not a directory", record=MESHES_DIR)
+        for here, dirs, files in os.walk(root, followlinks=False):
+            for name in [*dirs, *files]:
+                full = Path(here) / name
+                if full.is_symlink():
+                    raise ValidationError(f"{full} is a symbolic link; a dataset's meshes must "
+                                          "be plain files", record=MESHES_DIR)
+                if name in files and not full.is_file():
+                    raise ValidationError(f"{full} is not a regular file", record=MESHES_DIR)
+            for name in files:
+                full = Path(here) / name
+                rel = MESHES_DIR + "/" + full.relative_to(root).as_posix()
+                present[check_mesh_path(rel, record=MESHES_DIR, field="file")] = full
+    extra = sorted(set(present) - set(named))
+    if extra:
+        raise ValidationError(f"{present[extra[0]]} is a file no target names (a dataset's "
+                              "meshes/ holds only the targets' meshes)", record=MESHES_DIR)
+    found = []
+    for rel, tid in sorted(named.items()):
+        if rel not in present:
+            where = f"{MESHES_DIR}/{partition}/{rel.removeprefix(MESHES_DIR + '/')}"
+            why = "is not a regular file" if os.path.lexists(dataset / where) else "is missing"
+            raise ValidationError(f"names mesh {rel}, which the dataset lacks ({where} {why})",
+                                  record=f"{Layer.TARGET.table} {_short(tid)}", field="mesh")
+        found.append((present[rel], rel))
+    return found
+
+
 def _read_image(root: Path, rel: str, *, record: str) -> bytes:
     path = image_file(root, rel, record=record)
     try:
@@ -215,6 +304,7 @@ class _Plan:
     edges: dict[Layer, dict[tuple[str, str], pa.Table]]
     embedded: list[tuple[str, bytes, str]]  # (image path, bytes, record)
     files: list[tuple[Path, str]]  # (source file, image path)
+    meshes: list[tuple[Path, str]]  # (source file, mesh path)
 
 
 def _no_link(path: Path) -> None:
@@ -467,6 +557,7 @@ def _read_plan(dataset: Path, mission_id: str, catalogue: Catalogue) -> _Plan:
     _no_link(images)
     if images.is_dir():
         files = _image_files(images)
+    meshes = _dataset_meshes(dataset, partition, nodes.get(Layer.TARGET.table))
     agent_id = agent.node_id()
     validate_bulk(catalogue, nodes, edges, existing={agent_id: (AGENT_TABLE, 0)},
                   existing_parent={agent_id: None})
@@ -479,7 +570,7 @@ def _read_plan(dataset: Path, mission_id: str, catalogue: Catalogue) -> _Plan:
                 raise ValidationError(f"event {_short(eid)} names target {_short(target)}, "
                                       "which is not a node of the mission",
                                       record="MissionEvent", field="target")
-    return _Plan(agent, scenario, params, nodes, events, edges, embedded, files)
+    return _Plan(agent, scenario, params, nodes, events, edges, embedded, files, meshes)
 
 
 def import_parquet(
@@ -545,6 +636,8 @@ def import_parquet(
             write_image_bytes(store.path, rel, blob, record=record)
         for source_file, rel in plan.files:
             write_image_bytes(store.path, rel, source_file.read_bytes(), record="images")
+        for source_file, rel in plan.meshes:
+            write_mesh_bytes(store.path, rel, _read_plain(source_file), record=MESHES_DIR)
         if staged:
             store.close()
             os.rename(build, target)
@@ -557,6 +650,13 @@ def import_parquet(
 
 
 _IMPORTING = ".importing-"
+
+
+def _read_plain(path: Path) -> bytes:
+    """A dataset file's bytes, refusing a link put in its place after the dataset was checked."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
+    with os.fdopen(fd, "rb") as f:
+        return f.read()
 
 
 def _sweep_import_leftovers(target: Path) -> None:

@@ -5,7 +5,8 @@ target directory, and leaves the target directory absent (or, when it existed em
 Each case is one edit of a valid export of the two-car mission (with images embedded or as
 files), made as an attacker would: with pyarrow and the file system, never through lsg-db.
 The categories are the issue's: paths, links, types, sizes, duplicates, dangling references,
-control characters, other schema versions, files that are not what they claim to be.
+control characters, other schema versions, files that are not what they claim to be, and the
+targets' mesh files (``meshes/``: missing, links, escaping paths, files no target names).
 """
 
 from __future__ import annotations
@@ -166,12 +167,58 @@ def stray_file(rel: str, content: bytes = b"x") -> Edit:
     return edit
 
 
+def _meshes(dataset: Path) -> Path:
+    return next((dataset / "meshes").glob("mission_id=*"))
+
+
+def mesh_edit(how: str) -> Edit:
+    """An attack on a dataset's mesh files (the meshes dataset: car-0 and car-1 have one)."""
+    def edit(dataset: Path, outside: Path) -> None:
+        folder = _meshes(dataset)
+        mesh = folder / "car-0.ply"
+        if how == "missing":
+            mesh.unlink()
+        elif how == "link-file":
+            secret = outside / "secret.ply"
+            secret.write_bytes(PLY)
+            mesh.unlink()
+            os.symlink(secret, mesh)
+        elif how == "link-partition":
+            copy = outside / "linked-meshes"
+            shutil.move(folder, copy)
+            os.symlink(copy, folder)
+        elif how == "link-dir":
+            (folder / "sub").symlink_to(outside, target_is_directory=True)
+        elif how == "directory":
+            mesh.unlink()
+            mesh.mkdir()
+        elif how == "fifo":
+            mesh.unlink()
+            os.mkfifo(mesh)
+        elif how == "extra":
+            (folder / "car-9.ply").write_bytes(PLY)
+        elif how == "extra-nested":
+            (folder / "x").mkdir()
+            (folder / "x" / "car-0.ply").write_bytes(PLY)
+        elif how == "extra-escape-name":
+            (folder / "car-\x1b[2J.ply").write_bytes(PLY)
+        elif how == "extra-not-ply":
+            (folder / "notes.txt").write_bytes(b"x")
+        elif how == "folder-is-file":
+            shutil.rmtree(folder)
+            folder.write_bytes(PLY)
+        else:
+            raise AssertionError(how)
+    return edit
+
+
 def _s(table: pa.Table, value: object, typ: pa.DataType) -> pa.Array:
     return pa.array([value] * table.num_rows, typ)
 
 
 E = "embedded"  # the dataset kinds a case applies to
 P = "plain"
+M = "meshes"  # plain, and car-0 and car-1 have mesh files
 #: (name, dataset kind, edit). Every one must be refused.
 CASES: list[tuple[str, str, Edit]] = [
     # paths
@@ -272,12 +319,44 @@ CASES: list[tuple[str, str, Edit]] = [
     ("table-missing", E, remove("level")),
     ("edges-missing", E, remove("pose_edge")),
     ("manifest-missing", E, remove("missions")),
+    # mesh files
+    ("mesh-missing", M, mesh_edit("missing")),
+    ("mesh-named-none-exported", P, cell("target", "mesh", "meshes/car-0.ply")),
+    ("mesh-link-file", M, mesh_edit("link-file")),
+    ("mesh-link-partition", M, mesh_edit("link-partition")),
+    ("mesh-link-dir", M, mesh_edit("link-dir")),
+    ("mesh-is-directory", M, mesh_edit("directory")),
+    ("mesh-is-fifo", M, mesh_edit("fifo")),
+    ("mesh-folder-is-file", M, mesh_edit("folder-is-file")),
+    ("mesh-extra-file", M, mesh_edit("extra")),
+    ("mesh-extra-nested", M, mesh_edit("extra-nested")),
+    ("mesh-extra-escape-name", M, mesh_edit("extra-escape-name")),
+    ("mesh-extra-not-ply", M, mesh_edit("extra-not-ply")),
+    ("mesh-path-dotdot", M, cell("target", "mesh", "meshes/../../victim.ply")),
+    ("mesh-path-absolute", M, cell("target", "mesh", lambda o: str(o / "victim.ply"))),
+    ("mesh-path-outside-meshes", M, cell("target", "mesh", "images/car-0.ply")),
+    ("mesh-path-not-ply", M, cell("target", "mesh", "meshes/car-0.png")),
+    ("mesh-shared", M, cell("target", "mesh", "meshes/car-0.ply", row=1)),
 ]
+
+
+
+def ply(name: str) -> bytes:
+    """A small valid binary PLY (one triangle) as a mesher writes them, named in a comment."""
+    return (f"ply\nformat binary_little_endian 1.0\ncomment {name}\nelement vertex 3\n"
+            "property float x\nproperty float y\nproperty float z\nelement face 1\n"
+            "property list uchar int vertex_indices\nend_header\n").encode() + bytes.fromhex(
+        "000000000000000000000000" "0000803f0000000000000000" "000000000000803f00000000"
+        "03" "00000000" "01000000" "02000000")
+
+
+PLY = ply("stray")
 
 
 @pytest.fixture(scope="module")
 def datasets(tmp_path_factory: pytest.TempPathFactory, two_car_path: Path) -> dict[str, Path]:
-    """The two-car mission with two mission events, exported both ways."""
+    """The two-car mission with two mission events, exported both ways; and with meshes named
+    by car-0 and car-1, exported plain."""
     root = tmp_path_factory.mktemp("datasets")
     shutil.copytree(two_car_path, root / "m")
     with MissionStore.open(root / "m") as store:
@@ -286,7 +365,15 @@ def datasets(tmp_path_factory: pytest.TempPathFactory, two_car_path: Path) -> di
             tx.add(MissionEvent(Phase.RETURN_TO_BASE, "arrive"))
         export_parquet(store, root / E, embed_images=True)
         export_parquet(store, root / P)
-    return {E: root / E, P: root / P}
+    shutil.copytree(root / "m", root / "mm")
+    (root / "mm" / "meshes").mkdir()
+    with MissionStore.open(root / "mm") as store:
+        with store.transaction(t=store.t_last + 1) as tx:
+            for car in ("car-0", "car-1"):
+                (root / "mm" / "meshes" / f"{car}.ply").write_bytes(ply(car))
+                tx.set_mesh(car, f"meshes/{car}.ply")
+        export_parquet(store, root / M)
+    return {E: root / E, P: root / P, M: root / M}
 
 
 def _tree(root: Path) -> dict[str, bytes | str]:
@@ -331,7 +418,13 @@ def test_every_hostile_dataset_is_refused_cleanly(
 
 def test_the_generator_edits_datasets_that_import(datasets: dict[str, Path],
                                                   tmp_path: Path) -> None:
-    """The unedited datasets import and verify (so every refusal above is the edit's)."""
+    """The unedited datasets import and verify (so every refusal above is the edit's); the
+    meshes come back byte for byte."""
     for kind, dataset in datasets.items():
         import_parquet(dataset, tmp_path / kind).close()
         assert verify_mission(tmp_path / kind) == []
+    meshes = tmp_path / M / "meshes"
+    assert sorted(os.listdir(meshes)) == ["car-0.ply", "car-1.ply"]
+    for car in ("car-0", "car-1"):
+        assert (meshes / f"{car}.ply").read_bytes() == ply(car)
+    assert not (tmp_path / P / "meshes").exists()

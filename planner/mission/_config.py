@@ -73,6 +73,12 @@ class MissionConfig:
         Range kept from each scan, and how many latest scans build the VP map.
     decision_s
         Mission seconds a decision (prune, rank) takes; keeps commit times strictly increasing.
+    duplicate_views, duplicate_overlap
+        An inspection's first ``duplicate_views`` Level-0 view poses fuse the target's box;
+        when its centre lies in an inspected target's view-pose polygon, or at least
+        ``duplicate_overlap`` of its footprint lies in that target's fused footprint, the
+        inspection is of that target again (a second detection of it, perhaps under another
+        class, registered beyond the prune rules' reach) and is abandoned. 0 views: never.
     """
 
     d_valid: float = 5.0
@@ -105,6 +111,8 @@ class MissionConfig:
     vp_max_range: float = 30.0
     vp_scans: int = 40
     decision_s: float = 0.01
+    duplicate_views: int = 3
+    duplicate_overlap: float = 0.5
 
     def __post_init__(self) -> None:
         positive = ("d_valid", "safety_distance", "min_safety_distance", "step", "level_spacing",
@@ -123,6 +131,15 @@ class MissionConfig:
             if not isinstance(value, int) or value < 1:
                 raise ValidationError(f"must be a positive integer, got {value!r}",
                                       record="MissionConfig", field=name)
+        if isinstance(self.duplicate_views, bool) or not isinstance(self.duplicate_views, int) \
+                or self.duplicate_views < 0:
+            raise ValidationError(f"must be a whole number of at least 0, got "
+                                  f"{self.duplicate_views!r}", record="MissionConfig",
+                                  field="duplicate_views")
+        if isinstance(self.duplicate_overlap, bool) or not isinstance(
+                self.duplicate_overlap, (int, float)) or not 0 < self.duplicate_overlap <= 1:
+            raise ValidationError(f"must be a number in (0, 1], got {self.duplicate_overlap!r}",
+                                  record="MissionConfig", field="duplicate_overlap")
         if self.min_safety_distance > self.safety_distance:
             raise ValidationError("must not exceed safety_distance", record="MissionConfig",
                                   field="min_safety_distance")

@@ -38,6 +38,7 @@ from ._core import (
     wrap_angle,
     yaw_of,
 )
+from ._duplicates import Overlap, duplicate_of, footprint, inspected_areas
 from ._inspect import (
     angle_about,
     next_view_pose,
@@ -292,6 +293,8 @@ class MissionLoop(MovingPhases):
         part_instances, target_instances = self._view_instances(frame)
         parts = self._parts(frame, part_instances)
         self._target_view(frame, target_instances)
+        if self._inspects_again():
+            return
         pose = [float(v) for v in self.robot.pose()]
         after = st.copy()
         after.sub = "advance"
@@ -416,6 +419,34 @@ class MissionLoop(MovingPhases):
             c.finish_inspection, t, lambda **kw: c.finish_inspection(t, **kw), finished))
 
 
+    def _inspects_again(self) -> bool:
+        """Whether the inspection's first views fuse a box that is an inspected target again
+        (:mod:`._duplicates`); then the inspection is abandoned, naming that target."""
+        st = self.state
+        cfg = self.config
+        target = st.target
+        if target is None or st.level != 0 or st.level_poses >= cfg.duplicate_views \
+                or not self.views:
+            return False
+        cls = str(self.store.node(target).properties.get("class") or "") or None
+        with self._cost("perception"):
+            box = self.localiser.localise(self.views, cls=cls)
+        if box is None:
+            return False
+        with self._cost("planning"):
+            areas = inspected_areas(self.store, self.constructor.polygon)
+            fp = footprint(box)
+            hit = duplicate_of(fp, areas, overlap=cfg.duplicate_overlap)
+        if hit is None:
+            return False
+        where = [round(v, 3) for v in fp.centre]
+        self._abandon(target, _duplicate_reason(hit, len(self.views), where),
+                      detail={"duplicate_of": hit.target, "rule": hit.rule,
+                              "overlap": round(hit.fraction, 3), "centre": where,
+                              "views": len(self.views)})
+        self.views = []
+        return True
+
     def _level0_bounds_area(self, target: str) -> bool:
         """Whether the target's Level-0 view poses span a polygon (the inspected target's
         footprint the paper's traversal rule tests against)."""
@@ -427,11 +458,22 @@ class MissionLoop(MovingPhases):
         xy = self.store.local_graph(Layer.POSE, level0).positions[1:, :2]
         return len(xy) >= 3 and float(MultiPoint(xy.tolist()).convex_hull.area) > 1e-6
 
-    def _abandon(self, target: str, reason: str) -> None:
+    def _abandon(self, target: str, reason: str, *,
+                 detail: dict[str, Any] | None = None) -> None:
         after = self._given_up_state(target, reason)
         c = self.constructor
+        record = {"reason": reason, **(detail or {})}
         self._commit(after, lambda t: self._call(
             c.abandon_inspection, t,
             lambda **kw: c.abandon_inspection(t, reason=reason, **kw),
             lambda tid: [MissionEvent(EventPhase.INSPECT, "give_up", target=tid,
-                                      detail={"reason": reason})]), decision=True)
+                                      detail=record)]), decision=True)
+
+
+def _duplicate_reason(hit: Overlap, views: int, where: list[float]) -> str:
+    seen = f"its first {views} view(s) fuse a box at ({where[0]:g}, {where[1]:g})"
+    if hit.rule == "polygon":
+        return (f"{seen}, inside the view-pose polygon of inspected target {hit.target} (a "
+                "second detection of that target)")
+    return (f"{seen} with {hit.fraction:.0%} of its footprint inside inspected target "
+            f"{hit.target}'s (a second detection of that target)")

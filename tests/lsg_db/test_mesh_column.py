@@ -27,6 +27,16 @@ from lsg_db import (
 
 V2_SCHEMA = Path(__file__).parent / "data" / "schema-v2"
 
+#: A small valid PLY (one triangle): an export carries the mesh files its targets name.
+PLY = (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+       b"property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+       b"end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
+
+
+def _write_mesh(mission: Path, name: str) -> None:
+    (mission / "meshes").mkdir(exist_ok=True)
+    (mission / "meshes" / name).write_bytes(PLY)
+
 
 def _car(label: str, x: float, mesh: str | None = None) -> Target:
     return Target(label, "car", (x, 2.0, 0.8), 0.9, 500, (640, 480), mesh=mesh)
@@ -42,6 +52,7 @@ def test_the_schema_is_version_3_with_a_mesh_column() -> None:
 
 def test_a_mesh_is_written_read_exported_and_imported(tmp_path: Path) -> None:
     with MissionStore.create(tmp_path / "m") as store:
+        _write_mesh(tmp_path / "m", "car-0.ply")
         with store.transaction(t=1.0) as tx:
             tx.add(_car("car-0", 3.0, mesh="meshes/car-0.ply"))
             tx.add(_car("car-1", 9.0))
@@ -54,6 +65,7 @@ def test_a_mesh_is_written_read_exported_and_imported(tmp_path: Path) -> None:
     assert {r["id"]: r["mesh"] for r in rows} == {"car-0": "meshes/car-0.ply", "car-1": None}
     with import_parquet(tmp_path / "ds", tmp_path / "copy") as copy:
         assert copy.node("car-0").properties["mesh"] == "meshes/car-0.ply"
+    assert (tmp_path / "copy" / "meshes" / "car-0.ply").read_bytes() == PLY
 
 
 def test_lsg_migrate_takes_a_v2_mission_to_v3(tmp_path: Path,
@@ -94,6 +106,7 @@ def test_good_mesh_paths_pass() -> None:
 
 def _hostile_dataset(tmp_path: Path, mesh: str) -> Path:
     with MissionStore.create(tmp_path / "m") as store:
+        _write_mesh(tmp_path / "m", "car-0.ply")
         with store.transaction(t=1.0) as tx:
             tx.add(_car("car-0", 3.0, mesh="meshes/car-0.ply"))
             tx.add(TargetEdge(store.agent, "car-0", EdgeKind.SYMBOLIC))

@@ -127,8 +127,9 @@ class LabelIndex:
         found = self._levels.get(target)
         if found is None:
             found = Labels()
-            graph = self.view.local_graph(Layer.LEVEL, target)
-            for node_id, label in zip(graph.ids[1:], graph.labels[1:], strict=True):
+            graph = self.view.local_graphs(Layer.LEVEL, [target])  # arrays, no LocalGraph
+            kids = graph.child_indices
+            for node_id, label in zip(graph.ids(kids), graph.labels(kids), strict=True):
                 found.add(label, node_id)
                 self._level_parent[node_id] = target
             self._levels[target] = found
@@ -148,22 +149,26 @@ class LabelIndex:
         found = self._contents.get(level)
         if found is None:
             target = self.target_of_level(level)
-            poses = self.view.local_graph(Layer.POSE, level)
+            # the level's Pose graph and the Feature graphs of its poses as two batches of
+            # arrays (:meth:`lsg_db.LSGView.local_graphs`): no LocalGraph per pose, no Python
+            # object per feature until its label is looked up
+            poses = self.view.local_graphs(Layer.POSE, [level])
+            features = poses.below()  # graph k is nested in pose poses.child_indices[k]
+            pose_of_graph = poses.child_indices
 
-            def pose_terminal(pose: str) -> Terminal:
-                return Terminal(target, level, pose)
+            def pose_terminal(i: int) -> Terminal:
+                return Terminal(target, level, poses.id_of(i))
 
-            def feature_terminal(pair: tuple[str, str]) -> Terminal:
-                return Terminal(target, level, pair[0], pair[1])
+            def feature_terminal(i: int) -> Terminal:
+                pose = poses.id_of(int(pose_of_graph[features.graph_of[i]]))
+                return Terminal(target, level, pose, features.id_of(i))
 
+            by_pose: dict[str, Any] = poses.group_by_label(poses.child_indices)
+            by_feature: dict[str, Any] = features.group_by_label(features.child_indices)
             pose_labels = RowLabels(pose_terminal)
+            pose_labels.by_label = by_pose
             feature_labels = RowLabels(feature_terminal)
-            by_pose, by_feature = pose_labels.by_label, feature_labels.by_label
-            for pose, label in zip(poses.ids[1:], poses.labels[1:], strict=True):
-                by_pose.setdefault(label, []).append(pose)
-                features = self.view.local_graph(Layer.FEATURE, pose)
-                for feature, flabel in zip(features.ids[1:], features.labels[1:], strict=True):
-                    by_feature.setdefault(flabel, []).append((pose, feature))
+            feature_labels.by_label = by_feature
             found = self._contents[level] = LevelIndex(pose_labels, feature_labels)
         return found
 

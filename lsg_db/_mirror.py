@@ -16,7 +16,7 @@ import ctypes
 import functools
 import math
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -29,7 +29,7 @@ from ._derived import DerivedCache, new_token
 from ._engine import Engine
 from ._errors import UnknownNodeError, ValidationError
 from ._events import EventLog, MissionEvent
-from ._local_graph import LocalGraph
+from ._local_graph import LocalGraph, LocalGraphs
 from ._mirror_columns import (
     ROW_BITS,
     ROW_MASK,
@@ -585,3 +585,110 @@ class Mirror:
         self.t_last = max(self.t_last, float(np.nanmax(created)))
         self._cache.clear()
         self.version += 1
+
+    # =================================================================== batch read accessors
+    # Added for cold queries (issue #15): many local graphs of one layer as one set of arrays
+    # in a single call, without a LocalGraph or a Python object per node. Read only, built
+    # from the same columns as _build_local_graph (children and edges grouped by parent row,
+    # alive at t); nothing above this block calls it. The rebuild and commits are unchanged.
+    def local_graphs(self, layer: Layer, parents: Sequence[str], t: float | None = None
+                     ) -> LocalGraphs:
+        """The local graphs of ``layer`` nested in each of ``parents`` (distinct ids), live
+        or as of ``t``, as one :class:`LocalGraphs` batch; the same errors as
+        :meth:`local_graph` for a parent of the wrong table or not alive at ``t``."""
+        ptable = layer.parent_table
+        prows = np.empty(len(parents), dtype=np.int64)
+        for k, parent in enumerate(parents):
+            table, row = self.locate(parent)
+            if table != ptable:
+                raise ValidationError(
+                    f"{parent!r} is a {table} node; {layer.name.title()} graphs nest in "
+                    f"{ptable} nodes"
+                )
+            prows[k] = row
+        return self.local_graphs_of_rows(layer, prows, t)
+
+    def local_graphs_of_rows(self, layer: Layer, prows: npt.NDArray[np.int64],
+                             t: float | None = None) -> LocalGraphs:
+        """:meth:`local_graphs` for parents given as rows of the layer's parent table (the
+        edges are read on first use)."""
+        prows = np.array(prows, dtype=np.int64)  # a copy: it is made read-only below
+        pcols = self.nodes[layer.parent_table]
+        cols = self.nodes[layer.table]
+        plist = prows.tolist()
+        if len(set(plist)) != len(plist):
+            raise ValidationError("a batch of local graphs names one parent twice")
+        p = len(plist)
+        alive = _alive(pcols.times.values[prows], t)
+        if not alive.all():
+            dead = pcols.ids[plist[int(np.argmin(alive))]]
+            when = "now" if t is None else f"at t={t:g}"
+            raise UnknownNodeError(f"node {dead!r} is not alive {when}")
+        kids_of = self.children[layer]
+        kid_parts = [kids_of.get(r) for r in plist]
+        lens = [len(x) for x in kid_parts]
+        kids = np.concatenate(kid_parts) if p > 1 else kid_parts[0] if p else \
+            np.empty(0, dtype=np.int64)
+        kid_graph = np.repeat(np.arange(p, dtype=np.int64), lens)
+        if len(kids):
+            keep = _alive(cols.times.values[kids], t)
+            if not keep.all():
+                kids, kid_graph = kids[keep], kid_graph[keep]
+        counts = np.bincount(kid_graph, minlength=p) + 1
+        start = np.zeros(p + 1, dtype=np.int64)
+        np.cumsum(counts, out=start[1:])
+        n = int(start[-1])
+        parent_slots = start[:-1]
+        child_rows = np.full(n, -1, dtype=np.int64)
+        # child k of the batch (in order) sits at k + (its graph number + 1)
+        slots = np.arange(len(kids), dtype=np.int64) + kid_graph + 1
+        child_rows[slots] = kids
+        positions = np.empty((n, 3))
+        positions[parent_slots] = pcols.position.values[prows]
+        positions[slots] = cols.position.values[kids]
+        for array in (start, positions, child_rows, prows):
+            array.flags.writeable = False
+        below = None if layer.below is None else functools.partial(
+            self.local_graphs_of_rows, layer.below, t=t)
+
+        def edges() -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64],
+                             npt.NDArray[np.int8], FloatArray]:
+            # node codes -> batch indices, kept where both ends are in the edge's graph
+            codes = np.empty(n, dtype=np.int64)
+            codes[parent_slots] = pcols.number << ROW_BITS | prows
+            codes[slots] = cols.number << ROW_BITS | kids
+            graph_of = np.repeat(np.arange(p, dtype=np.int64), counts)
+            ecols = self.edges[layer]
+            edges_of = self.graph_edges[layer]
+            parts = [edges_of.get(r) for r in plist]
+            erows = np.concatenate(parts) if p else np.empty(0, dtype=np.int64)
+            egraph = np.repeat(np.arange(p, dtype=np.int64), [len(x) for x in parts])
+            order = np.argsort(codes, kind="stable")
+            ordered = codes[order]
+            eu = ecols.u.codes.values[erows]
+            ev = ecols.v.codes.values[erows]
+            last = max(n - 1, 0)
+            iu = np.minimum(np.searchsorted(ordered, eu), last)
+            iv = np.minimum(np.searchsorted(ordered, ev), last)
+            su, sv = order[iu], order[iv]
+            keep = (ordered[iu] == eu) & (ordered[iv] == ev) & (graph_of[su] == egraph) & (
+                graph_of[sv] == egraph) if n else np.zeros(len(erows), dtype=bool)
+            values = ecols.values.values[erows]
+            if t is not None:
+                keep &= values[:, 1] <= t
+            edge_start = np.zeros(p + 1, dtype=np.int64)
+            np.cumsum(np.bincount(egraph[keep], minlength=p), out=edge_start[1:])
+            edge_index = np.column_stack([su[keep], sv[keep]]).astype(np.int64)
+            kinds = np.ascontiguousarray(ecols.kind.values[erows][keep])
+            weights = np.ascontiguousarray(values[keep, 0])
+            for array in (edge_start, edge_index, kinds, weights):
+                array.flags.writeable = False
+            return edge_start, edge_index, kinds, weights
+
+        return LocalGraphs(
+            layer=layer, t=t, start=start, positions=positions, _edges=edges,
+            _parent_rows=prows, _child_rows=child_rows, _parents=pcols, _children=cols,
+            _labels=cols.labels.take, _label_codes=lambda rows: cols.labels.codes.values[rows],
+            _below=below, _row_of=functools.partial(self._row_in, layer.table),
+        )
+    # =============================================================== end batch read accessors

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TypeVar
 
@@ -13,6 +13,7 @@ import pyarrow as pa
 
 from ._errors import UnknownNodeError, ValidationError
 from ._events import Phase
+from ._local_graph import LocalGraphs
 from ._mirror import LocalGraph, Mirror
 from ._model import AGENT_TABLE, Layer, Status
 from ._stats import LayerStats, layer_stats
@@ -47,7 +48,6 @@ class LayerNodes:
     layer: Layer
     t: float | None
     positions: npt.NDArray[np.float64]
-    orientations: npt.NDArray[np.float64]
     t_created: npt.NDArray[np.float64]
     parent_index: npt.NDArray[np.int64]
     statuses: tuple[Status, ...]
@@ -56,6 +56,15 @@ class LayerNodes:
 
     def __len__(self) -> int:
         return len(self._rows)
+
+    @functools.cached_property
+    def orientations(self) -> npt.NDArray[np.float64]:
+        """n×4 quaternions, read on first use (a KD-tree over positions never needs them)."""
+        return _readonly(self._mirror.nodes[self.layer.table].orientations(self._rows))
+
+    def id_of(self, i: int) -> str:
+        """Id of node ``i`` (without building :attr:`ids`)."""
+        return self._mirror.nodes[self.layer.table].ids[int(self._rows[i])]
 
     @functools.cached_property
     def ids(self) -> tuple[str, ...]:
@@ -130,6 +139,13 @@ class LSGView:
             parent = self.agent
         return self._mirror.local_graph(layer, parent, self._t)
 
+    def local_graphs(self, layer: Layer, parents: Sequence[str]) -> LocalGraphs:
+        """The local graphs of ``layer`` nested in each of ``parents`` (distinct ids) as one
+        :class:`LocalGraphs` batch of arrays: what :meth:`local_graph` gives for each, without
+        a :class:`LocalGraph` or a Python object per node (for questions that touch many
+        graphs once). Not cached: a batch costs about what one :class:`LocalGraph` does."""
+        return self._mirror.local_graphs(layer, parents, self._t)
+
     @property
     def version(self) -> int:
         """Grows with every committed change: a cache key for data derived from the graph."""
@@ -196,7 +212,6 @@ class LSGView:
             statuses = tuple(every[r] or Status.DETECTED for r in rows.tolist())
         return LayerNodes(
             layer=layer, t=self._t, positions=_readonly(cols.position.values[rows]),
-            orientations=_readonly(cols.orientations(rows)),
             t_created=_readonly(cols.times.values[rows, 0]),
             parent_index=_readonly(parent_index), statuses=statuses, _mirror=mirror,
             _rows=_readonly(rows),

@@ -35,6 +35,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -51,6 +52,7 @@ from lsg_db import (
     ValidationError,
 )
 
+from ._batch import search_batches
 from ._route import NoRouteError, Place, PlanningError, Route, Segment
 
 __all__ = ["localise", "plan_route", "shortest_path"]
@@ -89,20 +91,29 @@ def shortest_path(
     # ties go to the deeper node (-g), which keeps A* on grids from fanning out
     heap: list[tuple[float, float, int]] = [(h[source] if h else 0.0, 0.0, source)]
     blocked = -1 if through_parent else 0
+    pop, push = heapq.heappop, heapq.heappush
     while heap:
-        _, _, u = heapq.heappop(heap)
+        _, _, u = pop(heap)
         if u == target:
             break
         if done[u] or (u == blocked and u != source):
             continue
         done[u] = True
         d = dist[u]
-        for v, w in neighbours[u]:
-            nd = d + w
-            if nd < dist[v]:
-                dist[v] = nd
-                prev[v] = u
-                heapq.heappush(heap, (nd + h[v] if h else nd, -nd, v))
+        if h is None:
+            for v, w in neighbours[u]:
+                nd = d + w
+                if nd < dist[v]:
+                    dist[v] = nd
+                    prev[v] = u
+                    push(heap, (nd, -nd, v))
+        else:
+            for v, w in neighbours[u]:
+                nd = d + w
+                if nd < dist[v]:
+                    dist[v] = nd
+                    prev[v] = u
+                    push(heap, (nd + h[v], -nd, v))
     if dist[target] == inf:
         a, b = graph.ids[source], graph.ids[target]
         raise NoRouteError(
@@ -131,10 +142,10 @@ class _PoseIndex:
 
     def place(self, view: LSGView, k: int) -> tuple[str, str, str]:
         """(target, level, pose) ids of point ``k``."""
-        level = int(self.poses.parent_index[self.rows[k]])
-        level_id = self.levels.ids[level]
-        pose = view.local_graph(Layer.POSE, level_id).children[int(self.rank[k])]
-        return self.targets.ids[int(self.levels.parent_index[level])], level_id, pose
+        row = int(self.rows[k])
+        level = int(self.poses.parent_index[row])
+        return (self.targets.id_of(int(self.levels.parent_index[level])),
+                self.levels.id_of(level), self.poses.id_of(row))
 
 
 def _build_levels(view: LSGView) -> dict[str, list[tuple[str, str]]]:
@@ -228,11 +239,32 @@ def _step(graph: LocalGraph, source: str, target: str) -> _Step:
                  tuple(ids[k] for k in rows))
 
 
-def _walks(view: LSGView) -> dict[tuple[Layer, str, str, str], _Step]:
+def _lcode(layer: Layer) -> str:
+    """A layer as a short string for hot dictionary keys (an Enum hashes in Python)."""
+    return "P" if layer is Layer.POSE else "L" if layer is Layer.LEVEL else (
+        "T" if layer is Layer.TARGET else "F")
+
+
+def _walks(view: LSGView) -> dict[tuple[str, str, str, str], _Step]:
     """Local routes across intermediate landmarks (entry pose to exit pose), kept with the
     view's graph: routes between different pairs share most of their landmarks."""
-    walks: dict[tuple[Layer, str, str, str], _Step] = view.derived(_WALKS, lambda _view: {})
+    walks: dict[tuple[str, str, str, str], _Step] = view.derived(_WALKS, lambda _view: {})
     return walks
+
+
+def _segment_argmin(d: FloatArray, seg: npt.NDArray[np.int64], firsts: npt.NDArray[np.int64]
+                    ) -> npt.NDArray[np.int64]:
+    """Per segment of ``d`` (segment ``seg[i]`` of element i; segments start at ``firsts``),
+    the position of its first minimum, as ``np.argmin`` gives for each segment alone."""
+    mins = np.minimum.reduceat(d, firsts)
+    hit = np.flatnonzero(d == mins[seg])
+    _, first = np.unique(seg[hit], return_index=True)
+    if len(first) == len(firsts):
+        out: npt.NDArray[np.int64] = hit[first]
+        return out
+    ends = np.append(firsts[1:], len(d))  # NaN somewhere: segment by segment, as argmin does
+    return np.array([a + int(np.argmin(d[a:e])) for a, e in zip(firsts.tolist(), ends.tolist(),
+                                                              strict=True)], dtype=np.int64)
 
 
 def localise(view: LSGView, position: Sequence[float], *, snap_radius: float = 1.0) -> Place:
@@ -256,22 +288,41 @@ def localise(view: LSGView, position: Sequence[float], *, snap_radius: float = 1
 
 
 class _Planner:
-    """One planning call: accumulates segments and waypoints."""
+    """One planning call: accumulates segments and waypoints.
 
-    def __init__(self, view: LSGView, *, expand_landmarks: bool = True) -> None:
+    With ``batched`` (the default of :func:`plan_route`), the local graphs a question walks
+    are read as batches of arrays (:meth:`lsg_db.LSGView.local_graphs`) instead of one
+    :class:`LocalGraph` each, the hand-over poses of every intermediate landmark are found in
+    one vectorised step, and the walks are deferred and searched together
+    (:func:`planner._batch.search_batches`) when the route is finished. Otherwise each walk
+    builds its graph and searches it with :func:`shortest_path` at once (the per-graph way).
+    """
+
+    def __init__(self, view: LSGView, *, expand_landmarks: bool = True,
+                 batched: bool = True) -> None:
         self.view = view
         self.expand_landmarks = expand_landmarks
+        self.batched = batched
         self.memo = _memo(view)
         self.walks = _walks(view)
         self.segments: list[Segment] = []
         self.blocks: list[FloatArray] = []  # waypoint poses, one block per move
         self.last_node: str | None = None
+        # batched: fetched graphs, and the moves not yet searched (in order)
+        self.batches: list[Any] = []
+        self.slots: dict[tuple[str, str], tuple[int, int]] = {}
+        self.ops: list[tuple[Any, ...]] = []
+        self.here: FloatArray | None = None  # where the deferred moves end, when known
+        self.batch_ns = 0
+        self.levels: dict[str, list[tuple[str, str]]] | None = None
 
     # -------------------------------------------------------------- helpers
     def level0(self, target: str) -> str:
         """The target's Level-0 (its first level if none is labelled so), from one bulk read
         of the mission's levels rather than a Level graph per target."""
-        levels = _levels(self.view).get(target)
+        if self.levels is None:
+            self.levels = _levels(self.view)
+        levels = self.levels.get(target)
         if not levels:
             raise PlanningError(f"target {target!r} has no levels: it was not inspected")
         for node, label in levels:
@@ -279,31 +330,97 @@ class _Planner:
                 return node
         return levels[0][0]
 
+    def prefetch(self, layer: Layer, parents: Sequence[str]) -> None:
+        """Read the local graphs of ``layer`` in ``parents`` (those not read yet) as one
+        batch (batched planning only)."""
+        if not self.batched:
+            return
+        t0 = time.perf_counter_ns()
+        code = _lcode(layer)
+        todo = [q for q in dict.fromkeys(parents) if (code, q) not in self.slots]
+        if todo:
+            batch = self.view.local_graphs(layer, todo)
+            b = len(self.batches)
+            self.batches.append(batch)
+            for k, q in enumerate(todo):
+                self.slots[(code, q)] = (b, k)
+        self.batch_ns += time.perf_counter_ns() - t0
+
+    def graph(self, layer: Layer, parent: str) -> tuple[Any, int]:
+        """(batch, graph number) of a local graph, read on first use."""
+        slot = self.slots.get((_lcode(layer), parent))
+        if slot is None:
+            self.prefetch(layer, [parent])
+            slot = self.slots[(_lcode(layer), parent)]
+        return self.batches[slot[0]], slot[1]
+
+    def index(self, layer: Layer, parent: str, node: str) -> int:
+        g, k = self.graph(layer, parent)
+        try:
+            return int(g.index_of(k, node))
+        except KeyError:
+            raise PlanningError(f"{node!r} is not in the {layer.name.title()} graph "
+                                f"of {parent!r}") from None
+
     def nearest_pose(self, level: str, point: FloatArray) -> str:
-        g = self.view.local_graph(Layer.POSE, level)
-        if g.order < 2:
+        if self.batched:
+            g, k = self.graph(Layer.POSE, level)
+            lo, hi = int(g.start[k]) + 1, int(g.start[k + 1])
+            if hi <= lo:
+                raise PlanningError(f"level {level!r} has no view poses")
+            d = np.einsum("ij,ij->i", g.positions[lo:hi] - point, g.positions[lo:hi] - point)
+            return str(g.id_of(lo + int(np.argmin(d))))
+        graph = self.view.local_graph(Layer.POSE, level)
+        if graph.order < 2:
             raise PlanningError(f"level {level!r} has no view poses")
-        d = np.einsum("ij,ij->i", g.positions[1:] - point, g.positions[1:] - point)
-        return g.ids[1 + int(np.argmin(d))]
+        d = np.einsum("ij,ij->i", graph.positions[1:] - point, graph.positions[1:] - point)
+        return graph.ids[1 + int(np.argmin(d))]
 
     def position(self, layer: Layer, parent: str, node: str) -> FloatArray:
+        if self.batched:
+            g, _ = self.graph(layer, parent)
+            position: FloatArray = g.positions[self.index(layer, parent, node)]
+            return position
         return self.view.local_graph(layer, parent).position_of(node)
 
+    def pose_of(self, parent: str, node: str) -> FloatArray:
+        """7-D pose of a view pose of ``parent``'s Pose graph."""
+        if self.batched:
+            g, _ = self.graph(Layer.POSE, parent)
+            pose: FloatArray = g.poses[self.index(Layer.POSE, parent, node)]
+            return pose
+        return self.view.local_graph(Layer.POSE, parent).pose_of(node)
+
     def walk(self, layer: Layer, parent: str, source: str, target: str, *,
-             remember: bool = False) -> None:
+             remember: bool = False, at: tuple[int, int] | None = None) -> None:
         """Plan one local route and append it. ``remember`` keeps the route with the view's
         graph for later questions: routes whose ends are frontier nodes or hand-over poses
         (crossings of intermediate landmarks, walks between levels), which depend on the graph
         alone and are bounded in number; walks from the robot's pose or to the goal pose, which
         differ with every question, are not kept."""
+        key = (_lcode(layer), parent, source, target)
+        if self.batched:
+            step = self.walks.get(key) if remember else None
+            g, _ = self.graph(layer, parent)
+            i, j = at if at is not None else (self.index(layer, parent, source),
+                                              self.index(layer, parent, target))
+            if step is None:
+                self.ops.append(("walk", key, remember, i, j, layer))
+            else:
+                self.ops.append(("step", key, step, layer))
+            if layer is Layer.POSE:
+                self.here = None if target == parent else g.positions[j]
+            return
         start = time.perf_counter_ns()
-        key = (layer, parent, source, target)
         step = self.walks.get(key) if remember else None
         if step is None:
             step = _step(self.view.local_graph(layer, parent), source, target)
             if remember:
                 self.walks[key] = step
         elapsed = (time.perf_counter_ns() - start) / 1e6
+        self.append_step(step, layer, parent, elapsed)
+
+    def append_step(self, step: _Step, layer: Layer, parent: str, elapsed: float) -> None:
         self.segments.append(Segment(layer, parent, step.nodes, step.length, elapsed, step.size,
                                      step.order))
         if step.block_ids:
@@ -314,14 +431,78 @@ class _Planner:
                 self.blocks.append(block)
                 self.last_node = ids[-1]
 
+    def add_segment(self, segment: Segment) -> None:
+        if self.ops:
+            self.ops.append(("segment", segment))
+        else:
+            self.segments.append(segment)
+
     def add_waypoint(self, pose: FloatArray, node: str | None = None) -> None:
+        if self.ops:
+            self.ops.append(("waypoint", pose, node))
+            self.here = np.asarray(pose, dtype=np.float64)[:3]
+            return
         if node is not None and node == self.last_node:
             return
         self.blocks.append(np.asarray(pose, dtype=np.float64).reshape(1, 7))
         self.last_node = node
 
     def current_position(self, fallback: FloatArray) -> FloatArray:
+        if self.ops:
+            if self.here is not None:
+                return self.here
+            self.finish()
         return self.blocks[-1][-1, :3] if self.blocks else fallback
+
+    def finish(self) -> None:
+        """Search the deferred walks together and append the moves in order."""
+        if not self.ops:
+            return
+        t0 = time.perf_counter_ns()
+        ops, self.ops = self.ops, []
+        todo = [op for op in ops if op[0] == "walk"]
+        found = search_batches(self.batches, [
+            (self.slots[(op[1][0], op[1][1])][0], op[3], op[4]) for op in todo])
+        steps: dict[int, _Step] = {}
+        for op, hit in zip(todo, found, strict=True):
+            (_, parent, source, target), remember, layer = op[1], op[2], op[5]
+            if hit is None:
+                raise NoRouteError(
+                    f"no path from {source!r} to {target!r} in the {layer.name.title()} graph "
+                    f"of {parent!r}", layer=layer, source=source, target=target)
+            g, k = self.graph(layer, parent)
+            path, length = hit
+            top = int(g.start[k])
+            nodes = tuple(g.ids(path))
+            if layer is Layer.POSE:
+                rows = [i for i in path if i != top]
+                block = g.poses[rows] if rows else np.empty((0, 7))
+                block_ids = tuple(x for i, x in zip(path, nodes, strict=True) if i != top)
+            else:
+                block, block_ids = np.empty((0, 7)), ()
+            block.flags.writeable = False
+            step = _Step(nodes, float(length), g.size(k), g.order(k), block, block_ids)
+            if remember:
+                self.walks[op[1]] = step
+            steps[id(op)] = step
+        self.batch_ns += time.perf_counter_ns() - t0
+        moves = sum(1 for op in ops if op[0] in ("walk", "step")) or 1
+        share = self.batch_ns / moves / 1e6  # the batch's time, shared by its moves
+        self.batch_ns = 0
+        for op in ops:
+            kind = op[0]
+            if kind == "walk":
+                self.append_step(steps[id(op)], op[5], op[1][1], share)
+            elif kind == "step":
+                self.append_step(op[2], op[3], op[1][1], share)
+            elif kind == "segment":
+                self.segments.append(op[1])
+            else:
+                _, pose, node = op
+                if node is None or node != self.last_node:
+                    self.blocks.append(np.asarray(pose, dtype=np.float64).reshape(1, 7))
+                    self.last_node = node
+        self.here = None
 
     # -------------------------------------------------------------- moves
     def leave(self, place: Place, toward: FloatArray) -> str:
@@ -345,8 +526,7 @@ class _Planner:
             if pose is not None:
                 self.walk(Layer.POSE, level0, entry, pose)
             else:  # a bare target (or its Level-0) ends at its entry view pose
-                graph = self.view.local_graph(Layer.POSE, level0)
-                self.add_waypoint(graph.poses[graph.index[entry]], entry)
+                self.add_waypoint(self.pose_of(level0, entry), entry)
             return
         self.walk(Layer.POSE, level0, entry, level0, remember=True)
         self.walk(Layer.LEVEL, target, level0, goal_level, remember=True)
@@ -377,11 +557,13 @@ class _Planner:
         targets = self.view.local_graph(Layer.TARGET)
         fallback = np.asarray(place.position)
         self.leave(place, targets.position_of(route[1]))
-        self.segments.append(segment)
+        self.add_segment(segment)
         if not self.expand_landmarks:  # planned on arrival at each landmark, as the paper does
             came_from = targets.position_of(route[-2]) if len(route) > 2 else \
                 self.current_position(fallback)
             return self.nearest_pose(self.level0(route[-1]), came_from)
+        if self.batched and len(route) > 2 and self.cross(route, targets, fallback):
+            return self.nearest_pose(self.level0(route[-1]), self.current_position(fallback))
         memo = self.memo
         for k in range(1, len(route) - 1):
             level0 = self.level0(route[k])
@@ -397,6 +579,56 @@ class _Planner:
                     level0, targets.position_of(route[k + 1]))
             self.walk(Layer.POSE, level0, entry, exit_pose, remember=True)
         return self.nearest_pose(self.level0(route[-1]), self.current_position(fallback))
+
+    def prefetch_route(self, place: Place, route: Sequence[str], goal_level: str | None
+                       ) -> None:
+        """Read every graph a route between two targets walks as one Pose and one Level
+        batch: the robot's level, Level-0 of each target on the way, the goal level."""
+        if not self.batched:
+            return
+        assert place.target is not None
+        inner = route[1:-1] if self.expand_landmarks else []
+        poses = [place.level, self.level0(place.target), *(self.level0(t) for t in inner),
+                 self.level0(route[-1]), goal_level]
+        self.prefetch(Layer.POSE, [q for q in poses if q is not None])
+        self.prefetch(Layer.LEVEL, [place.target, route[-1]])
+
+    def cross(self, route: Sequence[str], targets: LocalGraph, fallback: FloatArray) -> bool:
+        """Cross the intermediate landmarks of ``route`` (batched): every exit pose (nearest
+        the next landmark) and entry pose (nearest the previous exit) in one vectorised step
+        over one batch, the walks deferred. False when the graphs are not in one batch (the
+        caller then crosses landmark by landmark)."""
+        t0 = time.perf_counter_ns()
+        inner = route[1:-1]
+        level0s = [self.level0(t) for t in inner]
+        self.prefetch(Layer.POSE, level0s)
+        slots = [self.slots[("P", q)] for q in level0s]
+        b = slots[0][0]
+        if any(slot[0] != b for slot in slots):
+            return False
+        g = self.batches[b]
+        ps = np.fromiter((slot[1] for slot in slots), dtype=np.int64, count=len(slots))
+        lo = g.start[ps] + 1
+        counts = g.start[ps + 1] - lo
+        if np.any(counts <= 0):
+            empty = level0s[int(np.flatnonzero(counts <= 0)[0])]
+            raise PlanningError(f"level {empty!r} has no view poses")
+        seg = np.repeat(np.arange(len(ps)), counts)
+        firsts = np.cumsum(counts) - counts
+        idx = np.arange(int(counts.sum())) - np.repeat(firsts, counts) + np.repeat(lo, counts)
+        pos = g.positions[idx]
+        toward = np.stack([targets.position_of(t) for t in route[2:]])
+        exits = idx[_segment_argmin(np.einsum("ij,ij->i", pos - toward[seg],
+                                              pos - toward[seg]), seg, firsts)]
+        came = np.empty((len(ps), 3))
+        came[0] = self.current_position(fallback)
+        came[1:] = g.positions[exits[:-1]]
+        entries = idx[_segment_argmin(np.einsum("ij,ij->i", pos - came[seg], pos - came[seg]),
+                                      seg, firsts)]
+        self.batch_ns += time.perf_counter_ns() - t0
+        for level0, i, j in zip(level0s, entries.tolist(), exits.tolist(), strict=True):
+            self.walk(Layer.POSE, level0, g.id_of(i), g.id_of(j), remember=True, at=(i, j))
+        return True
 
     def handover(self, point: FloatArray, orientation: FloatArray | None,
                  fallback: FloatArray) -> float:
@@ -424,6 +656,7 @@ def plan_route(
     *,
     snap_radius: float = 1.0,
     expand_landmarks: bool = True,
+    batched: bool = True,
 ) -> Route:
     """Plan a hierarchical route from the robot to a terminal.
 
@@ -440,6 +673,13 @@ def plan_route(
         paper's robot does: the landmark route, the way out of the current target and into the
         terminal one; each intermediate landmark's local route is planned on arrival
         (``Route.landmarks`` lists them).
+    batched
+        Read the local graphs the route walks as batches of arrays and search its walks
+        together in C (default; a question that touches many graphs for the first time costs
+        a fraction of the per-graph way). ``False`` builds a :class:`lsg_db.LocalGraph` per
+        graph and searches each with :func:`shortest_path`: the same route (between paths
+        of equal length the choice may differ), each segment timed alone (batched segments
+        share the batch's time equally).
 
     Raises
     ------
@@ -450,7 +690,7 @@ def plan_route(
     """
     place = start if isinstance(start, Place) else localise(view, start, snap_radius=snap_radius)
     _check_terminal(view, terminal)
-    p = _Planner(view, expand_landmarks=expand_landmarks)
+    p = _Planner(view, expand_landmarks=expand_landmarks, batched=batched)
     here = np.asarray(place.position, dtype=np.float64)
     handover: str | None = None
     handover_length = 0.0
@@ -466,6 +706,7 @@ def plan_route(
                 p.leave(place, base[:3])
             else:
                 landmarks, segment = p.landmarks(place.target, via)
+                p.prefetch_route(place, landmarks, None)
                 entry = p.through(place, landmarks, segment)
                 level0 = p.level0(via)
                 p.walk(Layer.POSE, level0, entry, p.nearest_pose(level0, base[:3]),
@@ -482,14 +723,17 @@ def plan_route(
             handover_length = p.handover(targets.position_of(target), None, here)
         elif place.target is None:
             entry = approach_node = p.nearest_pose(p.level0(target), here)
-            p.add_waypoint(view.local_graph(Layer.POSE, p.level0(target)).pose_of(entry), entry)
+            p.add_waypoint(p.pose_of(p.level0(target), entry), entry)
             p.within(target, entry, terminal.level, terminal.pose)
         elif place.target == target:
             _local(p, place, terminal)
         else:
             landmarks, segment = p.landmarks(place.target, target)
+            p.prefetch_route(place, landmarks, terminal.level or (
+                view.parent_of(terminal.pose) if terminal.pose else None))
             entry = p.through(place, landmarks, segment)
             p.within(target, entry, terminal.level, terminal.pose)
+    p.finish()
     waypoints = np.concatenate(p.blocks) if p.blocks else np.empty((0, 7))
     return Route(place, terminal, tuple(p.segments), waypoints, handover, handover_length,
                  tuple(landmarks), approach_node=approach_node)

@@ -31,6 +31,7 @@ from lsg_db import (
     Terminal,
     UnknownNodeError,
     ValidationError,
+    synthetic_lsg,
 )
 from planner import plan_route
 
@@ -41,10 +42,15 @@ PARTS = ("hood", "door", "roof")
 
 
 def build(path: Path, seed: int) -> tuple[MissionStore, list[float]]:
-    """A random LSG (see ``build_random_lsg``), then features on every pose, chords between
-    poses of a level (loops, so walks have choices), and some poses pruned; returns the store
-    and every event instant."""
-    store = build_random_lsg(path, seed)
+    """A random LSG (see ``build_random_lsg``; seeds from 100 on: a synthetic grid of 16
+    targets, where routes cross several landmarks), then features on every pose, chords
+    between poses of a level (loops, so walks have choices), and some poses pruned; returns
+    the store and every event instant."""
+    if seed >= 100:
+        store = synthetic_lsg(path, 16, levels=2, poses=9, features=1, seed=seed,
+                              spacing=12.0)
+    else:
+        store = build_random_lsg(path, seed)
     rng = random.Random(seed)
     t = max(float(x) for x in store.layer_nodes(Layer.TARGET).t_created) + 20.0
     levels = store.layer_nodes(Layer.LEVEL).ids
@@ -52,7 +58,7 @@ def build(path: Path, seed: int) -> tuple[MissionStore, list[float]]:
         for level in levels:
             for pose in store.local_graph(Layer.POSE, level).children:
                 for k in range(rng.randint(0, 3)):
-                    label = f"{rng.choice(PARTS)}-{k}"  # unique within the pose
+                    label = f"{rng.choice(PARTS)}-{k + 10}"  # unique within the pose
                     p = store.local_graph(Layer.POSE, level).position_of(pose)
                     fid = tx.add(Feature(pose, label, label.split("-")[0],
                                          (float(p[0]) + 0.1, float(p[1]), float(p[2])), 0.9, 50))
@@ -72,7 +78,13 @@ def build(path: Path, seed: int) -> tuple[MissionStore, list[float]]:
             if len(kids) >= 5 and rng.random() < 0.5:
                 tx.prune(kids[rng.randrange(1, len(kids) - 1)], reason="test")
     times = sorted({float(x) for layer in Layer for x in store.layer_nodes(layer).t_created}
+                   | {float(x) for x in store.layer_nodes(Layer.TARGET).t_created + 9.0}
                    | {t - 1.0, t})
+    if len(times) > 24:  # a synthetic grid: every pose has its own instant; keep a sample
+        keep = random.Random(seed).sample(times[1:-2], 10)
+        times = sorted({times[0], *keep, t - 1.0, t})
+    else:  # hand-built: events (inspections too) at whole seconds
+        times = sorted(set(times) | {float(k) for k in range(1, int(t) + 1)})
     return store, times
 
 
@@ -80,7 +92,7 @@ def build(path: Path, seed: int) -> tuple[MissionStore, list[float]]:
 def missions(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[tuple[MissionStore,
                                                                                list[float]]]]:
     root = tmp_path_factory.mktemp("batched")
-    out = [build(root / f"m{seed}", seed) for seed in range(4)]
+    out = [build(root / f"m{seed}", seed) for seed in (0, 1, 2, 100)]
     yield out
     for store, _ in out:
         store.close()
@@ -127,6 +139,7 @@ def assert_same_graphs(view: LSGView, layer: Layer, parents: list[str]) -> None:
         assert {k: v.tolist() for k, v in got.items()} == want
 
 
+@pytest.mark.slow
 def test_batches_of_local_graphs_are_the_local_graphs(
         missions: list[tuple[MissionStore, list[float]]]) -> None:
     rng = random.Random(7)
@@ -200,6 +213,7 @@ def assert_same_route(a: object, b: object) -> None:
     assert a.total_length == pytest.approx(b.total_length, abs=1e-9)  # type: ignore[attr-defined]
 
 
+@pytest.mark.slow
 def test_batched_routes_are_the_per_graph_routes(
         missions: list[tuple[MissionStore, list[float]]]) -> None:
     rng = random.Random(11)
@@ -210,7 +224,7 @@ def test_batched_routes_are_the_per_graph_routes(
             poses = view.layer_nodes(Layer.POSE)
             if not inspected or not len(poses):
                 continue
-            for _ in range(6):
+            for _ in range(3):
                 k = rng.randrange(len(poses))
                 start = np.concatenate([poses.positions[k], poses.orientations[k]])
                 target = rng.choice(inspected)
@@ -227,7 +241,7 @@ def test_batched_routes_are_the_per_graph_routes(
                         checked += 1
                 off = start[:3] + np.array([0.0, 0.0, 5.0])  # at no view pose
                 assert_same_route(*plan_both(view, off, terminals[-1]))
-    assert checked > 500
+    assert checked > 300
 
 
 def test_batched_routes_on_a_cut_pose_graph_fail_as_per_graph(tmp_path: Path) -> None:

@@ -82,10 +82,21 @@ PAPER_TABLE_I = {  # ms / m / |E|/|N| per layer, from the paper (Jetson Orin, fi
 }
 
 
-def pct(samples: list[float]) -> dict[str, float]:
+def pct(samples: list[float]) -> dict[str, Any]:
+    """p50, p99 and count; None for the percentiles of no samples (a set of one query has a
+    first figure and no cold one)."""
     s = sorted(samples)
+    if not s:
+        return {"p50": None, "p99": None, "n": 0}
     return {"p50": statistics.median(s), "p99": s[min(len(s) - 1, round(0.99 * (len(s) - 1)))],
             "n": len(s)}
+
+
+def num(x: float | None, spec: str) -> str:
+    """``x`` formatted, or "-" padded to the width of ``spec`` when there is none."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-".rjust(int(spec.split(".")[0] or 0))
+    return format(x, spec)
 
 
 def feature_pose(store: MissionStore, target: str, label: str) -> str:
@@ -192,17 +203,21 @@ def start_pose(view: Any, pose_id: str) -> list[float]:
 def hp_query(store: MissionStore, query: Query) -> tuple[Route, dict[str, float]]:
     """One HP question end to end, with its stage times (ms)."""
     robot = start_pose(store, query["start"])  # where the robot is: not part of the question
-    t0 = time.perf_counter_ns()
+    # wall and CPU time per stage (the CPU clock is a system call here, ~4 us a read: the wall
+    # figures include those reads)
+    c0, t0 = time.process_time_ns(), time.perf_counter_ns()
     statement = dsl.parse(query["text"])
-    t1 = time.perf_counter_ns()
+    c1, t1 = time.process_time_ns(), time.perf_counter_ns()
     goal = dsl.Resolver(store).resolve(statement)  # type: ignore[arg-type]
-    t2 = time.perf_counter_ns()
+    c2, t2 = time.process_time_ns(), time.perf_counter_ns()
     route = plan_route(store, robot, goal)
-    t3 = time.perf_counter_ns()
+    t3, c3 = time.perf_counter_ns(), time.process_time_ns()
     if goal.pose != query["goal"]:
         raise AssertionError(f"{query['text']!r} resolved to {goal.pose}, not {query['goal']}")
     return route, {"total": (t3 - t0) / 1e6, "parse": (t1 - t0) / 1e6,
-                   "resolve": (t2 - t1) / 1e6, "plan": (t3 - t2) / 1e6}
+                   "resolve": (t2 - t1) / 1e6, "plan": (t3 - t2) / 1e6,
+                   "cpu_total": (c3 - c0) / 1e6, "cpu_parse": (c1 - c0) / 1e6,
+                   "cpu_resolve": (c2 - c1) / 1e6, "cpu_plan": (c3 - c2) / 1e6}
 
 
 def first_child(path: Path, query: Query, *, grammar_first: bool) -> dict[str, Any]:
@@ -466,7 +481,8 @@ def synthetic(cache: Path, root: Path, n: int, n_queries: int, slow_queries: int
     store = MissionStore.open(path, read_only=True)
     try:
         # HP in a fresh open in this process: queries[0] is its first, then the cold set
-        stages: dict[str, list[float]] = {"parse": [], "resolve": [], "plan": []}
+        stages: dict[str, list[float]] = {k: [] for k in (
+            "parse", "resolve", "plan", "cpu_parse", "cpu_resolve", "cpu_plan", "cpu_total")}
 
         def hp(query: Query) -> Route:
             route, times = hp_query(store, query)
@@ -487,12 +503,14 @@ def synthetic(cache: Path, root: Path, n: int, n_queries: int, slow_queries: int
         # what a question costs once the local graphs it touches were seen before
         for query in later[:settle]:
             hp_query(store, query)
-        settled = []
+        settled, settled_cpu = [], []
         for query in later[settle:]:
             t0 = time.perf_counter_ns()
-            hp_query(store, query)
+            _, times = hp_query(store, query)
             settled.append((time.perf_counter_ns() - t0) / 1e6)
+            settled_cpu.append(times["cpu_total"])
         out["hp"]["cold_settled"] = pct(settled)
+        out["hp"]["cold_settled_cpu"] = pct(settled_cpu)
         out["hp"]["settle_questions"] = settle
         out["lsg_nodes"] = sum(int(row.order_union) for row in store.stats().values())
         graph = FairGraph(store)  # after HP: it touches every local graph
@@ -523,7 +541,8 @@ def synthetic(cache: Path, root: Path, n: int, n_queries: int, slow_queries: int
     out["hp_over_flat_length"] = {"p50": statistics.median(ratios), "max": max(ratios),
                                   "min": min(ratios)}
     hp_cold = out["hp"]["cold"]["p50"]
-    out["speedup_cold"] = {name: out[name]["cold"]["p50"] / hp_cold
+    out["speedup_cold"] = {name: (None if out[name]["cold"]["p50"] is None or not hp_cold
+                                  else out[name]["cold"]["p50"] / hp_cold)
                            for name in ("scipy_bounded", "networkx_astar", "wshortest")}
     return out
 
@@ -701,14 +720,19 @@ def print_tables(result: dict[str, Any]) -> None:
             row = r[key]
             build = r["flat_graph"]["build_s"] if key == "scipy_bounded" else row.get("build_s")
             speed = r["speedup_cold"].get(key)
-            print(f"{r['targets']:>7} {name:<34} {row['first_ms']:9.3f} {row['cold']['p50']:9.3f} "
-                  f"{row['cold']['p99']:9.3f} {row['warm']['p50']:9.3f} "
+            print(f"{r['targets']:>7} {name:<34} {row['first_ms']:9.3f} "
+                  f"{num(row['cold']['p50'], '9.3f')} "
+                  f"{num(row['cold']['p99'], '9.3f')} {num(row['warm']['p50'], '9.3f')} "
                   f"{'' if build is None else f'{build:8.2f}':>8} "
                   f"{'' if speed is None else f'{speed:9.1f}':>9}")
         hp = r["hp"]
-        print(f"{'':>7} HP stages cold p50: " + ", ".join(
-            f"{k} {v:.3f}" for k, v in hp["cold_stages_p50"].items())
-            + f"; first in a fresh process (open {r['hp_first']['open_s']:.2f} s, grammar "
+        print(f"{'':>7} HP stages cold p50 (wall): " + ", ".join(
+            f"{k} {v:.3f}" for k, v in hp["cold_stages_p50"].items() if not k.startswith("cpu"))
+            + "; CPU time (process_time): " + ", ".join(
+            f"{k[4:]} {v:.3f}" for k, v in hp["cold_stages_p50"].items() if k.startswith("cpu"))
+            + f"; warm p50 CPU {hp['warm_stages_p50']['cpu_total']:.3f}"
+            + f"; cold later in the session p50 CPU {hp['cold_settled_cpu']['p50']:.3f}")
+        print(f"{'':>7} first in a fresh process (open {r['hp_first']['open_s']:.2f} s, grammar "
             f"loaded at process start in {r['hp_first']['grammar_ms_p50']:.1f} ms): "
             + ", ".join(f"{k} {v:.1f}" for k, v in r["hp_first"]["stages_p50"].items())
             + f"; first with the grammar load in the question "
@@ -727,7 +751,9 @@ def print_tables(result: dict[str, Any]) -> None:
                   f"{'met' if ok_first else 'NOT met'} ({hp['first_ms']:.1f}), cold p50 <= 1 ms "
                   f"{'met' if ok_cold else 'NOT met'} early in a session ({hp['cold']['p50']:.3f})"
                   f", {'met' if ok_settled else 'NOT met'} later "
-                  f"({hp['cold_settled']['p50']:.3f})")
+                  f"({hp['cold_settled']['p50']:.3f}) [wall]; cold p50 in CPU time "
+                  f"{hp['cold_stages_p50']['cpu_total']:.3f} early, "
+                  f"{hp['cold_settled_cpu']['p50']:.3f} later")
     print("  * WSHORTEST on the first --slow-queries of the same set")
     v = result["hp_vs_vp"]
     print(f"\nHP vs VP on a {v['targets']}-target scene ({v['voxels']:,} voxels of 0.8 m, "

@@ -115,8 +115,9 @@ def test_visit_in_a_level_as_of_every_instant_matches_brute_force(
         stores: list[MissionStore]) -> None:
     checked = ambiguous = 0
     for store in stores:
-        created = {float(x) for layer in Layer for x in store.layer_nodes(layer).t_created}
-        instants = [*sorted(created), 100.0]
+        # every frame is at a whole second: creation, inspection and pruning instants
+        last = max(float(x) for layer in Layer for x in store.layer_nodes(layer).t_created)
+        instants = [float(k) for k in range(1, int(last) + 4)]
         for t in [None, *instants]:
             view: LSGView = store if t is None else store.at(t)
             suffix = "" if t is None else f" as of {t!r}"

@@ -11,7 +11,10 @@ choice may differ from it.
 
 from __future__ import annotations
 
+import heapq
+import math
 from collections.abc import Sequence
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -22,14 +25,48 @@ from scipy.sparse import csgraph
 __all__ = ["search_batches"]
 
 IntArray = npt.NDArray[np.int64]
+_FEW = 4  # walks searched in Python rather than by one scipy call
+
+
+def _dijkstra(graph: Any, source: int, target: int) -> tuple[list[int], float] | None:
+    """Dijkstra over the search graph's CSR lists (``graph.lists``) from ``source`` until
+    ``target`` is settled; the path and its length, or None."""
+    indptr, indices, data = graph.lists
+    dist = {source: 0.0}
+    prev: dict[int, int] = {}
+    done: set[int] = set()
+    heap = [(0.0, source)]
+    pop, push = heapq.heappop, heapq.heappush
+    while heap:
+        d, u = pop(heap)
+        if u == target:
+            path = [u]
+            while path[-1] != source:
+                path.append(prev[path[-1]])
+            path.reverse()
+            return path, d
+        if u in done:
+            continue
+        done.add(u)
+        for e in range(indptr[u], indptr[u + 1]):
+            v = indices[e]
+            nd = d + data[e]
+            if nd < dist.get(v, math.inf):
+                dist[v] = nd
+                prev[v] = u
+                push(heap, (nd, v))
+    return None
 
 
 def search_batches(
-    batches: Sequence[Any], walks: Sequence[tuple[int, int, int]]
+    batches: Sequence[Any], walks: Sequence[tuple[int, int, int]],
+    cache: dict[tuple[int, ...], Any] | None = None,
 ) -> list[tuple[list[int], float] | None]:
     """Shortest paths for ``walks`` (batch number, source, target: batch node indices) over
     the graphs of ``batches`` (:class:`lsg_db.LocalGraphs`): per walk the path (batch node
-    indices, source first) and its length, or None where no path joins the two."""
+    indices, source first) and its length, or None where no path joins the two. ``cache``
+    keeps the search graphs of the last few combinations of batches (owned by the caller,
+    who keeps it no longer than the batches' view)."""
     out: list[tuple[list[int], float] | None] = [None] * len(walks)
     todo = []
     for k, (_, s, t) in enumerate(walks):
@@ -40,13 +77,72 @@ def search_batches(
     if not todo:
         return out
     used = sorted({walks[k][0] for k in todo})
-    base: dict[int, int] = {}
-    srcs, dsts, ws = [], [], []
-    total = 0
-    for b in used:
+    graph, starts = _search_graph(tuple(batches[b] for b in used), cache)
+    base = {b: starts[i] for i, b in enumerate(used)}
+
+    def node(b: int, i: int, *, as_source: bool) -> int:
+        g = batches[b]
+        p = int(g.graph_of[i])
+        if as_source and int(g.start[p]) == i:
+            return base[b] + len(g.positions) + p
+        return base[b] + i
+
+    sources = [node(walks[k][0], walks[k][1], as_source=True) for k in todo]
+    if len(todo) <= _FEW:  # a few walks (a question asked again): Python beats the C call
+        for k, s in zip(todo, sources, strict=True):
+            b, _, t = walks[k]
+            found = _dijkstra(graph, s, base[b] + t)
+            if found is not None:
+                path, d = found
+                n = len(batches[b].positions)
+                local = [x - base[b] for x in path]
+                if local[0] >= n:  # the source copy: the parent itself
+                    local[0] = int(batches[b].start[local[0] - n])
+                out[k] = (local, d)
+        return out
+    rows = {s: r for r, s in enumerate(dict.fromkeys(sources))}
+    dist, pred = csgraph.dijkstra(graph.matrix, directed=True, indices=list(rows),
+                                  return_predecessors=True)
+    for k, s in zip(todo, sources, strict=True):
+        b, _, t = walks[k]
         g = batches[b]
         n = len(g.positions)
-        base[b] = total
+        r = rows[s]
+        p = int(g.graph_of[t])
+        lo = int(g.start[p])
+        d = float(dist[r, base[b] + t])
+        if not np.isfinite(d):
+            continue
+        # the walk stays in its graph's slice of the batch; only its source may be the
+        # parent's source copy, outside the slice
+        back = pred[r, base[b] + lo : base[b] + int(g.start[p + 1])].tolist()
+        s_local = s - base[b]
+        path = [t]
+        j = t
+        while j != s_local:
+            j = back[j - lo] - base[b]
+            path.append(j)
+        if path[-1] >= n:  # the source copy: the parent itself
+            path[-1] = lo
+        path.reverse()
+        out[k] = (path, d)
+    return out
+
+
+def _search_graph(batches: tuple[Any, ...], cache: dict[tuple[int, ...], Any] | None
+                  ) -> tuple[Any, list[int]]:
+    """The directed search graph over ``batches`` and each batch's first node in it (kept
+    in ``cache`` for the last few combinations: a question asked again builds none)."""
+    key = tuple(id(b) for b in batches)
+    hit = None if cache is None else cache.get(key)
+    if hit is not None and all(x is y for x, y in zip(hit[0], batches, strict=True)):
+        return hit[1], hit[2]
+    starts: list[int] = []
+    srcs, dsts, ws = [], [], []
+    total = 0
+    for g in batches:
+        n = len(g.positions)
+        starts.append(total)
         is_parent = np.zeros(n, dtype=bool)
         is_parent[g.start[:-1]] = True
         keep = (g.edge_kind != 0) & ~np.isnan(g.edge_weight)
@@ -73,40 +169,10 @@ def search_batches(
     src, dst, w = src[first], dst[first], w[first]
     indptr = np.zeros(total + 1, dtype=np.int32)
     np.cumsum(np.bincount(src, minlength=total), out=indptr[1:])
-    graph = sparse.csr_matrix((w, dst.astype(np.int32), indptr), shape=(total, total))
-
-    def node(b: int, i: int, *, as_source: bool) -> int:
-        g = batches[b]
-        p = int(g.graph_of[i])
-        if as_source and int(g.start[p]) == i:
-            return base[b] + len(g.positions) + p
-        return base[b] + i
-
-    sources = [node(walks[k][0], walks[k][1], as_source=True) for k in todo]
-    rows = {s: r for r, s in enumerate(dict.fromkeys(sources))}
-    dist, pred = csgraph.dijkstra(graph, directed=True, indices=list(rows),
-                                  return_predecessors=True)
-    for k, s in zip(todo, sources, strict=True):
-        b, _, t = walks[k]
-        g = batches[b]
-        n = len(g.positions)
-        r = rows[s]
-        p = int(g.graph_of[t])
-        lo = int(g.start[p])
-        d = float(dist[r, base[b] + t])
-        if not np.isfinite(d):
-            continue
-        # the walk stays in its graph's slice of the batch; only its source may be the
-        # parent's source copy, outside the slice
-        back = pred[r, base[b] + lo : base[b] + int(g.start[p + 1])].tolist()
-        s_local = s - base[b]
-        path = [t]
-        j = t
-        while j != s_local:
-            j = back[j - lo] - base[b]
-            path.append(j)
-        if path[-1] >= n:  # the source copy: the parent itself
-            path[-1] = lo
-        path.reverse()
-        out[k] = (path, d)
-    return out
+    matrix = sparse.csr_matrix((w, dst.astype(np.int32), indptr), shape=(total, total))
+    graph = SimpleNamespace(matrix=matrix, lists=(indptr.tolist(), dst.tolist(), w.tolist()))
+    if cache is not None:
+        cache[key] = (batches, graph, starts)  # holds the batches: their ids stay theirs
+        while len(cache) > 16:
+            del cache[next(iter(cache))]
+    return graph, starts

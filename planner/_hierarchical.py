@@ -63,6 +63,9 @@ _POSE_INDEX = "planner/pose-index"  # names of the planner's values in LSGView.d
 _MEMO = "planner/handover-memo"
 _WALKS = "planner/landmark-walks"
 _LEVELS = "planner/levels"
+_BATCHES = "planner/graph-batches"
+_SEARCH_GRAPHS = "planner/search-graphs"
+_BATCHES_KEPT = 64
 
 
 def shortest_path(
@@ -239,6 +242,13 @@ def _step(graph: LocalGraph, source: str, target: str) -> _Step:
                  tuple(ids[k] for k in rows))
 
 
+def _batches(view: LSGView) -> dict[tuple[str, ...], Any]:
+    """The last batches of local graphs read (by layer and parents), kept with the view's
+    graph: a question asked again reads none."""
+    kept: dict[tuple[str, ...], Any] = view.derived(_BATCHES, lambda _view: {})
+    return kept
+
+
 def _lcode(layer: Layer) -> str:
     """A layer as a short string for hot dictionary keys (an Enum hashes in Python)."""
     return "P" if layer is Layer.POSE else "L" if layer is Layer.LEVEL else (
@@ -313,6 +323,7 @@ class _Planner:
         self.slots: dict[tuple[str, str], tuple[int, int]] = {}
         self.ops: list[tuple[Any, ...]] = []
         self.here: FloatArray | None = None  # where the deferred moves end, when known
+        self.here_node: str | None = None  # and the view pose they end at
         self.batch_ns = 0
         self.levels: dict[str, list[tuple[str, str]]] | None = None
 
@@ -339,7 +350,13 @@ class _Planner:
         code = _lcode(layer)
         todo = [q for q in dict.fromkeys(parents) if (code, q) not in self.slots]
         if todo:
-            batch = self.view.local_graphs(layer, todo)
+            kept = _batches(self.view)
+            key = (code, *todo)
+            batch = kept.get(key)
+            if batch is None:
+                batch = kept[key] = self.view.local_graphs(layer, todo)
+                while len(kept) > _BATCHES_KEPT:  # the oldest first
+                    del kept[next(iter(kept))]
             b = len(self.batches)
             self.batches.append(batch)
             for k, q in enumerate(todo):
@@ -401,15 +418,18 @@ class _Planner:
         key = (_lcode(layer), parent, source, target)
         if self.batched:
             step = self.walks.get(key) if remember else None
-            g, _ = self.graph(layer, parent)
-            i, j = at if at is not None else (self.index(layer, parent, source),
-                                              self.index(layer, parent, target))
             if step is None:
+                g, _ = self.graph(layer, parent)
+                i, j = at if at is not None else (self.index(layer, parent, source),
+                                                  self.index(layer, parent, target))
                 self.ops.append(("walk", key, remember, i, j, layer))
-            else:
+                here = g.positions[j]
+            else:  # remembered: no graph to read (its last waypoint is the target)
                 self.ops.append(("step", key, step, layer))
+                here = step.block[-1, :3] if len(step.block) else None
             if layer is Layer.POSE:
-                self.here = None if target == parent else g.positions[j]
+                self.here = None if target == parent else here
+                self.here_node = None if target == parent else target
             return
         start = time.perf_counter_ns()
         step = self.walks.get(key) if remember else None
@@ -462,7 +482,8 @@ class _Planner:
         ops, self.ops = self.ops, []
         todo = [op for op in ops if op[0] == "walk"]
         found = search_batches(self.batches, [
-            (self.slots[(op[1][0], op[1][1])][0], op[3], op[4]) for op in todo])
+            (self.slots[(op[1][0], op[1][1])][0], op[3], op[4]) for op in todo],
+            self.view.derived(_SEARCH_GRAPHS, lambda _view: {}))
         steps: dict[int, _Step] = {}
         for op, hit in zip(todo, found, strict=True):
             (_, parent, source, target), remember, layer = op[1], op[2], op[5]
@@ -582,52 +603,81 @@ class _Planner:
 
     def prefetch_route(self, place: Place, route: Sequence[str], goal_level: str | None
                        ) -> None:
-        """Read every graph a route between two targets walks as one Pose and one Level
-        batch: the robot's level, Level-0 of each target on the way, the goal level."""
+        """Read the graphs a route between two targets needs whatever was remembered, as
+        one Pose batch: the robot's level, Level-0 of both ends, the goal level; and the two
+        Level graphs whose walks are not remembered yet. Landmarks on the way are read by
+        :meth:`cross`, only where their crossing is not remembered."""
         if not self.batched:
             return
         assert place.target is not None
-        inner = route[1:-1] if self.expand_landmarks else []
-        poses = [place.level, self.level0(place.target), *(self.level0(t) for t in inner),
-                 self.level0(route[-1]), goal_level]
+        poses = [place.level, self.level0(place.target), self.level0(route[-1]), goal_level]
         self.prefetch(Layer.POSE, [q for q in poses if q is not None])
-        self.prefetch(Layer.LEVEL, [place.target, route[-1]])
+        levels = []
+        if place.level is not None and ("L", place.target, place.level,
+                                        self.level0(place.target)) not in self.walks:
+            levels.append(place.target)
+        if goal_level is not None and ("L", route[-1], self.level0(route[-1]),
+                                       goal_level) not in self.walks:
+            levels.append(route[-1])
+        self.prefetch(Layer.LEVEL, levels)
 
-    def cross(self, route: Sequence[str], targets: LocalGraph, fallback: FloatArray) -> bool:
-        """Cross the intermediate landmarks of ``route`` (batched): every exit pose (nearest
-        the next landmark) and entry pose (nearest the previous exit) in one vectorised step
-        over one batch, the walks deferred. False when the graphs are not in one batch (the
-        caller then crosses landmark by landmark)."""
+    def nearest_many(self, levels: Sequence[str], points: FloatArray) -> list[str]:
+        """:meth:`nearest_pose` for several levels at once (one vectorised step when their
+        graphs are in one batch, read together if need be)."""
         t0 = time.perf_counter_ns()
-        inner = route[1:-1]
-        level0s = [self.level0(t) for t in inner]
-        self.prefetch(Layer.POSE, level0s)
-        slots = [self.slots[("P", q)] for q in level0s]
+        self.prefetch(Layer.POSE, levels)
+        slots = [self.slots[("P", q)] for q in levels]
         b = slots[0][0]
         if any(slot[0] != b for slot in slots):
-            return False
+            self.batch_ns += time.perf_counter_ns() - t0
+            return [self.nearest_pose(q, x) for q, x in zip(levels, points, strict=True)]
         g = self.batches[b]
         ps = np.fromiter((slot[1] for slot in slots), dtype=np.int64, count=len(slots))
         lo = g.start[ps] + 1
         counts = g.start[ps + 1] - lo
         if np.any(counts <= 0):
-            empty = level0s[int(np.flatnonzero(counts <= 0)[0])]
+            empty = levels[int(np.flatnonzero(counts <= 0)[0])]
             raise PlanningError(f"level {empty!r} has no view poses")
         seg = np.repeat(np.arange(len(ps)), counts)
         firsts = np.cumsum(counts) - counts
         idx = np.arange(int(counts.sum())) - np.repeat(firsts, counts) + np.repeat(lo, counts)
-        pos = g.positions[idx]
-        toward = np.stack([targets.position_of(t) for t in route[2:]])
-        exits = idx[_segment_argmin(np.einsum("ij,ij->i", pos - toward[seg],
-                                              pos - toward[seg]), seg, firsts)]
-        came = np.empty((len(ps), 3))
-        came[0] = self.current_position(fallback)
-        came[1:] = g.positions[exits[:-1]]
-        entries = idx[_segment_argmin(np.einsum("ij,ij->i", pos - came[seg], pos - came[seg]),
-                                      seg, firsts)]
+        diff = g.positions[idx] - points[seg]
+        found = idx[_segment_argmin(np.einsum("ij,ij->i", diff, diff), seg, firsts)]
         self.batch_ns += time.perf_counter_ns() - t0
-        for level0, i, j in zip(level0s, entries.tolist(), exits.tolist(), strict=True):
-            self.walk(Layer.POSE, level0, g.id_of(i), g.id_of(j), remember=True, at=(i, j))
+        ids: list[str] = g.ids(found)
+        return ids
+
+    def cross(self, route: Sequence[str], targets: LocalGraph, fallback: FloatArray) -> bool:
+        """Cross the intermediate landmarks of ``route`` (batched). Hand-over poses and walks
+        remembered from earlier questions are taken as they are (no graph is read for them);
+        the missing exit poses (nearest the next landmark), then the missing entry poses
+        (nearest the previous exit) are found in one vectorised step each, over the graphs of
+        the landmarks that need them, read as one batch; missing walks are deferred."""
+        memo, inner = self.memo, route[1:-1]
+        level0s = [self.level0(t) for t in inner]
+        exits: list[str | None] = [memo.get(("exit", q, nxt))
+                                   for q, nxt in zip(level0s, route[2:], strict=True)]
+        todo = [k for k, e in enumerate(exits) if e is None]
+        if todo:
+            points = np.stack([targets.position_of(route[k + 2]) for k in todo])
+            for k, e in zip(todo, self.nearest_many([level0s[k] for k in todo], points),
+                            strict=True):
+                exits[k] = memo[("exit", level0s[k], route[k + 2])] = e
+        done = [e for e in exits if e is not None]
+        came_from = [self.here_node or "", *done[:-1]]
+        entries: list[str | None] = [memo.get(("entry", q, c))
+                                     for q, c in zip(level0s, came_from, strict=True)]
+        todo = [k for k, e in enumerate(entries) if e is None]
+        if todo:
+            points = np.stack([self.current_position(fallback) if k == 0 else
+                               self.position(Layer.POSE, level0s[k - 1], done[k - 1])
+                               for k in todo])
+            for k, e in zip(todo, self.nearest_many([level0s[k] for k in todo], points),
+                            strict=True):
+                entries[k] = memo[("entry", level0s[k], came_from[k])] = e
+        for q, entry, exit_pose in zip(level0s, entries, done, strict=True):
+            assert entry is not None
+            self.walk(Layer.POSE, q, entry, exit_pose, remember=True)
         return True
 
     def handover(self, point: FloatArray, orientation: FloatArray | None,

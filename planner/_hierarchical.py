@@ -324,6 +324,7 @@ class _Planner:
         self.ops: list[tuple[Any, ...]] = []
         self.here: FloatArray | None = None  # where the deferred moves end, when known
         self.here_node: str | None = None  # and the view pose they end at
+        self.found: dict[tuple[str, str], int] = {}  # (level, pose) -> index in its batch
         self.batch_ns = 0
         self.levels: dict[str, list[tuple[str, str]]] | None = None
 
@@ -372,6 +373,10 @@ class _Planner:
         return self.batches[slot[0]], slot[1]
 
     def index(self, layer: Layer, parent: str, node: str) -> int:
+        if layer is Layer.POSE:
+            known = self.found.get((parent, node))
+            if known is not None:
+                return known
         g, k = self.graph(layer, parent)
         try:
             return int(g.index_of(k, node))
@@ -645,6 +650,8 @@ class _Planner:
         found = idx[_segment_argmin(np.einsum("ij,ij->i", diff, diff), seg, firsts)]
         self.batch_ns += time.perf_counter_ns() - t0
         ids: list[str] = g.ids(found)
+        for q, node, i in zip(levels, ids, found.tolist(), strict=True):
+            self.found[(q, node)] = i  # where walk() and position() find it again
         return ids
 
     def cross(self, route: Sequence[str], targets: LocalGraph, fallback: FloatArray) -> bool:

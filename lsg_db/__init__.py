@@ -49,6 +49,7 @@ from ._errors import (
 )
 from ._events import MissionEvent, Phase
 from ._example import build_two_car_example
+from ._local_graph import LocalGraphs
 from ._mirror import LocalGraph
 from ._mission import Manifest, remove_mission
 from ._model import (
@@ -130,6 +131,7 @@ __all__ = [
     "Level",
     "LevelEdge",
     "LocalGraph",
+    "LocalGraphs",
     "Manifest",
     "MemoryLimitError",
     "MissingExtraError",

@@ -56,6 +56,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                         threads=args.threads,
                         init=Path(args.init) if args.init else None, widths=widths,
                         coarse=True if args.coarse else None,
+                        pair_weight=args.pair_weight,
                         progress=_progress(args))
     ep = sorted(res.epoch_seconds)[len(res.epoch_seconds) // 2]
     print(f"{args.out}: {res.params} parameters, {len(res.losses)} steps, final loss "
@@ -138,6 +139,10 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
     p.add_argument("--coarse", action="store_true",
                    help="add quarter-resolution logits from the deep layers (grown at zero "
                         "from --init; default: as --init)")
+    p.add_argument("--pair-weight", type=float, default=1.0,
+                   help="multiply the loss weight of the front/back part pairs (hood and "
+                        "trunk, bumpers, windshield and rear window, lights, diagonal doors) "
+                        "by this (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_train)
 

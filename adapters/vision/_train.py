@@ -85,6 +85,19 @@ def class_weights(labels: NDArray[np.uint8], n: int, *, power: float = 0.5,
     return w.astype(np.float32)
 
 
+def check_pair_weight(pair_weight: float) -> float:
+    """``pair_weight`` as a float, or a :class:`ValidationError` naming it."""
+    try:
+        w = float(pair_weight)
+    except (TypeError, ValueError):
+        raise ValidationError(f"pair_weight must be a number > 0, got {pair_weight!r}",
+                              field="pair_weight") from None
+    if not math.isfinite(w) or w <= 0.0:
+        raise ValidationError(f"pair_weight must be a finite number > 0, got {pair_weight!r}",
+                              field="pair_weight")
+    return w
+
+
 def _augment(rgb: torch.Tensor, depth: torch.Tensor, tgt: torch.Tensor, part: torch.Tensor,
              mirror: torch.Tensor, gen: torch.Generator
              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -116,6 +129,7 @@ def train(
     threads: int | None = None,
     classes: ClassSet = SIM_CLASSES,
     init: SegNet | None = None,
+    pair_weight: float = 1.0,
     progress: Callable[[int, int, str], None] | None = None,
 ) -> tuple[SegNet, TrainResult]:
     """Train a network on arrays ``rgb, depth, target, part`` (as :func:`load_dataset` gives).
@@ -126,17 +140,21 @@ def train(
     ``(16, 32, 48)``) may grow a three-level ``init`` by the two context levels: its weights
     are kept and the context starts at zero, so training starts from what ``init`` computes.
     ``coarse`` (default: that of ``init``, else False) adds the coarse logits the same way.
+    ``pair_weight`` multiplies the part loss weight of both members of every front/back pair
+    (:data:`FRONT_BACK_PAIRS`: hood and trunk, the bumpers, ...), the classes a model confuses
+    when it mistakes a car's front for its back.
 
     Raises
     ------
     ValidationError
-        If there are no frames, ``epochs`` or ``batch`` is below 1, or ``widths`` do not
-        start with those of ``init``.
+        If there are no frames, ``epochs`` or ``batch`` is below 1, ``pair_weight`` is not a
+        finite number > 0, or ``widths`` do not start with those of ``init``.
     """
     n = len(data["rgb"])
     if n == 0 or epochs < 1 or batch < 1:
         raise ValidationError(f"need frames, epochs >= 1 and batch >= 1 (got {n} frames, "
                               f"{epochs} epochs, batch {batch})")
+    check_pair_weight(pair_weight)
     if threads is not None:
         torch.set_num_threads(threads)
     torch.manual_seed(seed)
@@ -155,7 +173,10 @@ def train(
             raise ValidationError("the initial network's tensors do not fit (missing "
                                   f"{missing[:3]}, unexpected {unexpected[:3]})", field="init")
     wt = torch.from_numpy(class_weights(data["target"], classes.n_target_labels))
-    wp = torch.from_numpy(class_weights(data["part"], classes.n_part_labels))
+    wp_np = class_weights(data["part"], classes.n_part_labels)
+    for a, b in classes.front_back_pairs():
+        wp_np[[a, b]] *= pair_weight
+    wp = torch.from_numpy(wp_np)
     mirror = torch.tensor(classes.mirror_lut(), dtype=torch.long)
     steps_per_epoch = math.ceil(n / batch)
     total = epochs * steps_per_epoch if max_steps is None else min(max_steps,
@@ -202,13 +223,15 @@ def train(
 def train_dataset(root: Path, out: Path, *, epochs: int = 10, batch: int = 8, lr: float = 3e-3,
                   seed: int = 0, max_steps: int | None = None, threads: int | None = None,
                   init: Path | None = None, widths: tuple[int, ...] | None = None,
-                  coarse: bool | None = None,
+                  coarse: bool | None = None, pair_weight: float = 1.0,
                   progress: Callable[[int, int, str], None] | None = None) -> TrainResult:
     """Train on a dataset folder and write the checkpoint to ``out`` (plus ``.sha256``).
 
     ``init`` continues from a checkpoint (checked like any load); its training record is kept
-    in the new one's ``meta["init"]``. ``widths`` and ``coarse`` as in :func:`train`.
+    in the new one's ``meta["init"]``. ``widths``, ``coarse`` and ``pair_weight`` as in
+    :func:`train`.
     """
+    check_pair_weight(pair_weight)
     manifest, data = load_dataset(root)
     size = (int(manifest["size"][0]), int(manifest["size"][1]))
     start = load_model(init) if init is not None else None
@@ -218,13 +241,14 @@ def train_dataset(root: Path, out: Path, *, epochs: int = 10, batch: int = 8, lr
     t0 = time.perf_counter()
     net, res = train(data, epochs=epochs, batch=batch, lr=lr, seed=seed, max_steps=max_steps,
                      threads=threads, init=start.net if start is not None else None,
-                     widths=widths, coarse=coarse, progress=progress)
+                     widths=widths, coarse=coarse, pair_weight=pair_weight,
+                     progress=progress)
     meta = {
         "data": [{"scenario": s["scenario"], "seed": s["seed"], "frames": s["frames"]}
                  for s in manifest["shards"]],
         "frames": len(data["rgb"]), "epochs": epochs, "batch": batch, "lr": lr, "seed": seed,
         "steps": len(res.losses), "params": res.params, "widths": list(net.widths),
-        "coarse": net.coarse is not None,
+        "coarse": net.coarse is not None, "pair_weight": float(pair_weight),
         "final_loss": float(np.mean(res.losses[-50:])), "train_seconds":
         time.perf_counter() - t0, "torch": str(torch.__version__),
     }

@@ -11,7 +11,16 @@ from dataclasses import dataclass
 
 from sim import PartClass, TargetClass
 
-__all__ = ["MIRROR_PARTS", "SIM_CLASSES", "UNIQUE_PART_CLASSES", "ClassSet"]
+__all__ = [
+    "FRONT_BACK_PAIRS",
+    "MIRROR_PARTS",
+    "REAR_ONLY_PARTS",
+    "SIM_CLASSES",
+    "TARGET_LENGTH_M",
+    "TARGET_PARTS",
+    "UNIQUE_PART_CLASSES",
+    "ClassSet",
+]
 
 BACKGROUND = "background"
 
@@ -23,6 +32,20 @@ MIRROR_PARTS: dict[str, str] = {
 }
 """Part classes that swap under a left-right mirror image."""
 
+FRONT_BACK_PAIRS: tuple[tuple[str, str], ...] = (
+    ("hood", "trunk"),
+    ("front-bumper", "rear-bumper"),
+    ("windshield", "rear-window"),
+    ("headlight", "tail-light"),
+    ("front-left-door", "rear-right-door"),
+    ("front-right-door", "rear-left-door"),
+)
+"""(front part, back part): the part classes that swap when a car is turned by 180 degrees.
+
+The first of each pair sits at the car's front, the second at its back; a car seen the wrong
+way round is labelled with every pair swapped.
+"""
+
 UNIQUE_PART_CLASSES: frozenset[str] = frozenset({
     "body", "hood", "front-bumper", "rear-bumper", "trunk", "tailgate", "bed",
     "front-left-door", "front-right-door", "rear-left-door", "rear-right-door",
@@ -33,6 +56,24 @@ UNIQUE_PART_CLASSES: frozenset[str] = frozenset({
 ``roof`` is left out (a house has two roof parts); a learned segmenter reports
 :attr:`planner.ports.Instance.part` only for these.
 """
+
+REAR_ONLY_PARTS: frozenset[str] = frozenset({"tailgate", "bed"})
+"""Part classes with no front counterpart that sit only at a vehicle's back (a truck's)."""
+
+_VEHICLE_PARTS = frozenset({
+    "body", "hood", "front-bumper", "rear-bumper", "front-left-door", "front-right-door",
+    "rear-left-door", "rear-right-door", "windshield", "rear-window", "side-window", "roof",
+    "wheel", "headlight", "tail-light",
+})
+TARGET_PARTS: dict[str, frozenset[str]] = {
+    "car": _VEHICLE_PARTS | {"trunk"},
+    "truck": _VEHICLE_PARTS | {"tailgate", "bed"},
+    "house": frozenset({"foundation", "wall", "roof", "window", "door"}),
+}
+"""The part classes each target class is built of (the simulator's cars, trucks, houses)."""
+
+TARGET_LENGTH_M: dict[str, float] = {"car": 4.4, "truck": 5.55}
+"""Typical length of each vehicle class, metres (the middle of the simulator's range)."""
 
 
 @dataclass(frozen=True)
@@ -72,6 +113,11 @@ class ClassSet:
     def part_label(self, cls: str) -> int:
         """Label of a part class."""
         return self.parts.index(cls) + 1
+
+    def front_back_pairs(self) -> list[tuple[int, int]]:
+        """Part labels ``(front, back)`` of :data:`FRONT_BACK_PAIRS` both in this set."""
+        return [(self.part_label(a), self.part_label(b)) for a, b in FRONT_BACK_PAIRS
+                if a in self.parts and b in self.parts]
 
     def mirror_lut(self) -> list[int]:
         """Part label -> label of its mirror image (itself for symmetric parts)."""

@@ -13,13 +13,16 @@ import torch
 from numpy.typing import NDArray
 from torch.nn import functional as F
 
+from lsg_db import ValidationError
 from planner.ports import Frame, Instance
 from sim import UnknownClassError
 
+from ..localise import backproject
 from ._checks import check_frame
-from ._classes import UNIQUE_PART_CLASSES
+from ._classes import TARGET_LENGTH_M, UNIQUE_PART_CLASSES
 from ._model_file import LoadedModel, load_model
 from ._net import to_input
+from ._structure import structured_parts
 
 __all__ = ["LearnedInstance", "LearnedSegmenter", "Prediction"]
 
@@ -86,22 +89,42 @@ class LearnedSegmenter:
     mirror
         Also segment the mirror image and average the two (left and right doors swapped
         back): steadier labels for about twice the network's time.
+    structure
+        Impose the targets' structure on the part labels (:mod:`adapters.vision._structure`):
+        each target component takes its majority class and only that class's parts, and
+        each vehicle's front/back part pairs (hood and trunk, bumpers, windshield and rear
+        window, diagonal doors) are decided together from the blobs' positions along the
+        vehicle's axis in the frame's depth, with the head and tail lights as the strongest
+        evidence. On the unseen seed 101 it lifts mIoU by about 0.07 (``models/README.md``).
+
+    Raises
+    ------
+    ValidationError
+        If ``mirror`` or ``structure`` is not a bool.
     """
 
     def __init__(self, model: str | Path | LoadedModel | None = None, *,
                  min_area_px: int = 20, min_confidence: float = 0.3,
                  min_target_area_px: int = 100, min_target_confidence: float = 0.5,
-                 threads: int | None = None, mirror: bool = True) -> None:
+                 threads: int | None = None, mirror: bool = True,
+                 structure: bool = True) -> None:
+        for name, value in (("mirror", mirror), ("structure", structure)):
+            if not isinstance(value, bool):
+                raise ValidationError(f"{name} must be True or False, got {value!r}",
+                                      field=name)
         self.model = model if isinstance(model, LoadedModel) else load_model(model)
         self.min_area_px = int(min_area_px)
         self.min_confidence = float(min_confidence)
         self.min_target_area_px = int(min_target_area_px)
         self.min_target_confidence = float(min_target_confidence)
-        self.mirror = bool(mirror)
+        self.mirror = mirror
+        self.structure = structure
         self._mirror_lut = torch.tensor(self.model.classes.mirror_lut(), dtype=torch.long)
         if threads is not None:
             torch.set_num_threads(threads)
         self.classes = self.model.classes
+        self._vehicle_labels = [self.classes.target_label(c) for c in TARGET_LENGTH_M
+                                if c in self.classes.targets]
 
     # ------------------------------------------------------------------------ pixels
     def predict(self, frame: Frame) -> Prediction:
@@ -129,9 +152,18 @@ class LearnedSegmenter:
             tconf, tlab = pt.max(0)
             pconf, plab = pp.max(0)
         target = tlab.numpy().astype(np.uint8)
-        part = np.where(target > 0, plab.numpy() + 1, 0).astype(np.uint8)
-        return Prediction(target, part, tconf.numpy().astype(np.float32),
-                          pconf.numpy().astype(np.float32), time.perf_counter() - t0)
+        if self.structure:
+            points = np.full((h, w, 3), np.nan)
+            valid = (frame.depth > 0) & np.isin(target, self._vehicle_labels)
+            points[valid] = backproject(frame.depth, frame.intrinsics, frame.camera_pose,
+                                        valid)
+            part, part_conf = structured_parts(pp.numpy(), target, points, self.classes,
+                                               argmax=(plab.numpy(), pconf.numpy()))
+        else:
+            part = np.where(target > 0, plab.numpy() + 1, 0).astype(np.uint8)
+            part_conf = pconf.numpy().astype(np.float32)
+        return Prediction(target, part, tconf.numpy().astype(np.float32), part_conf,
+                          time.perf_counter() - t0)
 
     # ------------------------------------------------------------------------ port
     def segment(self, frame: Frame, classes: Collection[str]) -> list[LearnedInstance]:

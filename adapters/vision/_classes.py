@@ -14,6 +14,7 @@ from sim import PartClass, TargetClass
 __all__ = [
     "FRONT_BACK_PAIRS",
     "MIRROR_PARTS",
+    "PAIR_SPLIT_M",
     "REAR_ONLY_PARTS",
     "SIM_CLASSES",
     "TARGET_LENGTH_M",
@@ -74,6 +75,16 @@ TARGET_PARTS: dict[str, frozenset[str]] = {
 
 TARGET_LENGTH_M: dict[str, float] = {"car": 4.4, "truck": 5.55}
 """Typical length of each vehicle class, metres (the middle of the simulator's range)."""
+
+PAIR_SPLIT_M: dict[str, dict[str, float]] = {
+    "car": {"hood": -0.1, "front-bumper": 0.0, "windshield": -0.2, "headlight": 0.0,
+            "front-left-door": -0.05, "front-right-door": -0.05},
+    "truck": {"front-bumper": 0.0, "windshield": 0.45, "headlight": 0.0,
+              "front-left-door": 0.5, "front-right-door": 0.5},
+}
+"""Where along a vehicle's axis (metres ahead of its centre) each front/back pair (named by
+its front member) divides: halfway between the two members in the simulator's vehicles. A
+truck's cab, and so its doors and windows, sits ahead of its centre."""
 
 
 @dataclass(frozen=True)

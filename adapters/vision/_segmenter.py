@@ -22,7 +22,7 @@ from ._checks import check_frame
 from ._classes import TARGET_LENGTH_M, UNIQUE_PART_CLASSES
 from ._model_file import LoadedModel, load_model
 from ._net import to_input
-from ._structure import structured_parts
+from ._structure import structured_parts, vehicle_majority
 
 __all__ = ["LearnedInstance", "LearnedSegmenter", "Prediction"]
 
@@ -75,7 +75,7 @@ class LearnedSegmenter:
     ----------
     model
         Checkpoint path or a loaded model; ``None`` loads the shipped one
-        (``models/segnet-sim-v2.pt``).
+        (``models/segnet-sim-v3.pt``).
     min_area_px
         Part components smaller than this (at the frame's resolution) are dropped.
     min_confidence
@@ -153,6 +153,7 @@ class LearnedSegmenter:
             pconf, plab = pp.max(0)
         target = tlab.numpy().astype(np.uint8)
         if self.structure:
+            target = vehicle_majority(target, self.classes)
             points = np.full((h, w, 3), np.nan)
             valid = (frame.depth > 0) & np.isin(target, self._vehicle_labels)
             points[valid] = backproject(frame.depth, frame.intrinsics, frame.camera_pose,

@@ -15,12 +15,15 @@ probabilities:
    frame, on the ground plane) give its long axis (minimum-area rectangle) and its extent
    along it; a hypothesis is a direction of the front along that axis and the end of the
    vehicle that is in view, which puts the vehicle's centre at ``end -/+ length / 2``;
-   each blob is then front or back by which side of the centre its centroid lies. The
+   each blob is then front or back by which side of the centre its centroid lies (shifted
+   by where its pair divides, :data:`PAIR_SPLIT_M`: a truck's doors sit ahead of its
+   centre). The
    hypothesis with the largest evidence wins. A blob's evidence is
    ``sqrt(min(pixels, 200)) * (2 m - 1)`` with ``m`` its share of front probability;
    head and tail lights (told apart by colour) count three times, and blobs of the parts
    only a vehicle's back has (tailgate, bed) count as back evidence. Lights keep their own
-   labels; the other pair blobs take the member of their side.
+   labels, and so do blobs of a pair whose other member the vehicle's class lacks (a
+   truck's hood); the other pair blobs take the member of their side.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ from numpy.typing import NDArray
 
 from lsg_db import ValidationError
 
-from ._classes import REAR_ONLY_PARTS, TARGET_LENGTH_M, TARGET_PARTS, ClassSet
+from ._classes import PAIR_SPLIT_M, REAR_ONLY_PARTS, TARGET_LENGTH_M, TARGET_PARTS, ClassSet
 
 __all__ = [
     "EVIDENCE_CAP_PX",
@@ -44,6 +47,7 @@ __all__ = [
     "choose_front",
     "orientation_hypotheses",
     "structured_parts",
+    "vehicle_majority",
     "vocabulary_table",
 ]
 
@@ -74,10 +78,13 @@ class Blob:
         Mean (x, y) world position of its pixels with depth.
     evidence
         Positive for the front, negative for the back.
+    split
+        Metres ahead of the vehicle's centre where its pair divides front from back.
     """
 
     centroid: tuple[float, float]
     evidence: float
+    split: float = 0.0
 
 
 def vocabulary_table(target: NDArray[np.uint8], classes: ClassSet) -> tuple[
@@ -110,6 +117,21 @@ def vocabulary_table(target: NDArray[np.uint8], classes: ClassSet) -> tuple[
     return table, inst_cls
 
 
+def vehicle_majority(target: NDArray[np.uint8], classes: ClassSet) -> NDArray[np.uint8]:
+    """Target labels with every 8-connected blob of vehicle pixels (car or truck) given its
+    majority vehicle class, so one vehicle is not split into a car and a truck."""
+    vehicles = [classes.target_label(n) for n in TARGET_LENGTH_M if n in classes.targets]
+    if len(vehicles) < 2:
+        return target
+    n, comp = cv2.connectedComponents(np.isin(target, vehicles).astype(np.uint8),
+                                      connectivity=8)
+    if n <= 1:
+        return target
+    counts = np.stack([np.bincount(comp[target == v], minlength=n) for v in vehicles], 1)
+    major = np.asarray(vehicles, dtype=np.uint8)[counts.argmax(1)]
+    return np.where(comp > 0, major[comp], target).astype(np.uint8)
+
+
 def orientation_hypotheses(points: NDArray[np.float64], length: float) -> list[
         tuple[NDArray[np.float64], float]]:
     """The four (front direction ``u``, centre ``c``) hypotheses of an instance.
@@ -138,9 +160,9 @@ def choose_front(blobs: Sequence[Blob], hypotheses: Sequence[tuple[NDArray[np.fl
                  ) -> list[bool]:
     """Front (True) or back of every blob under the hypothesis with the most evidence.
 
-    A blob is front under ``(u, c)`` when ``centroid . u > c``; a hypothesis scores the sum of
-    the evidence of its front blobs minus that of its back blobs. Ties go to the earlier
-    hypothesis.
+    A blob is front under ``(u, c)`` when ``centroid . u > c + split``; a hypothesis scores
+    the sum of the evidence of its front blobs minus that of its back blobs. Ties go to the
+    earlier hypothesis.
 
     Raises
     ------
@@ -151,10 +173,11 @@ def choose_front(blobs: Sequence[Blob], hypotheses: Sequence[tuple[NDArray[np.fl
         raise ValidationError("choose_front needs at least one hypothesis", field="hypotheses")
     cen = np.array([b.centroid for b in blobs], dtype=np.float64).reshape(-1, 2)
     ev = np.array([b.evidence for b in blobs], dtype=np.float64)
+    split = np.array([b.split for b in blobs], dtype=np.float64)
     best: list[bool] = []
     best_score = -np.inf
     for u, c in hypotheses:
-        front = cen @ np.asarray(u, dtype=np.float64) > c
+        front = cen @ np.asarray(u, dtype=np.float64) > c + split
         score = float(np.where(front, ev, -ev).sum())
         if score > best_score:
             best_score, best = score, [bool(f) for f in front]
@@ -260,7 +283,10 @@ def _orient_instance(p: NDArray[np.float32], target: NDArray[np.uint8],
     if len(inst_pts) < MIN_INSTANCE_POINTS:
         return
     counts = [int(np.count_nonzero(target[inst] == v)) for v in vehicles]
-    length = TARGET_LENGTH_M[classes.targets[vehicles[int(np.argmax(counts))] - 1]]
+    name = classes.targets[vehicles[int(np.argmax(counts))] - 1]
+    length = TARGET_LENGTH_M[name]
+    splits = PAIR_SPLIT_M.get(name, {})
+    vocab = TARGET_PARTS.get(name, frozenset(classes.parts))
     med = np.median(inst_pts, 0)
     inst_pts = inst_pts[np.linalg.norm(inst_pts - med, axis=1) <= RADIUS_LENGTHS * length]
     if len(inst_pts) < MIN_INSTANCE_POINTS:
@@ -300,9 +326,11 @@ def _orient_instance(p: NDArray[np.float32], target: NDArray[np.uint8],
                     part[lab == t] = a if share >= 0.5 else b
                 continue
             w = LIGHT_WEIGHT if a in lights else 1.0
+            front_name = classes.parts[a - 1]
             blobs.append(Blob((sx[t] / nval[t], sy[t] / nval[t]),
-                              w * _evidence(int(npx[t]), share)))
-            decide.append((lab, t, 0, 0) if a in lights else (lab, t, a, b))
+                              w * _evidence(int(npx[t]), share), splits.get(front_name, 0.0)))
+            keep = a in lights or front_name not in vocab or classes.parts[b - 1] not in vocab
+            decide.append((lab, t, 0, 0) if keep else (lab, t, a, b))
     if not any(a for _, _, a, _ in decide):
         return
     front = choose_front(blobs, orientation_hypotheses(inst_pts, length))

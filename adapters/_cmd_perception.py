@@ -76,7 +76,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
         raise ValidationError(f"resolution must look like 320x240, got {args.resolution!r}",
                               field="resolution") from None
-    seg = LearnedSegmenter(args.model, threads=args.threads)
+    seg = LearnedSegmenter(args.model, threads=args.threads, structure=not args.no_structure)
     ev = evaluate(seg, args.scenario, args.seed, frames=args.frames, width=width,
                   height=height, progress=_progress(args))
     if args.record:
@@ -88,7 +88,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
                       f"--{k} {v}" for k, v in (("scenario", args.scenario),
                                                 ("seed", args.seed), ("frames", args.frames),
                                                 ("resolution", args.resolution))
-                      if v is not None)}
+                      if v is not None) + (" --no-structure" if args.no_structure else "")}
         Path(args.record).write_text(json.dumps(record, indent=1) + "\n")
     if args.json:
         print(json.dumps(ev.as_json()))
@@ -148,7 +148,7 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
 
     p = sub.add_parser("eval", help="mIoU of a checkpoint on a scene it never saw")
     p.add_argument("--model", default=None,
-                   help="checkpoint (default: the shipped models/segnet-sim-v2.pt)")
+                   help="checkpoint (default: the shipped models/segnet-sim-v3.pt)")
     p.add_argument("--scenario", required=True, help="scenario name")
     p.add_argument("--seed", type=int, required=True, help="scenario seed (not a training seed)")
     p.add_argument("--frames", type=int, default=None,
@@ -156,11 +156,14 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
     p.add_argument("--resolution", default="320x240",
                    help="frame size WxH rendered and segmented (default 320x240)")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.add_argument("--no-structure", action="store_true",
+                   help="score the network's per-pixel labels alone, without the part "
+                        "vocabulary and front/back rules missions use")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object {miou, per_class, frames, ms_per_frame}")
     p.add_argument("--record", default=None,
                    help="also write the evaluation and the model's training record as JSON "
-                        "(the model card's data, e.g. models/segnet-sim-v2.json)")
+                        "(the model card's data, e.g. models/segnet-sim-v3.json)")
     p.set_defaults(handler=_cmd_eval)
 
 

@@ -192,7 +192,7 @@ def test_shipped_model_loads_with_its_hash() -> None:
     m = load_model()
     assert m.classes == SIM_CLASSES
     assert SHIPPED_MODEL.stat().st_size < 5_000_000
-    assert SHIPPED_MODEL.name == "segnet-sim-v2.pt" and len(m.net.widths) == 5
+    assert SHIPPED_MODEL.name == "segnet-sim-v3.pt" and len(m.net.widths) == 5
     v1 = load_model(SHIPPED_MODEL.with_name("segnet-sim-v1.pt"))  # the recipe's start
     assert v1.net.widths == (16, 32, 48) and v1.net.context is None
 

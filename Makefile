@@ -32,8 +32,8 @@ setup: $(STAMP)
 mission: $(VENV)/.mission-stamp
 	rm -rf missions/small-city
 	$(BIN)/lsg mission run small-city --seed 0 --out missions/small-city \
-		--then "visit front-bumper-1 in Level-0 of car-7" \
-		--then "visit tailgate-1 of truck-12" \
+		--then "visit front-bumper-1 in Level-0 of car-6" \
+		--then "visit tailgate-1 of truck-11" \
 		--then "return to base"
 
 lint: setup

@@ -90,12 +90,13 @@ class LearnedSegmenter:
         Also segment the mirror image and average the two (left and right doors swapped
         back): steadier labels for about twice the network's time.
     structure
-        Impose the targets' structure on the part labels (:mod:`adapters.vision._structure`):
-        each target component takes its majority class and only that class's parts, and
-        each vehicle's front/back part pairs (hood and trunk, bumpers, windshield and rear
-        window, diagonal doors) are decided together from the blobs' positions along the
-        vehicle's axis in the frame's depth, with the head and tail lights as the strongest
-        evidence. On the unseen seed 101 it lifts mIoU by about 0.07 (``models/README.md``).
+        Impose the targets' structure (:mod:`adapters.vision._structure`): every blob of
+        vehicle pixels takes its majority vehicle class; each target component takes its
+        majority class and only that class's parts; each vehicle's front/back part pairs
+        (hood and trunk, bumpers, windshield and rear window, diagonal doors) are decided
+        together from the blobs' positions along the vehicle's axis in the frame's depth,
+        with the head and tail lights as the strongest evidence. On the unseen seed 101 it
+        lifts v2 from mIoU 0.507 to 0.596 (``models/README.md``).
 
     Raises
     ------

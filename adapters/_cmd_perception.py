@@ -56,6 +56,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                         threads=args.threads,
                         init=Path(args.init) if args.init else None, widths=widths,
                         coarse=True if args.coarse else None,
+                        pair_weight=args.pair_weight,
                         progress=_progress(args))
     ep = sorted(res.epoch_seconds)[len(res.epoch_seconds) // 2]
     print(f"{args.out}: {res.params} parameters, {len(res.losses)} steps, final loss "
@@ -75,7 +76,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
         raise ValidationError(f"resolution must look like 320x240, got {args.resolution!r}",
                               field="resolution") from None
-    seg = LearnedSegmenter(args.model, threads=args.threads)
+    seg = LearnedSegmenter(args.model, threads=args.threads, structure=not args.no_structure)
     ev = evaluate(seg, args.scenario, args.seed, frames=args.frames, width=width,
                   height=height, progress=_progress(args))
     if args.record:
@@ -87,7 +88,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
                       f"--{k} {v}" for k, v in (("scenario", args.scenario),
                                                 ("seed", args.seed), ("frames", args.frames),
                                                 ("resolution", args.resolution))
-                      if v is not None)}
+                      if v is not None) + (" --no-structure" if args.no_structure else "")}
         Path(args.record).write_text(json.dumps(record, indent=1) + "\n")
     if args.json:
         print(json.dumps(ev.as_json()))
@@ -138,12 +139,16 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
     p.add_argument("--coarse", action="store_true",
                    help="add quarter-resolution logits from the deep layers (grown at zero "
                         "from --init; default: as --init)")
+    p.add_argument("--pair-weight", type=float, default=1.0,
+                   help="multiply the loss weight of the front/back part pairs (hood and "
+                        "trunk, bumpers, windshield and rear window, lights, diagonal doors) "
+                        "by this (default 1)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_train)
 
     p = sub.add_parser("eval", help="mIoU of a checkpoint on a scene it never saw")
     p.add_argument("--model", default=None,
-                   help="checkpoint (default: the shipped models/segnet-sim-v2.pt)")
+                   help="checkpoint (default: the shipped models/segnet-sim-v3.pt)")
     p.add_argument("--scenario", required=True, help="scenario name")
     p.add_argument("--seed", type=int, required=True, help="scenario seed (not a training seed)")
     p.add_argument("--frames", type=int, default=None,
@@ -151,11 +156,14 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
     p.add_argument("--resolution", default="320x240",
                    help="frame size WxH rendered and segmented (default 320x240)")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.add_argument("--no-structure", action="store_true",
+                   help="score the network's per-pixel labels alone, without the part "
+                        "vocabulary and front/back rules missions use")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object {miou, per_class, frames, ms_per_frame}")
     p.add_argument("--record", default=None,
                    help="also write the evaluation and the model's training record as JSON "
-                        "(the model card's data, e.g. models/segnet-sim-v2.json)")
+                        "(the model card's data, e.g. models/segnet-sim-v3.json)")
     p.set_defaults(handler=_cmd_eval)
 
 

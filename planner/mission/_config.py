@@ -74,7 +74,7 @@ class MissionConfig:
     decision_s
         Mission seconds a decision (prune, rank) takes; keeps commit times strictly increasing.
     duplicate_views, duplicate_overlap
-        An inspection's first ``duplicate_views`` Level-0 view poses fuse the target's box;
+        An inspection's first ``duplicate_views`` (6) Level-0 view poses fuse the target's box;
         when its centre lies in an inspected target's view-pose polygon, or at least
         ``duplicate_overlap`` of its footprint lies in that target's fused footprint, the
         inspection is of that target again (a second detection of it, perhaps under another
@@ -111,7 +111,7 @@ class MissionConfig:
     vp_max_range: float = 30.0
     vp_scans: int = 40
     decision_s: float = 0.01
-    duplicate_views: int = 3
+    duplicate_views: int = 6
     duplicate_overlap: float = 0.5
 
     def __post_init__(self) -> None:

@@ -67,7 +67,8 @@ def _interrupt(args: list[str], delay: float) -> tuple[int, list[str]]:
 @pytest.mark.parametrize("delay", DELAYS)
 def test_ctrl_c_during_start_up_is_one_line_and_130(delay: float, tmp_path: Path) -> None:
     # a mission run: its start-up imports the most (the simulator), and it outlives the delays
-    code, lines = _interrupt(["mission", "run", "showroom:car", "--segmenter", "gt",
+    # (small-city runs for tens of seconds; a one-car showroom can finish inside 8 s when idle)
+    code, lines = _interrupt(["mission", "run", "small-city", "--segmenter", "gt",
                               "--noise", "none", "--out", str(tmp_path / "m")], delay)
     assert not any("Traceback" in line or "Error" in line for line in lines), lines
     assert code == 130, (code, lines)

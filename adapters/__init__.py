@@ -5,16 +5,12 @@ The simulator-backed names need the ``sim`` extra; they are imported on first us
 ``import adapters`` works without pybullet and a missing extra is reported when it matters.
 """
 
-# ruff: noqa: I001
-# The CLI module comes first: it installs the start-up Ctrl-C handler before anything else
-# (importlib, typing, the extensions) is imported.
 from __future__ import annotations
-
-from ._cli import main
 
 import importlib
 from typing import Any
 
+from ._cli import main
 from ._cmd_info import format_lsg
 from .localise import Localisation, backproject, localise, localise_instance
 

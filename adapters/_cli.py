@@ -14,10 +14,7 @@ Error policy (:func:`main`), see ``docs/architecture.md#command-line``:
   ``--json`` is set, one object ``{"error": {"type": ..., "message": ...}}`` on stdout; exit 1;
 - a usage error (argparse) prints the usage and exits 2; so does a bare ``lsg`` or ``lsg sim``,
   after printing its help on stderr (no command ran: a script must not take it for success);
-- Ctrl-C prints ``lsg: interrupted`` and exits 130, wherever it lands: while the command's
-  modules are imported (before :func:`main` runs: :func:`_interrupted_early`, installed by the
-  ``lsg`` program as the first thing this module does), in a command, or while the process
-  exits; a closed stdout pipe exits 141 quietly;
+- Ctrl-C prints ``lsg: interrupted`` and exits 130; a closed stdout pipe exits 141 quietly;
 - anything else is a bug: ``lsg: internal error: …`` and exit 70 (``EX_SOFTWARE``);
 - ``LSG_DEBUG=1`` lets every exception through with its traceback.
 
@@ -28,48 +25,14 @@ lsg ...
 1
 """
 
-# ruff: noqa: E402  (the Ctrl-C handler goes in before the imports that may take one)
 from __future__ import annotations
-
-import contextlib
-import os
-import signal
-import sys
-
-
-def _interrupted_early(signum: int, frame: object) -> None:
-    """Ctrl-C outside :func:`main`'s handlers (the start-up imports, the exit): one line and
-    exit 130, never a traceback from inside an import or the interpreter's shutdown."""
-    for stream in (sys.stdout, sys.stderr):
-        with contextlib.suppress(Exception):  # a closed or reentered stream: nothing to save
-            stream.flush()
-    try:
-        os.write(2, b"\nlsg: interrupted\n")
-    finally:
-        os._exit(130)
-
-
-def _as_program() -> bool:
-    """Whether this process is the ``lsg`` program (its script or ``python -m``), not a
-    library user importing ``adapters`` (whose own Ctrl-C handling is left alone)."""
-    name = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else ""
-    return name.removesuffix(".exe") == "lsg" or __name__ == "__main__"
-
-
-#: Whether the ``lsg`` program put :func:`_interrupted_early` in place of Python's handler.
-_PROGRAM = False
-if _as_program() and not os.environ.get("LSG_DEBUG") \
-        and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-    try:
-        signal.signal(signal.SIGINT, _interrupted_early)
-        _PROGRAM = True
-    except ValueError:  # not the main thread: signals are not ours to handle
-        pass
 
 import argparse
 import importlib
 import importlib.metadata
 import json
+import os
+import sys
 import unicodedata
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
@@ -235,25 +198,6 @@ def _report(exc: BaseException, args: argparse.Namespace | None, *, internal: bo
         print(f"lsg: error: {message}", file=sys.stderr)
 
 
-def _interrupted() -> int:
-    print("\nlsg: interrupted", file=sys.stderr)
-    return 130
-
-
-def _from_interrupt(exc: BaseException) -> bool:
-    """Whether ``exc`` was raised because of a Ctrl-C: a KeyboardInterrupt in its chain of
-    causes (pybind11 modules turn one during their import into ``ImportError: initialization
-    failed``, raised from it)."""
-    seen: set[int] = set()
-    cause: BaseException | None = exc
-    while cause is not None and id(cause) not in seen:
-        if isinstance(cause, KeyboardInterrupt):
-            return True
-        seen.add(id(cause))
-        cause = cause.__cause__ or cause.__context__
-    return False
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``lsg``; returns the exit code (see the module's error policy).
 
@@ -265,9 +209,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     debug = bool(os.environ.get("LSG_DEBUG"))
     args: argparse.Namespace | None = None
     try:
-        if signal.getsignal(signal.SIGINT) is _interrupted_early:
-            # from here a Ctrl-C is a KeyboardInterrupt: commands clean up and say so
-            signal.signal(signal.SIGINT, signal.default_int_handler)
         try:
             args = _parse(build_parser(), argv)
         except SystemExit as exc:  # --help, --version (0) and usage errors (2)
@@ -277,7 +218,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         if debug:
             raise
-        return _interrupted()
+        print("\nlsg: interrupted", file=sys.stderr)
+        return 130
     except BrokenPipeError:
         # the reader went away (`lsg query … | head`): nothing more can be said on stdout
         devnull = os.open(os.devnull, os.O_WRONLY)
@@ -286,16 +228,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:
         if debug:
             raise
-        if _from_interrupt(exc):  # an extension module's init cut short: "initialization failed"
-            return _interrupted()
         known = _is_project_error(exc) or isinstance(exc, OSError)
         _report(exc, args, internal=not known)
         return 1 if known else _EX_SOFTWARE
-    finally:
-        if _PROGRAM and not debug:
-            # the interpreter's shutdown (closing stores, freeing engines) takes no Ctrl-C as
-            # a traceback either
-            signal.signal(signal.SIGINT, _interrupted_early)
 
 
 if __name__ == "__main__":

@@ -38,8 +38,29 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     return 0
 
 
+def _class_weight(text: str | None) -> dict[str, float]:
+    """``NAME=FACTOR,...`` as a dict, or a ValidationError naming the bad entry."""
+    from lsg_db import ValidationError
+
+    out: dict[str, float] = {}
+    for item in (text or "").split(","):
+        if not item.strip():
+            continue
+        name, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError(item)
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise ValidationError(f"class-weight must look like tailgate=2,headlight=1.5, got "
+                                  f"{item!r} in {text!r}", field="class_weight") from None
+    return out
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
-    from adapters.vision import require_vision, train_dataset
+    from adapters.vision import check_class_weight, require_vision, train_dataset
+
+    extra = check_class_weight(_class_weight(args.class_weight))
 
     require_vision("torch", "cv2")
     widths = None
@@ -56,7 +77,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                         threads=args.threads,
                         init=Path(args.init) if args.init else None, widths=widths,
                         coarse=True if args.coarse else None,
-                        pair_weight=args.pair_weight,
+                        pair_weight=args.pair_weight, class_weight=extra,
                         progress=_progress(args))
     ep = sorted(res.epoch_seconds)[len(res.epoch_seconds) // 2]
     print(f"{args.out}: {res.params} parameters, {len(res.losses)} steps, final loss "
@@ -143,6 +164,10 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
                    help="multiply the loss weight of the front/back part pairs (hood and "
                         "trunk, bumpers, windshield and rear window, lights, diagonal doors) "
                         "by this (default 1)")
+    p.add_argument("--class-weight", default=None, metavar="NAME=FACTOR,...",
+                   help="multiply the loss weight of these target or part classes, e.g. "
+                        "tailgate=2,headlight=1.5 (on top of the class balance and "
+                        "--pair-weight)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_train)
 

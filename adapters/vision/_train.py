@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -22,7 +22,8 @@ from ._data import load_dataset
 from ._model_file import file_sha256, load_model, save_model
 from ._net import SegNet, to_input
 
-__all__ = ["ProgressBar", "TrainResult", "class_weights", "train", "train_dataset"]
+__all__ = ["ProgressBar", "TrainResult", "check_class_weight", "class_weights", "train",
+           "train_dataset"]
 
 
 class ProgressBar:
@@ -98,6 +99,30 @@ def check_pair_weight(pair_weight: float) -> float:
     return w
 
 
+def check_class_weight(class_weight: Mapping[str, float] | None, classes: ClassSet = SIM_CLASSES
+                       ) -> dict[str, float]:
+    """``class_weight`` as ``{class: factor}``, or a :class:`ValidationError` naming the bad entry.
+
+    Every name must be one of ``classes``' target or part classes and every factor a finite
+    number > 0.
+    """
+    out: dict[str, float] = {}
+    for name, factor in (class_weight or {}).items():
+        if name not in classes.all_classes:
+            raise ValidationError(f"class_weight names {name!r}, not a class of the model "
+                                  f"(one of {', '.join(classes.all_classes)})",
+                                  field="class_weight")
+        try:
+            f = float(factor)
+        except (TypeError, ValueError):
+            f = float("nan")
+        if not math.isfinite(f) or f <= 0.0:
+            raise ValidationError(f"class_weight of {name!r} must be a finite number > 0, got "
+                                  f"{factor!r}", field="class_weight")
+        out[name] = f
+    return out
+
+
 def _augment(rgb: torch.Tensor, depth: torch.Tensor, tgt: torch.Tensor, part: torch.Tensor,
              mirror: torch.Tensor, gen: torch.Generator
              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -130,6 +155,7 @@ def train(
     classes: ClassSet = SIM_CLASSES,
     init: SegNet | None = None,
     pair_weight: float = 1.0,
+    class_weight: Mapping[str, float] | None = None,
     progress: Callable[[int, int, str], None] | None = None,
 ) -> tuple[SegNet, TrainResult]:
     """Train a network on arrays ``rgb, depth, target, part`` (as :func:`load_dataset` gives).
@@ -142,19 +168,23 @@ def train(
     ``coarse`` (default: that of ``init``, else False) adds the coarse logits the same way.
     ``pair_weight`` multiplies the part loss weight of both members of every front/back pair
     (:data:`FRONT_BACK_PAIRS`: hood and trunk, the bumpers, ...), the classes a model confuses
-    when it mistakes a car's front for its back.
+    when it mistakes a car's front for its back. ``class_weight`` multiplies the loss weight
+    of each named class (a target class in the target head, a part class in the part head)
+    by its factor, on top of the class balance and ``pair_weight``.
 
     Raises
     ------
     ValidationError
         If there are no frames, ``epochs`` or ``batch`` is below 1, ``pair_weight`` is not a
-        finite number > 0, or ``widths`` do not start with those of ``init``.
+        finite number > 0, ``class_weight`` names an unknown class or a factor that is not
+        a finite number > 0, or ``widths`` do not start with those of ``init``.
     """
     n = len(data["rgb"])
     if n == 0 or epochs < 1 or batch < 1:
         raise ValidationError(f"need frames, epochs >= 1 and batch >= 1 (got {n} frames, "
                               f"{epochs} epochs, batch {batch})")
     check_pair_weight(pair_weight)
+    extra = check_class_weight(class_weight, classes)
     if threads is not None:
         torch.set_num_threads(threads)
     torch.manual_seed(seed)
@@ -172,10 +202,16 @@ def train(
         if unexpected or any(not k.startswith(("context.", "coarse.")) for k in missing):
             raise ValidationError("the initial network's tensors do not fit (missing "
                                   f"{missing[:3]}, unexpected {unexpected[:3]})", field="init")
-    wt = torch.from_numpy(class_weights(data["target"], classes.n_target_labels))
+    wt_np = class_weights(data["target"], classes.n_target_labels)
     wp_np = class_weights(data["part"], classes.n_part_labels)
     for a, b in classes.front_back_pairs():
         wp_np[[a, b]] *= pair_weight
+    for name, factor in extra.items():
+        if name in classes.targets:
+            wt_np[classes.target_label(name)] *= factor
+        else:
+            wp_np[classes.part_label(name)] *= factor
+    wt = torch.from_numpy(wt_np)
     wp = torch.from_numpy(wp_np)
     mirror = torch.tensor(classes.mirror_lut(), dtype=torch.long)
     steps_per_epoch = math.ceil(n / batch)
@@ -224,14 +260,16 @@ def train_dataset(root: Path, out: Path, *, epochs: int = 10, batch: int = 8, lr
                   seed: int = 0, max_steps: int | None = None, threads: int | None = None,
                   init: Path | None = None, widths: tuple[int, ...] | None = None,
                   coarse: bool | None = None, pair_weight: float = 1.0,
+                  class_weight: Mapping[str, float] | None = None,
                   progress: Callable[[int, int, str], None] | None = None) -> TrainResult:
     """Train on a dataset folder and write the checkpoint to ``out`` (plus ``.sha256``).
 
     ``init`` continues from a checkpoint (checked like any load); its training record is kept
     in the new one's ``meta["init"]``. ``widths``, ``coarse`` and ``pair_weight`` as in
-    :func:`train`.
+    :func:`train`, and so is ``class_weight``.
     """
     check_pair_weight(pair_weight)
+    extra = check_class_weight(class_weight)
     manifest, data = load_dataset(root)
     size = (int(manifest["size"][0]), int(manifest["size"][1]))
     start = load_model(init) if init is not None else None
@@ -242,13 +280,14 @@ def train_dataset(root: Path, out: Path, *, epochs: int = 10, batch: int = 8, lr
     net, res = train(data, epochs=epochs, batch=batch, lr=lr, seed=seed, max_steps=max_steps,
                      threads=threads, init=start.net if start is not None else None,
                      widths=widths, coarse=coarse, pair_weight=pair_weight,
-                     progress=progress)
+                     class_weight=extra, progress=progress)
     meta = {
         "data": [{"scenario": s["scenario"], "seed": s["seed"], "frames": s["frames"]}
                  for s in manifest["shards"]],
         "frames": len(data["rgb"]), "epochs": epochs, "batch": batch, "lr": lr, "seed": seed,
         "steps": len(res.losses), "params": res.params, "widths": list(net.widths),
         "coarse": net.coarse is not None, "pair_weight": float(pair_weight),
+        "class_weight": extra,
         "final_loss": float(np.mean(res.losses[-50:])), "train_seconds":
         time.perf_counter() - t0, "torch": str(torch.__version__),
     }

@@ -102,3 +102,13 @@ def test_errors_through_the_lsg_main(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert rc == 1
     err = json.loads(capsys.readouterr().out)["error"]
     assert err["type"] == "ModelNotFoundError" and "lsg perception train" in err["message"]
+
+
+def test_class_weight_argument_is_checked(tmp_path: Path) -> None:
+    for bad, why in (("tailgate", "class-weight must look like"),
+                     ("tailgate=two", "class-weight must look like"),
+                     ("bicycle=2", "bicycle"), ("tailgate=0", "tailgate")):
+        with pytest.raises(ValidationError, match=why):
+            run(["perception", "train", str(tmp_path), "--out", str(tmp_path / "m.pt"),
+                 "--class-weight", bad])
+        assert not (tmp_path / "m.pt").exists()

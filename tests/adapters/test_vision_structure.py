@@ -250,3 +250,34 @@ def test_one_vehicle_blob_is_one_vehicle_class() -> None:
     want[:, 12:20] = car
     np.testing.assert_array_equal(vehicle_majority(target, CS), want)
     assert house in got
+
+
+# ------------------------------------------------------------------ class-weighted training
+def _two_part_data() -> dict[str, np.ndarray]:
+    """Frames whose pixels are background, car or tailgate only."""
+    rng = np.random.default_rng(1)
+    on = rng.random((4, 24, 32)) < 0.5
+    part = np.where(on, CS.part_label("tailgate"), 0).astype(np.uint8)
+    return {"rgb": rng.integers(0, 255, (4, 24, 32, 3)).astype(np.uint8),
+            "depth": rng.uniform(1, 9, (4, 24, 32)).astype(np.float32),
+            "target": np.where(on, CS.target_label("car"), 0).astype(np.uint8), "part": part}
+
+
+def test_class_weight_reweights_only_the_named_class() -> None:
+    data = _two_part_data()
+
+    def losses(weights: dict[str, float] | None) -> list[float]:
+        out: list[float] = train(data, epochs=1, batch=2, seed=5, threads=1,
+                                 class_weight=weights)[1].losses
+        return out
+
+    base = losses(None)
+    # A weighted mean over pixels does not change with the weight of a label no pixel has:
+    # the same run, step for step (a factor on the wrong label would change it).
+    assert losses({"hood": 5.0, "truck": 5.0}) == base
+    assert losses({"tailgate": 5.0})[0] != pytest.approx(base[0])  # part head
+    assert losses({"car": 5.0})[0] != pytest.approx(base[0])  # target head
+    for bad in ({"bicycle": 2.0}, {"tailgate": 0.0}, {"tailgate": float("nan")},
+                {"tailgate": -1.0}):
+        with pytest.raises(ValidationError, match="class_weight"):
+            train(data, epochs=1, class_weight=bad)

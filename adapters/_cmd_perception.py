@@ -173,7 +173,7 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
 
     p = sub.add_parser("eval", help="mIoU of a checkpoint on a scene it never saw")
     p.add_argument("--model", default=None,
-                   help="checkpoint (default: the shipped models/segnet-sim-v3.pt)")
+                   help="checkpoint (default: the shipped models/segnet-sim-v4.pt)")
     p.add_argument("--scenario", required=True, help="scenario name")
     p.add_argument("--seed", type=int, required=True, help="scenario seed (not a training seed)")
     p.add_argument("--frames", type=int, default=None,
@@ -188,7 +188,7 @@ def register(commands: argparse._SubParsersAction,  # type: ignore[type-arg]
                    help="print one JSON object {miou, per_class, frames, ms_per_frame}")
     p.add_argument("--record", default=None,
                    help="also write the evaluation and the model's training record as JSON "
-                        "(the model card's data, e.g. models/segnet-sim-v3.json)")
+                        "(the model card's data, e.g. models/segnet-sim-v4.json)")
     p.set_defaults(handler=_cmd_eval)
 
 

@@ -27,13 +27,13 @@ __all__ = [
 ]
 
 MODEL_FORMAT = "lsg-segnet/1"
-SHIPPED_MODEL = Path(__file__).resolve().parents[2] / "models" / "segnet-sim-v3.pt"
+SHIPPED_MODEL = Path(__file__).resolve().parents[2] / "models" / "segnet-sim-v4.pt"
 """The checkpoint shipped in the repository (see ``models/README.md``)."""
 
 REBUILD_HINT = (
-    "rebuild it with `lsg perception dataset --scenario random --seeds 1-20 --out DATA`, "
-    "`lsg perception dataset --scenario small-city --seeds 1-6 --out DATA`, then the "
-    "`lsg perception train DATA --out models/segnet-sim-v3.pt --init ...` stages listed in "
+    "rebuild it with `lsg perception dataset --scenario random --seeds 1-40 --out DATA`, "
+    "`lsg perception dataset --scenario small-city --seeds 1-12 --out DATA`, then the "
+    "`lsg perception train DATA --out models/segnet-sim-v4.pt --init ...` stages listed in "
     "models/README.md"
 )
 

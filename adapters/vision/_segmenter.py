@@ -75,7 +75,7 @@ class LearnedSegmenter:
     ----------
     model
         Checkpoint path or a loaded model; ``None`` loads the shipped one
-        (``models/segnet-sim-v3.pt``).
+        (``models/segnet-sim-v4.pt``).
     min_area_px
         Part components smaller than this (at the frame's resolution) are dropped.
     min_confidence

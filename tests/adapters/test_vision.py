@@ -5,6 +5,8 @@ Needs the ``vision`` extra; skipped with the reason when it is absent.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -192,7 +194,13 @@ def test_shipped_model_loads_with_its_hash() -> None:
     m = load_model()
     assert m.classes == SIM_CLASSES
     assert SHIPPED_MODEL.stat().st_size < 5_000_000
-    assert SHIPPED_MODEL.name == "segnet-sim-v3.pt" and len(m.net.widths) == 5
+    assert SHIPPED_MODEL.name == "segnet-sim-v4.pt" and len(m.net.widths) == 5
+    # The file is the one the model card describes: its SHA-256 (hashed here, not by the
+    # code under test) is the one in the card's record, its sidecar and models/README.md.
+    digest = hashlib.sha256(SHIPPED_MODEL.read_bytes()).hexdigest()
+    assert json.loads(SHIPPED_MODEL.with_suffix(".json").read_text())["sha256"] == digest
+    assert SHIPPED_MODEL.with_suffix(".pt.sha256").read_text().split()[0] == digest
+    assert f"`{digest}`" in (SHIPPED_MODEL.parent / "README.md").read_text()
     v1 = load_model(SHIPPED_MODEL.with_name("segnet-sim-v1.pt"))  # the recipe's start
     assert v1.net.widths == (16, 32, 48) and v1.net.context is None
 

@@ -33,7 +33,7 @@ mission: $(VENV)/.mission-stamp
 	rm -rf missions/small-city
 	$(BIN)/lsg mission run small-city --seed 0 --out missions/small-city \
 		--then "visit front-bumper-1 in Level-0 of car-6" \
-		--then "visit tailgate-1 of truck-11" \
+		--then "visit tailgate-1 of truck-10" \
 		--then "return to base"
 
 lint: setup

@@ -301,6 +301,23 @@ class LocalGraphs:
         out.flags.writeable = False
         return out
 
+    def poses_of(self, indices: IntArray | Sequence[int]) -> FloatArray:
+        """k×7 positions and orientations of batch nodes (rows of :attr:`poses`), read for
+        these nodes alone: a batch of many graphs never builds :attr:`poses` for this."""
+        indices = np.asarray(indices, dtype=np.int64)
+        out = np.empty((len(indices), 7))
+        out[:, :3] = self.positions[indices]
+        rows = self._child_rows[indices]
+        kids = rows >= 0
+        if kids.all():
+            out[:, 3:] = self._children.orientations(rows)
+        else:
+            out[kids, 3:] = self._children.orientations(rows[kids])
+            ups = ~kids
+            out[ups, 3:] = self._parents.orientations(
+                self._parent_rows[self.graph_of[indices[ups]]])
+        return out
+
     def below(self) -> LocalGraphs:
         """The local graphs one layer down nested in this batch's children, in batch order
         (graph ``k`` of the result is nested in ``child_indices[k]``)."""

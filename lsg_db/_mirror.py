@@ -669,6 +669,10 @@ class Mirror:
     # in a single call, without a LocalGraph or a Python object per node. Read only, built
     # from the same columns as _build_local_graph (children and edges grouped by parent row,
     # alive at t); nothing above this block calls it. The rebuild and commits are unchanged.
+    #: From this many graphs on, a batch finds its nodes and edges in one pass over the layer's
+    #: columns (see :meth:`local_graphs_of_rows`).
+    MANY_GRAPHS = 48
+
     def local_graphs(self, layer: Layer, parents: Sequence[str], t: float | None = None
                      ) -> LocalGraphs:
         """The local graphs of ``layer`` nested in each of ``parents`` (distinct ids), live
@@ -689,29 +693,52 @@ class Mirror:
     def local_graphs_of_rows(self, layer: Layer, prows: npt.NDArray[np.int64],
                              t: float | None = None) -> LocalGraphs:
         """:meth:`local_graphs` for parents given as rows of the layer's parent table (the
-        edges are read on first use)."""
+        edges are read on first use).
+
+        A batch of many graphs (from :attr:`MANY_GRAPHS` on: every Pose graph of a mission,
+        say) finds its children and edges in one vectorised pass over the layer's columns
+        (parent row and graph row of every node and edge) instead of one group read per
+        graph; both ways give the same batch."""
         prows = np.array(prows, dtype=np.int64)  # a copy: it is made read-only below
         pcols = self.nodes[layer.parent_table]
         cols = self.nodes[layer.table]
         plist = prows.tolist()
-        if len(set(plist)) != len(plist):
-            raise ValidationError("a batch of local graphs names one parent twice")
         p = len(plist)
+        many = p >= self.MANY_GRAPHS
+        if many:
+            gnum = np.full(len(pcols) + 1, -1, dtype=np.int64)  # parent row -> graph; -1: none
+            gnum[prows] = np.arange(p, dtype=np.int64)
+            if int(np.count_nonzero(gnum >= 0)) != p:
+                raise ValidationError("a batch of local graphs names one parent twice")
+        elif len(set(plist)) != p:
+            raise ValidationError("a batch of local graphs names one parent twice")
         alive = _alive(pcols.times.values[prows], t)
         if not alive.all():
             dead = pcols.ids[plist[int(np.argmin(alive))]]
             when = "now" if t is None else f"at t={t:g}"
             raise UnknownNodeError(f"node {dead!r} is not alive {when}")
-        kids_of = self.children[layer]
-        kid_parts = [kids_of.get(r) for r in plist]
-        lens = [len(x) for x in kid_parts]
-        kids = np.concatenate(kid_parts) if p > 1 else kid_parts[0] if p else \
-            np.empty(0, dtype=np.int64)
-        kid_graph = np.repeat(np.arange(p, dtype=np.int64), lens)
-        if len(kids):
-            keep = _alive(cols.times.values[kids], t)
-            if not keep.all():
-                kids, kid_graph = kids[keep], kid_graph[keep]
+        if many:  # children: rows whose parent row is in the batch, by graph then row
+            # (np.take rather than [] on these long arrays: several times faster in numpy 2)
+            graph_of_row = np.take(gnum, cols.parents.rows.values)  # row -1 reads the -1
+            keep = graph_of_row >= 0
+            if len(keep):
+                keep &= _alive(cols.times.values, t)
+            kids = np.flatnonzero(keep).astype(np.int64, copy=False)
+            kid_graph = np.take(graph_of_row, kids)
+            if len(kids) and np.any(kid_graph[1:] < kid_graph[:-1]):
+                order = np.argsort(kid_graph, kind="stable")  # rows ascend within a graph
+                kids, kid_graph = np.take(kids, order), np.take(kid_graph, order)
+        else:
+            kids_of = self.children[layer]
+            kid_parts = [kids_of.get(r) for r in plist]
+            lens = [len(x) for x in kid_parts]
+            kids = np.concatenate(kid_parts) if p > 1 else kid_parts[0] if p else \
+                np.empty(0, dtype=np.int64)
+            kid_graph = np.repeat(np.arange(p, dtype=np.int64), lens)
+            if len(kids):
+                keep = _alive(cols.times.values[kids], t)
+                if not keep.all():
+                    kids, kid_graph = kids[keep], kid_graph[keep]
         counts = np.bincount(kid_graph, minlength=p) + 1
         start = np.zeros(p + 1, dtype=np.int64)
         np.cumsum(counts, out=start[1:])
@@ -721,9 +748,12 @@ class Mirror:
         # child k of the batch (in order) sits at k + (its graph number + 1)
         slots = np.arange(len(kids), dtype=np.int64) + kid_graph + 1
         child_rows[slots] = kids
-        positions = np.empty((n, 3))
-        positions[parent_slots] = pcols.position.values[prows]
-        positions[slots] = cols.position.values[kids]
+        at = np.empty(n, dtype=np.int64)  # slot -> row of [children's; parents'] positions
+        at[slots] = np.arange(len(kids), dtype=np.int64)
+        at[parent_slots] = np.arange(len(kids), len(kids) + p, dtype=np.int64)
+        positions = np.take(np.concatenate([np.take(cols.position.values, kids, axis=0),
+                                            np.take(pcols.position.values, prows, axis=0)]),
+                            at, axis=0)
         for array in (start, positions, child_rows, prows):
             array.flags.writeable = False
         below = None if layer.below is None else functools.partial(
@@ -731,34 +761,51 @@ class Mirror:
 
         def edges() -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64],
                              npt.NDArray[np.int8], FloatArray]:
-            # node codes -> batch indices, kept where both ends are in the edge's graph
-            codes = np.empty(n, dtype=np.int64)
-            codes[parent_slots] = pcols.number << ROW_BITS | prows
-            codes[slots] = cols.number << ROW_BITS | kids
             graph_of = np.repeat(np.arange(p, dtype=np.int64), counts)
             ecols = self.edges[layer]
-            edges_of = self.graph_edges[layer]
-            parts = [edges_of.get(r) for r in plist]
-            erows = np.concatenate(parts) if p else np.empty(0, dtype=np.int64)
-            egraph = np.repeat(np.arange(p, dtype=np.int64), [len(x) for x in parts])
-            order = np.argsort(codes, kind="stable")
-            ordered = codes[order]
-            eu = ecols.u.codes.values[erows]
-            ev = ecols.v.codes.values[erows]
-            last = max(n - 1, 0)
-            iu = np.minimum(np.searchsorted(ordered, eu), last)
-            iv = np.minimum(np.searchsorted(ordered, ev), last)
-            su, sv = order[iu], order[iv]
-            keep = (ordered[iu] == eu) & (ordered[iv] == ev) & (graph_of[su] == egraph) & (
-                graph_of[sv] == egraph) if n else np.zeros(len(erows), dtype=bool)
-            values = ecols.values.values[erows]
+            if many:  # the layer's edges whose graph is in the batch, by graph then row
+                egraph_all = np.take(gnum, ecols.graph.values)
+                su, sv = self._slots_of_ends(layer, ecols, prows, kids, slots, parent_slots)
+                # graph of each end (-2 for an end outside the batch: np.take reads the last)
+                graph_of_end = np.append(graph_of, -2)
+                keep = (egraph_all >= 0) & (np.take(graph_of_end, su) == egraph_all) & (
+                    np.take(graph_of_end, sv) == egraph_all)
+                erows = np.flatnonzero(keep).astype(np.int64, copy=False)
+                egraph = np.take(egraph_all, erows)
+                su, sv = np.take(su, erows), np.take(sv, erows)
+                if len(erows) and np.any(egraph[1:] < egraph[:-1]):
+                    order = np.argsort(egraph, kind="stable")
+                    erows, egraph = np.take(erows, order), np.take(egraph, order)
+                    su, sv = np.take(su, order), np.take(sv, order)
+                keep = np.ones(len(erows), dtype=bool)
+            else:  # node codes -> batch indices, kept where both ends are in the edge's graph
+                codes = np.empty(n, dtype=np.int64)
+                codes[parent_slots] = pcols.number << ROW_BITS | prows
+                codes[slots] = cols.number << ROW_BITS | kids
+                edges_of = self.graph_edges[layer]
+                parts = [edges_of.get(r) for r in plist]
+                erows = np.concatenate(parts) if p else np.empty(0, dtype=np.int64)
+                egraph = np.repeat(np.arange(p, dtype=np.int64), [len(x) for x in parts])
+                order = np.argsort(codes, kind="stable")
+                ordered = codes[order]
+                eu = ecols.u.codes.values[erows]
+                ev = ecols.v.codes.values[erows]
+                last = max(n - 1, 0)
+                iu = np.minimum(np.searchsorted(ordered, eu), last)
+                iv = np.minimum(np.searchsorted(ordered, ev), last)
+                su, sv = order[iu], order[iv]
+                keep = (ordered[iu] == eu) & (ordered[iv] == ev) & (graph_of[su] == egraph) & (
+                    graph_of[sv] == egraph) if n else np.zeros(len(erows), dtype=bool)
+            values = np.take(ecols.values.values, erows, axis=0)
             if t is not None:
                 keep &= values[:, 1] <= t
             edge_start = np.zeros(p + 1, dtype=np.int64)
             np.cumsum(np.bincount(egraph[keep], minlength=p), out=edge_start[1:])
-            edge_index = np.column_stack([su[keep], sv[keep]]).astype(np.int64)
-            kinds = np.ascontiguousarray(ecols.kind.values[erows][keep])
-            weights = np.ascontiguousarray(values[keep, 0])
+            if not keep.all():
+                erows, su, sv, values = erows[keep], su[keep], sv[keep], values[keep]
+            edge_index = np.column_stack([su, sv]).astype(np.int64, copy=False)
+            kinds = np.take(ecols.kind.values, erows)
+            weights = np.ascontiguousarray(values[:, 0])
             for array in (edge_start, edge_index, kinds, weights):
                 array.flags.writeable = False
             return edge_start, edge_index, kinds, weights
@@ -769,4 +816,29 @@ class Mirror:
             _labels=cols.labels.take, _label_codes=lambda rows: cols.labels.codes.values[rows],
             _below=below, _row_of=functools.partial(self._row_in, layer.table),
         )
+
+    def _slots_of_ends(self, layer: Layer, ecols: EdgeCols, prows: npt.NDArray[np.int64],
+                       kids: npt.NDArray[np.int64], slots: npt.NDArray[np.int64],
+                       parent_slots: npt.NDArray[np.int64]
+                       ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """Batch indices of both ends of every edge of ``layer`` (-1 where an end is not in
+        the batch), through one lookup table over the parent and child tables' rows."""
+        pcols = self.nodes[layer.parent_table]
+        cols = self.nodes[layer.table]
+        npar = len(pcols)
+        table = np.full(npar + len(cols) + 1, -1, dtype=np.int64)  # the last: other tables
+        table[prows] = parent_slots
+        table[npar + kids] = slots
+
+        def at(codes: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+            number, row = codes >> ROW_BITS, codes & ROW_MASK
+            mine = number == cols.number
+            index = row + mine * npar
+            other = ~mine & (number != pcols.number)
+            if other.any():
+                index[other] = len(table) - 1
+            return np.take(table, index)
+
+        return at(ecols.u.codes.values), at(ecols.v.codes.values)
+
     # =============================================================== end batch read accessors

@@ -33,7 +33,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -43,7 +43,6 @@ from scipy.spatial import cKDTree
 
 from lsg_db import (
     Layer,
-    LayerNodes,
     LocalGraph,
     LSGView,
     Status,
@@ -54,6 +53,7 @@ from lsg_db import (
 
 from ._batch import search_batches
 from ._route import NoRouteError, Place, PlanningError, Route, Segment
+from ._search import SearchSpace, search_space
 
 __all__ = ["localise", "plan_route", "shortest_path"]
 
@@ -78,14 +78,30 @@ def shortest_path(
     The parent (index 0) may be the source or the target, but is not passed through unless
     ``through_parent``. Raises :class:`NoRouteError` when no path exists.
     """
+    found = _astar(graph.neighbours, graph.positions, graph.is_metric, source, target,
+                   blocked=-1 if through_parent else 0)
+    if found is None:
+        a, b = graph.ids[source], graph.ids[target]
+        raise NoRouteError(
+            f"no path from {a!r} to {b!r} in the {graph.layer.name.title()} graph of "
+            f"{graph.parent!r}", layer=graph.layer, source=a, target=b,
+        )
+    return found
+
+
+def _astar(neighbours: Sequence[Sequence[tuple[int, float]]], positions: FloatArray,
+           metric: bool, source: int, target: int, *, blocked: int
+           ) -> tuple[list[int], float] | None:
+    """:func:`shortest_path` over adjacency lists (node -> (neighbour, length) pairs): the
+    path and its length, or None. ``blocked`` (a node, or -1) is never passed through. The
+    result does not depend on the order of the lists (the heap's keys order every pop)."""
     if source == target:
         return [source], 0.0
-    neighbours = graph.neighbours
     n = len(neighbours)
     h: list[float] | None = None
-    if graph.is_metric and n > 64:  # on small graphs the heuristic costs more than it saves
-        goal = graph.positions[target]
-        h = np.sqrt(((graph.positions - goal) ** 2).sum(axis=1)).tolist()
+    if metric and n > 64:  # on small graphs the heuristic costs more than it saves
+        goal = positions[target]
+        h = np.sqrt(((positions - goal) ** 2).sum(axis=1)).tolist()
     inf = math.inf
     dist = [inf] * n
     prev = [-1] * n
@@ -93,7 +109,6 @@ def shortest_path(
     dist[source] = 0.0
     # ties go to the deeper node (-g), which keeps A* on grids from fanning out
     heap: list[tuple[float, float, int]] = [(h[source] if h else 0.0, 0.0, source)]
-    blocked = -1 if through_parent else 0
     pop, push = heapq.heappop, heapq.heappush
     while heap:
         _, _, u = pop(heap)
@@ -118,11 +133,7 @@ def shortest_path(
                     prev[v] = u
                     push(heap, (nd + h[v], -nd, v))
     if dist[target] == inf:
-        a, b = graph.ids[source], graph.ids[target]
-        raise NoRouteError(
-            f"no path from {a!r} to {b!r} in the {graph.layer.name.title()} graph of "
-            f"{graph.parent!r}", layer=graph.layer, source=a, target=b,
-        )
+        return None
     path = [target]
     while path[-1] != source:
         path.append(prev[path[-1]])
@@ -132,23 +143,11 @@ def shortest_path(
 
 @dataclass(frozen=True)
 class _PoseIndex:
-    """Point ``k`` of ``tree`` is pose ``rows[k]`` of ``poses`` (the view's Pose nodes), child
-    ``rank[k]`` of its level's pose graph (siblings in creation order, as the graph lists
-    them), so that naming it builds one Pose graph, not the id of every pose."""
+    """The view poses of the inspected targets: ``nearest(point)`` gives the distance to the
+    nearest and its number, ``place(number)`` its (target, level, pose) ids."""
 
-    tree: cKDTree
-    rows: npt.NDArray[np.int64]
-    rank: npt.NDArray[np.int64]
-    poses: LayerNodes
-    levels: LayerNodes
-    targets: LayerNodes
-
-    def place(self, view: LSGView, k: int) -> tuple[str, str, str]:
-        """(target, level, pose) ids of point ``k``."""
-        row = int(self.rows[k])
-        level = int(self.poses.parent_index[row])
-        return (self.targets.id_of(int(self.levels.parent_index[level])),
-                self.levels.id_of(level), self.poses.id_of(row))
+    nearest: Callable[[FloatArray], tuple[float, int]]
+    place: Callable[[int], tuple[str, str, str]]
 
 
 def _build_levels(view: LSGView) -> dict[str, list[tuple[str, str]]]:
@@ -168,9 +167,30 @@ def _levels(view: LSGView) -> dict[str, list[tuple[str, str]]]:
     return levels
 
 
+def _tree(points: FloatArray) -> Callable[[FloatArray], tuple[float, int]]:
+    # an unbalanced tree with larger leaves builds ~3x faster and answers as fast here
+    tree = cKDTree(points, leafsize=64, balanced_tree=False, compact_nodes=False)
+
+    def nearest(point: FloatArray) -> tuple[float, int]:
+        distance, i = tree.query(point)
+        return float(distance), int(i)
+
+    return nearest
+
+
 def _build_pose_index(view: LSGView) -> _PoseIndex | None:
-    """Every view pose (of every level) of the inspected targets, from the layers' node arrays
-    (:meth:`lsg_db.LSGView.layer_nodes`): no local graph and no Python object per pose."""
+    """Every view pose (of every level) of the inspected targets: for the live graph from the
+    kept search space (:mod:`planner._search`, which holds every Pose graph already; searched
+    through the graphs' bounding boxes, :class:`planner._search.ViewPoses`), for a past view
+    from the layers' node arrays (:meth:`lsg_db.LSGView.layer_nodes`) in a KD-tree; no local
+    graph and no Python object per pose either way."""
+    if view.t is None:
+        try:
+            space = search_space(view)
+        except UnknownNodeError:  # no agent: no Target graph to read the graphs through
+            space = None
+        if space is not None:
+            return _pose_index_of_space(view, space)
     targets = view.layer_nodes(Layer.TARGET)
     levels = view.layer_nodes(Layer.LEVEL)
     poses = view.layer_nodes(Layer.POSE)
@@ -187,16 +207,31 @@ def _build_pose_index(view: LSGView) -> _PoseIndex | None:
         return None
     # target by target, each target's levels in creation order, each level's poses in order
     rows = rows[np.lexsort((rows, level_of[rows], target_of[rows]))]
-    # every alive pose of a kept level is kept: its rank among them is its place in the graph
-    level = level_of[rows]
-    starts = np.flatnonzero(np.concatenate(([True], level[1:] != level[:-1])))
-    rank = np.arange(len(rows)) - np.repeat(starts, np.diff(np.append(starts, len(rows))))
     rows.flags.writeable = False
-    rank.flags.writeable = False
-    # an unbalanced tree with larger leaves builds ~3x faster and answers as fast here
-    tree = cKDTree(poses.positions[rows], leafsize=64, balanced_tree=False,
-                   compact_nodes=False)
-    return _PoseIndex(tree, rows, rank, poses, levels, targets)
+
+    def place(k: int) -> tuple[str, str, str]:
+        row = int(rows[k])
+        level = int(poses.parent_index[row])
+        return (targets.id_of(int(levels.parent_index[level])), levels.id_of(level),
+                poses.id_of(row))
+
+    return _PoseIndex(_tree(poses.positions[rows]), place)
+
+
+def _pose_index_of_space(view: LSGView, space: SearchSpace) -> _PoseIndex | None:
+    """The pose index over the kept Pose graphs."""
+    targets = view.layer_nodes(Layer.TARGET)
+    ids = space.levels.parent_ids
+    statuses = targets.statuses
+    if targets.ids != ids:  # every alive target is a child of the agent: in the same order
+        index = targets.index
+        statuses = tuple(statuses[index[t]] if t in index else Status.DETECTED for t in ids)
+    inspected = np.fromiter((s is Status.INSPECTED for s in statuses), dtype=bool,
+                            count=len(ids))
+    poses = space.view_poses(inspected)
+    if poses is None:
+        return None
+    return _PoseIndex(poses.nearest, space.place)
 
 
 def _pose_index(view: LSGView) -> _PoseIndex | None:
@@ -290,10 +325,10 @@ def localise(view: LSGView, position: Sequence[float], *, snap_radius: float = 1
     index = _pose_index(view)
     if index is None:
         return Place(xyz)
-    distance, i = index.tree.query(p)
+    distance, i = index.nearest(p)
     if distance > snap_radius:
         return Place(xyz, distance=float(distance))
-    target, level, pose = index.place(view, int(i))
+    target, level, pose = index.place(int(i))
     return Place(xyz, target=target, level=level, pose=pose, distance=float(distance))
 
 
@@ -327,6 +362,8 @@ class _Planner:
         self.found: dict[tuple[str, str], int] = {}  # (level, pose) -> index in its batch
         self.batch_ns = 0
         self.levels: dict[str, list[tuple[str, str]]] | None = None
+        # live views: every Level and Pose graph, kept (batches 0 and 1 of ``batches``)
+        self.space: SearchSpace | None = None
 
     # -------------------------------------------------------------- helpers
     def level0(self, target: str) -> str:
@@ -350,6 +387,21 @@ class _Planner:
         t0 = time.perf_counter_ns()
         code = _lcode(layer)
         todo = [q for q in dict.fromkeys(parents) if (code, q) not in self.slots]
+        if todo and not self.batches and self.view.t is None:
+            self.space = search_space(self.view)
+            self.batches.extend(self.space.batches)
+        space = self.space
+        if todo and space is not None and layer in space.graph_of:
+            b = 0 if layer is Layer.POSE else 1
+            number = space.graph_of[layer]
+            rest = []
+            for q in todo:
+                k = number.get(q)
+                if k is None:  # not a graph of the kept ones: read below, as its own batch
+                    rest.append(q)
+                else:
+                    self.slots[(code, q)] = (b, k)
+            todo = rest
         if todo:
             kept = _batches(self.view)
             key = (code, *todo)
@@ -375,14 +427,27 @@ class _Planner:
     def index(self, layer: Layer, parent: str, node: str) -> int:
         if layer is Layer.POSE:
             known = self.found.get((parent, node))
+            if known is None and self.space is not None:
+                known = self.space.found.get((parent, node))
             if known is not None:
                 return known
         g, k = self.graph(layer, parent)
         try:
-            return int(g.index_of(k, node))
+            i = int(g.index_of(k, node))
         except KeyError:
             raise PlanningError(f"{node!r} is not in the {layer.name.title()} graph "
                                 f"of {parent!r}") from None
+        if layer is Layer.POSE:
+            self.remember_index(parent, node, i)
+        return i
+
+    def remember_index(self, level: str, node: str, i: int) -> None:
+        """Keep the batch index of a node of ``level``'s Pose graph: for this question, and
+        for later ones when it is in the kept search space (whose batches do not change)."""
+        if self.space is not None and self.slots[("P", level)][0] < 2:
+            self.space.found[(level, node)] = i
+        else:
+            self.found[(level, node)] = i
 
     def nearest_pose(self, level: str, point: FloatArray) -> str:
         if self.batched:
@@ -409,7 +474,7 @@ class _Planner:
         """7-D pose of a view pose of ``parent``'s Pose graph."""
         if self.batched:
             g, _ = self.graph(Layer.POSE, parent)
-            pose: FloatArray = g.poses[self.index(Layer.POSE, parent, node)]
+            pose: FloatArray = g.poses_of([self.index(Layer.POSE, parent, node)])[0]
             return pose
         return self.view.local_graph(Layer.POSE, parent).pose_of(node)
 
@@ -486,31 +551,57 @@ class _Planner:
         t0 = time.perf_counter_ns()
         ops, self.ops = self.ops, []
         todo = [op for op in ops if op[0] == "walk"]
-        found = search_batches(self.batches, [
-            (self.slots[(op[1][0], op[1][1])][0], op[3], op[4]) for op in todo],
-            self.view.derived(_SEARCH_GRAPHS, lambda _view: {}))
-        steps: dict[int, _Step] = {}
+        walks = [(self.slots[(op[1][0], op[1][1])][0], op[3], op[4]) for op in todo]
+        kept = 2 if self.space is not None else 0  # batches 0 and 1: the kept search space
+        found: list[tuple[list[int], float] | None] = [None] * len(walks)
+        if self.space is not None:
+            mine = [k for k, w in enumerate(walks) if w[0] < kept]
+            for k, hit in zip(mine, self.space.search([walks[k] for k in mine]), strict=True):
+                found[k] = hit
+        rest = [k for k, w in enumerate(walks) if w[0] >= kept]
+        if rest:
+            hits = search_batches(self.batches, [walks[k] for k in rest],
+                                  self.view.derived(_SEARCH_GRAPHS, lambda _view: {}))
+            for k, hit in zip(rest, hits, strict=True):
+                found[k] = hit
         for op, hit in zip(todo, found, strict=True):
-            (_, parent, source, target), remember, layer = op[1], op[2], op[5]
             if hit is None:
+                (_, parent, source, target), layer = op[1], op[5]
                 raise NoRouteError(
                     f"no path from {source!r} to {target!r} in the {layer.name.title()} graph "
                     f"of {parent!r}", layer=layer, source=source, target=target)
-            g, k = self.graph(layer, parent)
-            path, length = hit
-            top = int(g.start[k])
-            nodes = tuple(g.ids(path))
-            if layer is Layer.POSE:
-                rows = [i for i in path if i != top]
-                block = g.poses[rows] if rows else np.empty((0, 7))
-                block_ids = tuple(x for i, x in zip(path, nodes, strict=True) if i != top)
-            else:
-                block, block_ids = np.empty((0, 7)), ()
-            block.flags.writeable = False
-            step = _Step(nodes, float(length), g.size(k), g.order(k), block, block_ids)
-            if remember:
-                self.walks[op[1]] = step
-            steps[id(op)] = step
+        # ids and poses of every path's nodes read in one call per batch, then cut up
+        by_batch: dict[int, list[int]] = {}
+        for k, w in enumerate(walks):
+            by_batch.setdefault(w[0], []).append(k)
+        steps: dict[int, _Step] = {}
+        for b, ks in by_batch.items():
+            g = self.batches[b]
+            paths = [found[k][0] for k in ks]  # type: ignore[index]
+            flat = [i for path in paths for i in path]
+            ids = g.ids(flat)
+            poses = g.poses_of(flat) if g.layer is Layer.POSE else None
+            at = 0
+            for k, path in zip(ks, paths, strict=True):
+                op = todo[k]
+                end = at + len(path)
+                nodes = tuple(ids[at:end])
+                q = self.slots[(op[1][0], op[1][1])][1]
+                if poses is not None:  # the parent only ever at an end of a walk
+                    top = int(g.start[q])
+                    lo = at + (path[0] == top)
+                    hi = end - (path[-1] == top and len(path) > 1)
+                    block = poses[lo:hi] if hi > lo else np.empty((0, 7))
+                    block_ids = tuple(ids[lo:hi])
+                else:
+                    block, block_ids = np.empty((0, 7)), ()
+                block.flags.writeable = False
+                step = _Step(nodes, float(found[k][1]), g.size(q), g.order(q),  # type: ignore[index]
+                             block, block_ids)
+                if op[2]:
+                    self.walks[op[1]] = step
+                steps[id(op)] = step
+                at = end
         self.batch_ns += time.perf_counter_ns() - t0
         moves = sum(1 for op in ops if op[0] in ("walk", "step")) or 1
         share = self.batch_ns / moves / 1e6  # the batch's time, shared by its moves
@@ -563,15 +654,21 @@ class _Planner:
     def landmarks(self, source: str, target: str) -> tuple[list[str], Segment]:
         start = time.perf_counter_ns()
         graph = self.view.local_graph(Layer.TARGET)
-        try:
-            path, length = shortest_path(graph, graph.index[source], graph.index[target])
-        except NoRouteError:
+        i, j = graph.index[source], graph.index[target]
+        if self.batched and self.view.t is None:  # the kept adjacency lists (same route)
+            space = search_space(self.view)
+            found = _astar(space.target_neighbours, graph.positions, space.target_metric, i, j,
+                           blocked=0)
+        else:
+            found = _astar(graph.neighbours, graph.positions, graph.is_metric, i, j, blocked=0)
+        if found is None:
             raise NoRouteError(
                 f"no route from {source!r} to {target!r} in the Target graph: no chain of "
                 f"traversal edges links them (a traversal edge appears when one inspected "
                 f"target is seen while exploring around the other)",
                 layer=Layer.TARGET, source=source, target=target,
-            ) from None
+            )
+        path, length = found
         nodes = tuple(graph.ids[k] for k in path)
         return list(nodes), Segment(Layer.TARGET, graph.parent, nodes, float(length),
                                     (time.perf_counter_ns() - start) / 1e6, graph.size,
@@ -651,7 +748,7 @@ class _Planner:
         self.batch_ns += time.perf_counter_ns() - t0
         ids: list[str] = g.ids(found)
         for q, node, i in zip(levels, ids, found.tolist(), strict=True):
-            self.found[(q, node)] = i  # where walk() and position() find it again
+            self.remember_index(q, node, i)  # where walk() and position() find it again
         return ids
 
     def cross(self, route: Sequence[str], targets: LocalGraph, fallback: FloatArray) -> bool:

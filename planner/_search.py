@@ -1,0 +1,351 @@
+"""Every Level and Pose graph of a live view, kept as one search structure for all questions.
+
+A question that crosses many landmarks walks many small local graphs. Reading them as a batch
+per question and building a search graph for it costs milliseconds (most of a cold question);
+this module reads *every* Level and Pose graph of the view once, as two
+:class:`lsg_db.LocalGraphs` batches (the agent's Target graph, then the graphs one and two
+layers down, through :meth:`lsg_db.LocalGraphs.below`: no node id is looked up), and builds one
+directed search graph over all of them in CSR arrays. It is kept with the view's graph
+(:meth:`lsg_db.LSGView.derived`), so a commit drops it like the planner's other values.
+
+Layout: the nodes of local graph ``p`` of a batch are one contiguous *block*, in
+:class:`lsg_db.LocalGraph` order (its parent first, then its children), followed by one more
+node, the parent's *source copy*. The parent itself only receives the graph's edges and the
+copy only sends them, so a walk may start or end at the parent but never passes through it
+(the rule of :func:`planner.shortest_path`). Block-local numbers are thus the graph's own node
+indices, with ``order`` for the source copy. Parallel edges stay as parallel arcs (a search
+takes the shortest); symbolic edges carry no length and are left out; self-loops are dropped.
+
+A question's walks are searched together: the blocks they use are cut out of the CSR arrays
+into one small graph and searched by one call of scipy's C Dijkstra (a handful of walks, a
+question asked again, go through a Python Dijkstra over the block alone instead). Lengths are
+summed along the path from the source as :func:`planner.shortest_path` sums them; between
+paths of equal length the choice may differ from it.
+"""
+
+from __future__ import annotations
+
+import functools
+import heapq
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy import sparse
+from scipy.sparse import csgraph
+
+from lsg_db import Layer, LocalGraphs, LSGView
+
+__all__ = ["SearchSpace", "ViewPoses", "search_space"]
+
+IntArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
+_NAME = "planner/search-space"
+_FEW = 4  # walks searched in Python, block by block, rather than by one scipy call
+Found = tuple[list[int], float] | None
+
+
+class SearchSpace:
+    """Every Level and Pose graph of one view, and the search graph over them.
+
+    Attributes
+    ----------
+    poses, levels
+        The batches: every Pose graph of the view's alive levels of alive targets, and every
+        Level graph of its alive targets (graph ``k`` of ``levels`` nested in the target
+        ``levels.parent_ids[k]``).
+    graph_of
+        Per layer (``Layer.POSE``, ``Layer.LEVEL``): parent id -> graph number in its batch.
+    indptr, indices, weights
+        The search graph (CSR): the blocks of ``poses`` then those of ``levels``.
+    block_start
+        Per batch (0: poses, 1: levels), the first search node of each graph's block (one
+        entry more than graphs: the end of the last block).
+    """
+
+    def __init__(self, view: LSGView) -> None:
+        targets = view.local_graphs(Layer.TARGET, [view.agent])
+        levels = targets.below()
+        poses = levels.below()
+        self.targets = targets
+        self.poses = poses
+        self.levels = levels
+        self.batches: tuple[LocalGraphs, LocalGraphs] = (poses, levels)
+        self.graph_of: dict[Layer, dict[str, int]] = {
+            Layer.POSE: {q: k for k, q in enumerate(poses.parent_ids)},
+            Layer.LEVEL: {q: k for k, q in enumerate(levels.parent_ids)},
+        }
+        starts, srcs, dsts, ws = [], [], [], []
+        base = 0
+        for batch in self.batches:
+            src, dst, w, block = _arcs(batch, base)
+            srcs.append(src)
+            dsts.append(dst)
+            ws.append(w)
+            starts.append(block)
+            base = int(block[-1])
+        src, dst, w = np.concatenate(srcs), np.concatenate(dsts), np.concatenate(ws)
+        # group the arcs by source: a stable sort (the arcs come in runs of ascending
+        # sources, which it merges in linear time); parallel arcs stay, the search takes
+        # the shortest
+        order = np.argsort(src, kind="stable")
+        indptr = np.zeros(base + 1, dtype=np.int64)
+        np.cumsum(np.bincount(src, minlength=base), out=indptr[1:])
+        self.indptr = indptr
+        self.indices = np.take(dst, order)  # int32, as scipy's CSR keeps them
+        self.weights = np.take(w, order)
+        self.block_start: tuple[IntArray, IntArray] = (starts[0], starts[1])
+        self.nodes = base
+        self._lists: dict[int, tuple[list[int], list[int], list[float]]] = {}
+        #: (level, pose) -> batch index in :attr:`poses`, as questions find them
+        self.found: dict[tuple[str, str], int] = {}
+        for array in (self.indptr, self.indices, self.weights, *self.block_start):
+            array.flags.writeable = False
+
+    @functools.cached_property
+    def target_neighbours(self) -> tuple[list[tuple[int, float]], ...]:
+        """The Target graph's adjacency lists, as :attr:`lsg_db.LocalGraph.neighbours` has
+        them (weighted and traversal edges, both ways; in another order)."""
+        g = self.targets
+        keep = np.flatnonzero(g.edge_kind != 0)
+        u = np.take(g.edge_index[:, 0], keep)
+        v = np.take(g.edge_index[:, 1], keep)
+        w = np.take(g.edge_weight, keep)
+        a, c, ww = np.concatenate([u, v]), np.concatenate([v, u]), np.concatenate([w, w])
+        order = np.argsort(a, kind="stable")
+        bounds = np.searchsorted(a[order], np.arange(len(g.positions) + 1)).tolist()
+        pairs = list(zip(c[order].tolist(), ww[order].tolist(), strict=True))
+        return tuple(pairs[bounds[i] : bounds[i + 1]] for i in range(len(g.positions)))
+
+    @functools.cached_property
+    def target_metric(self) -> bool:
+        """:attr:`lsg_db.LocalGraph.is_metric` of the Target graph."""
+        g = self.targets
+        keep = g.edge_kind != 0
+        if not keep.any():
+            return True
+        ij = g.edge_index[keep]
+        straight = np.linalg.norm(g.positions[ij[:, 0]] - g.positions[ij[:, 1]], axis=1)
+        return bool(np.all(g.edge_weight[keep] >= straight - 1e-9))
+
+    def view_poses(self, inspected: npt.NDArray[np.bool_]) -> ViewPoses | None:
+        """The view poses of the targets flagged in ``inspected`` (by graph of
+        :attr:`levels`) as a :class:`ViewPoses` index (None: there are none)."""
+        levels, poses = self.levels, self.poses
+        target_of_graph = np.take(levels.graph_of, levels.child_indices)  # pose graph -> target
+        counts = np.diff(poses.start) - 1  # children of each pose graph
+        graphs = np.flatnonzero(np.take(inspected, target_of_graph) & (counts > 0))
+        if not len(graphs):
+            return None
+        return ViewPoses(poses.positions, poses.start[graphs] + 1, poses.start[graphs + 1])
+
+    def place(self, i: int) -> tuple[str, str, str]:
+        """(target, level, pose) ids of view pose ``i`` of :attr:`poses`."""
+        g = int(self.poses.graph_of[i])
+        level = self.poses.parent_ids[g]
+        target = self.levels.parent_ids[int(self.levels.graph_of[self.levels.child_indices[g]])]
+        return target, level, self.poses.id_of(i)
+
+    def block(self, b: int, p: int) -> tuple[int, int]:
+        """First and end search node of graph ``p`` of batch ``b`` (its source copy is the
+        last node of the block)."""
+        starts = self.block_start[b]
+        return int(starts[p]), int(starts[p + 1])
+
+    def search(self, walks: Sequence[tuple[int, int, int]]) -> list[Found]:
+        """Shortest paths for ``walks`` (batch number, source, target: batch node indices of
+        one graph): per walk the path (batch node indices, source first) and its length, or
+        None where no path joins the two."""
+        out: list[Found] = [None] * len(walks)
+        todo: list[tuple[int, int, int, int, int]] = []  # walk, b, p, local source, target
+        for k, (b, s, t) in enumerate(walks):
+            if s == t:
+                out[k] = ([s], 0.0)
+                continue
+            g = self.batches[b]
+            p = int(g.graph_of[t])
+            lo = int(g.start[p])
+            # a walk from the parent leaves from its source copy (block-local ``order``)
+            ls = int(g.start[p + 1]) - lo if s == lo else s - lo
+            todo.append((k, b, p, ls, t - lo))
+        if not todo:
+            return out
+        if len(todo) <= _FEW:
+            for k, b, p, ls, lt in todo:
+                out[k] = self._one(b, p, ls, lt)
+            return out
+        blocks = list(dict.fromkeys((b, p) for _, b, p, _, _ in todo))
+        at = {bp: i for i, bp in enumerate(blocks)}
+        matrix, first = self._subgraph(blocks)
+        sources = list(dict.fromkeys(int(first[at[(b, p)]]) + ls for _, b, p, ls, _ in todo))
+        row = {s: r for r, s in enumerate(sources)}
+        dist, pred = csgraph.dijkstra(matrix, directed=True, indices=sources,
+                                      return_predecessors=True)
+        for k, b, p, ls, lt in todo:
+            f = int(first[at[(b, p)]])
+            r = row[f + ls]
+            d = float(dist[r, f + lt])
+            if not math.isfinite(d):
+                continue
+            n = int(first[at[(b, p)] + 1]) - f
+            back = pred[r, f : f + n].tolist()
+            path = [lt]
+            j = lt
+            while j != ls:
+                j = back[j] - f
+                path.append(j)
+            out[k] = (self._to_batch(b, p, path), d)
+        return out
+
+    def _to_batch(self, b: int, p: int, path: list[int]) -> list[int]:
+        """Block-local path (target first) -> batch indices, source first; the source copy
+        is the parent itself."""
+        g = self.batches[b]
+        lo = int(g.start[p])
+        order = int(g.start[p + 1]) - lo
+        path.reverse()
+        if path[0] == order:
+            path[0] = 0
+        return [lo + j for j in path]
+
+    def _subgraph(self, blocks: list[tuple[int, int]]) -> tuple[Any, IntArray]:
+        """The search graph cut down to ``blocks`` (in that order) and the first node of each
+        block in it (one entry more: the node count)."""
+        los = np.fromiter((self.block_start[b][p] for b, p in blocks), dtype=np.int64,
+                          count=len(blocks))
+        his = np.fromiter((self.block_start[b][p + 1] for b, p in blocks), dtype=np.int64,
+                          count=len(blocks))
+        sizes = his - los
+        first = np.zeros(len(blocks) + 1, dtype=np.int64)
+        np.cumsum(sizes, out=first[1:])
+        m = int(first[-1])
+        rows = np.arange(m, dtype=np.int64) + np.repeat(los - first[:-1], sizes)
+        indptr = self.indptr
+        lengths = indptr[rows + 1] - indptr[rows]
+        sub_ptr = np.zeros(m + 1, dtype=np.int64)
+        np.cumsum(lengths, out=sub_ptr[1:])
+        a0, a1 = indptr[los], indptr[his]
+        counts = a1 - a0
+        arcs = np.arange(int(sub_ptr[-1]), dtype=np.int64) + np.repeat(
+            a0 - sub_ptr[first[:-1]], counts)
+        shift = np.repeat(los - first[:-1], counts).astype(np.int32)
+        matrix = sparse.csr_matrix((self.weights[arcs], self.indices[arcs] - shift,
+                                    sub_ptr.astype(np.int32)), shape=(m, m))
+        return matrix, first
+
+    def _one(self, b: int, p: int, source: int, target: int) -> Found:
+        """Dijkstra over one block in Python (block-local numbers) until ``target`` is
+        settled."""
+        lo, hi = self.block(b, p)
+        lists = self._lists.get(lo)
+        if lists is None:
+            a0, a1 = int(self.indptr[lo]), int(self.indptr[hi])
+            lists = self._lists[lo] = ((self.indptr[lo : hi + 1] - a0).tolist(),
+                                       (self.indices[a0:a1] - lo).tolist(),
+                                       self.weights[a0:a1].tolist())
+        ptr, idx, data = lists
+        dist = {source: 0.0}
+        prev: dict[int, int] = {}
+        done: set[int] = set()
+        heap = [(0.0, source)]
+        pop, push = heapq.heappop, heapq.heappush
+        while heap:
+            d, u = pop(heap)
+            if u == target:
+                path = [u]
+                while path[-1] != source:
+                    path.append(prev[path[-1]])
+                return self._to_batch(b, p, path), d
+            if u in done:
+                continue
+            done.add(u)
+            for e in range(ptr[u], ptr[u + 1]):
+                v = idx[e]
+                nd = d + data[e]
+                if nd < dist.get(v, math.inf):
+                    dist[v] = nd
+                    prev[v] = u
+                    push(heap, (nd, v))
+        return None
+
+
+class ViewPoses:
+    """The nearest of many view poses, exactly, without a KD-tree to build: the poses are
+    whole local graphs (contiguous runs ``lo[k]`` to ``hi[k] - 1`` of ``positions``), each
+    with its bounding box. A query bounds its distance to every box at once, measures the
+    poses of the nearest box, then those of every box that could hold a nearer one.
+
+    (A KD-tree over the 120,000 poses of a 1,000-target LSG costs ~10 ms to build, about a
+    quarter of the first question after opening; the boxes cost ~1 ms, a query ~30 us.)
+    """
+
+    def __init__(self, positions: FloatArray, lo: IntArray, hi: IntArray) -> None:
+        self.positions = positions
+        self.lo, self.hi = lo, hi
+        counts = hi - lo
+        firsts = np.zeros(len(lo), dtype=np.int64)
+        np.cumsum(counts[:-1], out=firsts[1:])
+        rows = np.arange(int(counts.sum()), dtype=np.int64) + np.repeat(lo - firsts, counts)
+        box_lo, box_hi = np.empty((len(lo), 3)), np.empty((len(lo), 3))
+        for axis in range(3):  # 1-D reductions: numpy reduces (n, 3) along axis 0 slowly
+            column = np.take(positions[:, axis], rows)
+            box_lo[:, axis] = np.minimum.reduceat(column, firsts)
+            box_hi[:, axis] = np.maximum.reduceat(column, firsts)
+        self.box_lo, self.box_hi = box_lo, box_hi
+
+    def nearest(self, point: FloatArray) -> tuple[float, int]:
+        """Distance to the nearest view pose and its index in ``positions`` (between poses
+        at the same distance, the first in order)."""
+        gap = np.maximum(np.maximum(self.box_lo - point, point - self.box_hi), 0.0)
+        bound = np.einsum("ij,ij->i", gap, gap)  # squared distance to each box, at least
+        k = int(np.argmin(bound))
+        lo, hi = int(self.lo[k]), int(self.hi[k])
+        diff = self.positions[lo:hi] - point
+        best = float(np.einsum("ij,ij->i", diff, diff).min())
+        # the boxes that may hold a pose as near (a margin for rounding: more is only slower)
+        boxes = np.flatnonzero(bound <= best * (1.0 + 1e-9) + 1e-12)
+        counts = self.hi[boxes] - self.lo[boxes]
+        firsts = np.cumsum(counts) - counts
+        rows = np.arange(int(counts.sum()), dtype=np.int64) + np.repeat(
+            self.lo[boxes] - firsts, counts)
+        diff = np.take(self.positions, rows, axis=0) - point
+        d2 = np.einsum("ij,ij->i", diff, diff)
+        i = int(np.argmin(d2))
+        return math.sqrt(float(d2[i])), int(rows[i])
+
+
+def _arcs(g: LocalGraphs, base: int
+          ) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.int32], FloatArray, IntArray]:
+    """The arcs of a batch's weighted and traversal edges in search-node numbers (from
+    ``base``): sources, targets, lengths, and each graph's first search node (one entry
+    more: the end of the last block)."""
+    p = len(g)
+    start = g.start
+    block = base + start + np.arange(p + 1, dtype=np.int64)  # each earlier graph adds a copy
+    w = g.edge_weight
+    keep = np.flatnonzero((g.edge_kind != 0) & (w == w) & (g.edge_index[:, 0] !=
+                                                           g.edge_index[:, 1]))
+    u, v = np.take(g.edge_index[:, 0], keep), np.take(g.edge_index[:, 1], keep)
+    w = np.take(w, keep)
+    graph_of = g.graph_of
+    gu, gv = np.take(graph_of, u), np.take(graph_of, v)
+    nu, nv = u + gu + base, v + gv + base  # node i of graph p: base + i + p
+    is_parent = np.zeros(len(g.positions), dtype=bool)
+    is_parent[start[:-1]] = True
+    # an arc out of a parent leaves from its source copy, the last node of its block
+    su, sv = nu.copy(), nv.copy()
+    up = np.take(is_parent, u)
+    su[up] = np.take(block, gu[up] + 1) - 1
+    vp = np.take(is_parent, v)
+    sv[vp] = np.take(block, gv[vp] + 1) - 1
+    src = np.concatenate([su, sv]).astype(np.int32)
+    dst = np.concatenate([nv, nu]).astype(np.int32)
+    return src, dst, np.concatenate([w, w]), block
+
+
+def search_space(view: LSGView) -> SearchSpace:
+    """The view's :class:`SearchSpace`, built on first use and kept with its graph."""
+    space: SearchSpace = view.derived(_NAME, SearchSpace)
+    return space

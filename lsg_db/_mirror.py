@@ -837,7 +837,8 @@ class Mirror:
             other = ~mine & (number != pcols.number)
             if other.any():
                 index[other] = len(table) - 1
-            return np.take(table, index)
+            found: npt.NDArray[np.int64] = np.take(table, index)
+            return found
 
         return at(ecols.u.codes.values), at(ecols.v.codes.values)
 

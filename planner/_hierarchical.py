@@ -379,6 +379,14 @@ class _Planner:
                 return node
         return levels[0][0]
 
+    def kept(self) -> SearchSpace | None:
+        """The view's kept search space (batched planning over a live view), as batches 0
+        and 1 of :attr:`batches`; None otherwise."""
+        if self.space is None and self.batched and not self.batches and self.view.t is None:
+            self.space = search_space(self.view)
+            self.batches.extend(self.space.batches)
+        return self.space
+
     def prefetch(self, layer: Layer, parents: Sequence[str]) -> None:
         """Read the local graphs of ``layer`` in ``parents`` (those not read yet) as one
         batch (batched planning only)."""
@@ -387,13 +395,10 @@ class _Planner:
         t0 = time.perf_counter_ns()
         code = _lcode(layer)
         todo = [q for q in dict.fromkeys(parents) if (code, q) not in self.slots]
-        if todo and not self.batches and self.view.t is None:
-            self.space = search_space(self.view)
-            self.batches.extend(self.space.batches)
-        space = self.space
-        if todo and space is not None and layer in space.graph_of:
-            b = 0 if layer is Layer.POSE else 1
-            number = space.graph_of[layer]
+        space = self.kept() if todo else None
+        if space is not None and code in space.graph_of:
+            b = 0 if code == "P" else 1
+            number = space.graph_of[code]
             rest = []
             for q in todo:
                 k = number.get(q)
@@ -551,12 +556,14 @@ class _Planner:
         t0 = time.perf_counter_ns()
         ops, self.ops = self.ops, []
         todo = [op for op in ops if op[0] == "walk"]
-        walks = [(self.slots[(op[1][0], op[1][1])][0], op[3], op[4]) for op in todo]
+        slots = [self.slots[(op[1][0], op[1][1])] for op in todo]
+        walks = [(b, op[3], op[4]) for (b, _), op in zip(slots, todo, strict=True)]
         kept = 2 if self.space is not None else 0  # batches 0 and 1: the kept search space
         found: list[tuple[list[int], float] | None] = [None] * len(walks)
         if self.space is not None:
             mine = [k for k, w in enumerate(walks) if w[0] < kept]
-            for k, hit in zip(mine, self.space.search([walks[k] for k in mine]), strict=True):
+            for k, hit in zip(mine, self.space.search([(*slots[k], todo[k][3], todo[k][4])
+                                                       for k in mine]), strict=True):
                 found[k] = hit
         rest = [k for k, w in enumerate(walks) if w[0] >= kept]
         if rest:
@@ -575,28 +582,38 @@ class _Planner:
         for k, w in enumerate(walks):
             by_batch.setdefault(w[0], []).append(k)
         steps: dict[int, _Step] = {}
+        space = self.space
+        empty = np.empty((0, 7))
+        empty.flags.writeable = False
         for b, ks in by_batch.items():
             g = self.batches[b]
+            if space is not None and b < kept:  # |N|, |E| and first nodes as Python lists
+                starts, sizes, orders = space.starts[b], space.sizes[b], space.orders[b]
+            else:
+                starts = g.start.tolist()
+                sizes = np.diff(g.edge_start).tolist()
+                orders = np.diff(g.start).tolist()
             paths = [found[k][0] for k in ks]  # type: ignore[index]
             flat = [i for path in paths for i in path]
             ids = g.ids(flat)
             poses = g.poses_of(flat) if g.layer is Layer.POSE else None
+            if poses is not None:
+                poses.flags.writeable = False  # the blocks below are views of it
             at = 0
             for k, path in zip(ks, paths, strict=True):
                 op = todo[k]
                 end = at + len(path)
                 nodes = tuple(ids[at:end])
-                q = self.slots[(op[1][0], op[1][1])][1]
+                q = slots[k][1]
                 if poses is not None:  # the parent only ever at an end of a walk
-                    top = int(g.start[q])
+                    top = starts[q]
                     lo = at + (path[0] == top)
                     hi = end - (path[-1] == top and len(path) > 1)
-                    block = poses[lo:hi] if hi > lo else np.empty((0, 7))
+                    block = poses[lo:hi] if hi > lo else empty
                     block_ids = tuple(ids[lo:hi])
                 else:
-                    block, block_ids = np.empty((0, 7)), ()
-                block.flags.writeable = False
-                step = _Step(nodes, float(found[k][1]), g.size(q), g.order(q),  # type: ignore[index]
+                    block, block_ids = empty, ()
+                step = _Step(nodes, found[k][1], sizes[q], orders[q],  # type: ignore[index]
                              block, block_ids)
                 if op[2]:
                     self.walks[op[1]] = step
@@ -622,8 +639,10 @@ class _Planner:
         self.here = None
 
     # -------------------------------------------------------------- moves
-    def leave(self, place: Place, toward: FloatArray) -> str:
-        """From the robot's pose to the Level-0 view pose of its target nearest ``toward``."""
+    def leave(self, place: Place, toward: FloatArray | None, exit_pose: str | None = None
+              ) -> str:
+        """From the robot's pose to the Level-0 view pose of its target nearest ``toward``
+        (or to ``exit_pose``, found so already)."""
         assert place.target is not None and place.level is not None and place.pose is not None
         level0 = self.level0(place.target)
         start = place.pose
@@ -631,7 +650,9 @@ class _Planner:
             self.walk(Layer.POSE, place.level, place.pose, place.level)
             self.walk(Layer.LEVEL, place.target, place.level, level0, remember=True)
             start = level0
-        exit_pose = self.nearest_pose(level0, toward)
+        if exit_pose is None:
+            assert toward is not None
+            exit_pose = self.nearest_pose(level0, toward)
         self.walk(Layer.POSE, level0, start, exit_pose, remember=start == level0)
         return exit_pose
 
@@ -678,6 +699,11 @@ class _Planner:
         """Leave the current target, follow the landmark route (its Target-layer ``segment``)
         and cross the intermediate landmarks; returns the entry view pose of the last one."""
         targets = self.view.local_graph(Layer.TARGET)
+        space = self.kept() if self.expand_landmarks else None
+        if space is not None:
+            entry = self.through_kept(place, route, segment, targets, space)
+            if entry is not None:
+                return entry
         fallback = np.asarray(place.position)
         self.leave(place, targets.position_of(route[1]))
         self.add_segment(segment)
@@ -702,6 +728,33 @@ class _Planner:
                     level0, targets.position_of(route[k + 1]))
             self.walk(Layer.POSE, level0, entry, exit_pose, remember=True)
         return self.nearest_pose(self.level0(route[-1]), self.current_position(fallback))
+
+    def through_kept(self, place: Place, route: list[str], segment: Segment,
+                     targets: LocalGraph, space: SearchSpace) -> str | None:
+        """:meth:`through` over the kept search space: every hand-over of the landmark
+        route (the exit pose of each target toward the next, the entry pose of the next
+        nearest that exit) from the space's memo or two vectorised steps, then the walks
+        across the landmarks with their batch indices known. None (nothing done) when a
+        Level-0 on the way is not in the space."""
+        level0s = [self.level0(t) for t in route]
+        number = space.graph_of["P"]
+        graphs = [number.get(q) for q in level0s]
+        if any(g is None for g in graphs):
+            return None
+        index = targets.index
+        positions = np.take(targets.positions, [index[t] for t in route], axis=0)
+        hand = space.handovers(route, graphs, level0s, positions)  # type: ignore[arg-type]
+        flat = [i for pair in hand for i in pair]
+        ids = space.poses.ids(flat)
+        for k in range(len(hand)):  # where walk() and position() find them again
+            space.found[(level0s[k], ids[2 * k])] = flat[2 * k]
+            space.found[(level0s[k + 1], ids[2 * k + 1])] = flat[2 * k + 1]
+        self.leave(place, None, ids[0])
+        self.add_segment(segment)
+        for k in range(1, len(route) - 1):
+            self.walk(Layer.POSE, level0s[k], ids[2 * k - 1], ids[2 * k], remember=True,
+                      at=(flat[2 * k - 1], flat[2 * k]))
+        return ids[-1]
 
     def prefetch_route(self, place: Place, route: Sequence[str], goal_level: str | None
                        ) -> None:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import functools
 import heapq
+import itertools
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -37,6 +38,8 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from lsg_db import Layer, LocalGraphs, LSGView
+
+from ._route import PlanningError
 
 __all__ = ["SearchSpace", "ViewPoses", "search_space"]
 
@@ -52,12 +55,15 @@ class SearchSpace:
 
     Attributes
     ----------
+    targets
+        The agent's Target graph, as a batch of one.
     poses, levels
         The batches: every Pose graph of the view's alive levels of alive targets, and every
         Level graph of its alive targets (graph ``k`` of ``levels`` nested in the target
         ``levels.parent_ids[k]``).
     graph_of
-        Per layer (``Layer.POSE``, ``Layer.LEVEL``): parent id -> graph number in its batch.
+        Per layer code (``"P"``: Pose, ``"L"``: Level): parent id -> graph number in its
+        batch.
     indptr, indices, weights
         The search graph (CSR): the blocks of ``poses`` then those of ``levels``.
     block_start
@@ -73,10 +79,17 @@ class SearchSpace:
         self.poses = poses
         self.levels = levels
         self.batches: tuple[LocalGraphs, LocalGraphs] = (poses, levels)
-        self.graph_of: dict[Layer, dict[str, int]] = {
-            Layer.POSE: {q: k for k, q in enumerate(poses.parent_ids)},
-            Layer.LEVEL: {q: k for k, q in enumerate(levels.parent_ids)},
+        self.graph_of: dict[str, dict[str, int]] = {  # by layer code: "P" Pose, "L" Level
+            "P": {q: k for k, q in enumerate(poses.parent_ids)},
+            "L": {q: k for k, q in enumerate(levels.parent_ids)},
         }
+        #: per batch: each graph's first node, |N| and |E| as Python lists (hot lookups)
+        self.starts = (poses.start.tolist(), levels.start.tolist())
+        self.orders = tuple(np.diff(g.start).tolist() for g in self.batches)
+        self.sizes = tuple(np.diff(g.edge_start).tolist() for g in self.batches)
+        #: (target, next target) -> (exit pose of the first's Level-0 nearest the next
+        #: target, entry pose of the next's Level-0 nearest that exit), batch indices
+        self.handover: dict[tuple[str, str], tuple[int, int]] = {}
         starts, srcs, dsts, ws = [], [], [], []
         base = 0
         for batch in self.batches:
@@ -97,6 +110,7 @@ class SearchSpace:
         self.indices = np.take(dst, order)  # int32, as scipy's CSR keeps them
         self.weights = np.take(w, order)
         self.block_start: tuple[IntArray, IntArray] = (starts[0], starts[1])
+        self.block_lists = (starts[0].tolist(), starts[1].tolist())
         self.nodes = base
         self._lists: dict[int, tuple[list[int], list[int], list[float]]] = {}
         #: (level, pose) -> batch index in :attr:`poses`, as questions find them
@@ -141,6 +155,48 @@ class SearchSpace:
             return None
         return ViewPoses(poses.positions, poses.start[graphs] + 1, poses.start[graphs + 1])
 
+    def nearest_children(self, graphs: Sequence[int], points: FloatArray,
+                         levels: Sequence[str]) -> IntArray:
+        """Per Pose graph ``graphs[k]`` (of :attr:`poses`), its child nearest ``points[k]``
+        (batch indices; the first of several at the same distance, as ``np.argmin`` over the
+        graph's children gives). ``levels`` names the graphs for the error when one has no
+        children."""
+        start = self.starts[0]
+        lo = np.fromiter((start[g] + 1 for g in graphs), dtype=np.int64, count=len(graphs))
+        hi = np.fromiter((start[g + 1] for g in graphs), dtype=np.int64, count=len(graphs))
+        counts = hi - lo
+        if not counts.all():
+            raise PlanningError(f"level {levels[int(np.argmin(counts))]!r} has no view poses")
+        width = int(counts.max())
+        offsets = np.arange(width, dtype=np.int64)
+        valid = offsets < counts[:, None]
+        index = np.where(valid, lo[:, None] + offsets, lo[:, None]).ravel()
+        diff = np.take(self.poses.positions, index, axis=0) - np.repeat(points, width, axis=0)
+        d = np.einsum("ij,ij->i", diff, diff).reshape(len(graphs), width)  # as argmin's input
+        d[~valid] = np.inf
+        out: IntArray = lo + np.argmin(d, axis=1)
+        return out
+
+    def handovers(self, route: Sequence[str], graphs: Sequence[int], levels: Sequence[str],
+                  positions: FloatArray) -> list[tuple[int, int]]:
+        """:attr:`handover` for each consecutive pair of the landmark ``route`` (target ids,
+        their Level-0 Pose graphs ``graphs`` named ``levels``, their ``positions``), the
+        missing ones found in two vectorised steps and kept."""
+        pairs = list(itertools.pairwise(route))
+        known = self.handover
+        out = [known.get(pair) for pair in pairs]
+        todo = [k for k, h in enumerate(out) if h is None]
+        if todo:
+            exits = self.nearest_children([graphs[k] for k in todo], positions[[k + 1 for k in
+                                                                                 todo]],
+                                          [levels[k] for k in todo])
+            entries = self.nearest_children([graphs[k + 1] for k in todo],
+                                            np.take(self.poses.positions, exits, axis=0),
+                                            [levels[k + 1] for k in todo])
+            for k, e, n in zip(todo, exits.tolist(), entries.tolist(), strict=True):
+                out[k] = known[pairs[k]] = (e, n)
+        return out  # type: ignore[return-value]
+
     def place(self, i: int) -> tuple[str, str, str]:
         """(target, level, pose) ids of view pose ``i`` of :attr:`poses`."""
         g = int(self.poses.graph_of[i])
@@ -154,57 +210,68 @@ class SearchSpace:
         starts = self.block_start[b]
         return int(starts[p]), int(starts[p + 1])
 
-    def search(self, walks: Sequence[tuple[int, int, int]]) -> list[Found]:
-        """Shortest paths for ``walks`` (batch number, source, target: batch node indices of
-        one graph): per walk the path (batch node indices, source first) and its length, or
-        None where no path joins the two."""
+    def search(self, walks: Sequence[tuple[int, int, int, int]]) -> list[Found]:
+        """Shortest paths for ``walks`` (batch number, graph number, source, target: batch
+        node indices of that graph): per walk the path (batch node indices, source first)
+        and its length, or None where no path joins the two."""
         out: list[Found] = [None] * len(walks)
         todo: list[tuple[int, int, int, int, int]] = []  # walk, b, p, local source, target
-        for k, (b, s, t) in enumerate(walks):
+        for k, (b, p, s, t) in enumerate(walks):
             if s == t:
                 out[k] = ([s], 0.0)
                 continue
-            g = self.batches[b]
-            p = int(g.graph_of[t])
-            lo = int(g.start[p])
+            lo = self.starts[b][p]
             # a walk from the parent leaves from its source copy (block-local ``order``)
-            ls = int(g.start[p + 1]) - lo if s == lo else s - lo
-            todo.append((k, b, p, ls, t - lo))
-        if not todo:
-            return out
+            todo.append((k, b, p, self.orders[b][p] if s == lo else s - lo, t - lo))
         if len(todo) <= _FEW:
             for k, b, p, ls, lt in todo:
                 out[k] = self._one(b, p, ls, lt)
             return out
-        blocks = list(dict.fromkeys((b, p) for _, b, p, _, _ in todo))
-        at = {bp: i for i, bp in enumerate(blocks)}
-        matrix, first = self._subgraph(blocks)
-        sources = list(dict.fromkeys(int(first[at[(b, p)]]) + ls for _, b, p, ls, _ in todo))
-        row = {s: r for r, s in enumerate(sources)}
-        dist, pred = csgraph.dijkstra(matrix, directed=True, indices=sources,
-                                      return_predecessors=True)
-        for k, b, p, ls, lt in todo:
-            f = int(first[at[(b, p)]])
-            r = row[f + ls]
-            d = float(dist[r, f + lt])
-            if not math.isfinite(d):
-                continue
-            n = int(first[at[(b, p)] + 1]) - f
-            back = pred[r, f : f + n].tolist()
-            path = [lt]
-            j = lt
-            while j != ls:
-                j = back[j] - f
-                path.append(j)
-            out[k] = (self._to_batch(b, p, path), d)
+        # rounds of one source per block: the blocks are disjoint, so one scipy call with
+        # ``min_only`` grows each source's own tree
+        rounds: list[dict[tuple[int, int], int]] = []
+        for _, b, p, ls, _ in todo:
+            for sources in rounds:
+                have = sources.get((b, p))
+                if have is None or have == ls:
+                    sources[(b, p)] = ls
+                    break
+            else:
+                rounds.append({(b, p): ls})
+        for sources in rounds:
+            blocks = list(sources)
+            matrix, first = self._subgraph(blocks)
+            at = {bp: f for bp, f in zip(blocks, first.tolist(), strict=False)}
+            dist, pred, _ = csgraph.dijkstra(
+                matrix, directed=True, min_only=True, return_predecessors=True,
+                indices=[at[bp] + ls for bp, ls in sources.items()])
+            back = pred.tolist()
+            far = dist.tolist()
+            for k, b, p, ls, lt in todo:
+                if out[k] is not None or sources.get((b, p)) != ls:
+                    continue
+                f = at[(b, p)]
+                d = far[f + lt]
+                if d == math.inf:
+                    continue
+                lo = self.starts[b][p]
+                path = [lo + lt]
+                j = f + lt
+                source = f + ls
+                while j != source:
+                    j = back[j]
+                    path.append(lo + j - f)
+                if ls == self.orders[b][p]:  # the source copy: the parent itself
+                    path[-1] = lo
+                path.reverse()
+                out[k] = (path, d)
         return out
 
     def _to_batch(self, b: int, p: int, path: list[int]) -> list[int]:
         """Block-local path (target first) -> batch indices, source first; the source copy
         is the parent itself."""
-        g = self.batches[b]
-        lo = int(g.start[p])
-        order = int(g.start[p + 1]) - lo
+        lo = self.starts[b][p]
+        order = self.orders[b][p]
         path.reverse()
         if path[0] == order:
             path[0] = 0
@@ -213,25 +280,30 @@ class SearchSpace:
     def _subgraph(self, blocks: list[tuple[int, int]]) -> tuple[Any, IntArray]:
         """The search graph cut down to ``blocks`` (in that order) and the first node of each
         block in it (one entry more: the node count)."""
-        los = np.fromiter((self.block_start[b][p] for b, p in blocks), dtype=np.int64,
-                          count=len(blocks))
-        his = np.fromiter((self.block_start[b][p + 1] for b, p in blocks), dtype=np.int64,
+        starts = self.block_lists
+        los = np.fromiter((starts[b][p] for b, p in blocks), dtype=np.int64, count=len(blocks))
+        his = np.fromiter((starts[b][p + 1] for b, p in blocks), dtype=np.int64,
                           count=len(blocks))
         sizes = his - los
         first = np.zeros(len(blocks) + 1, dtype=np.int64)
         np.cumsum(sizes, out=first[1:])
         m = int(first[-1])
-        rows = np.arange(m, dtype=np.int64) + np.repeat(los - first[:-1], sizes)
-        indptr = self.indptr
-        lengths = indptr[rows + 1] - indptr[rows]
-        sub_ptr = np.zeros(m + 1, dtype=np.int64)
-        np.cumsum(lengths, out=sub_ptr[1:])
-        a0, a1 = indptr[los], indptr[his]
+        shift = los - first[:-1]
+        rows = np.arange(m + 1, dtype=np.int64)
+        rows[:-1] += np.repeat(shift, sizes)
+        rows[-1] = his[-1]
+        indptr = np.take(self.indptr, rows)  # arcs of each row, still in the whole graph
+        a0, a1 = np.take(self.indptr, los), np.take(self.indptr, his)
         counts = a1 - a0
-        arcs = np.arange(int(sub_ptr[-1]), dtype=np.int64) + np.repeat(
-            a0 - sub_ptr[first[:-1]], counts)
-        shift = np.repeat(los - first[:-1], counts).astype(np.int32)
-        matrix = sparse.csr_matrix((self.weights[arcs], self.indices[arcs] - shift,
+        arc_first = np.zeros(len(blocks), dtype=np.int64)
+        np.cumsum(counts[:-1], out=arc_first[1:])
+        cut = np.repeat(a0 - arc_first, sizes)  # how far each row's arcs move down
+        sub_ptr = indptr
+        sub_ptr[:-1] -= cut
+        sub_ptr[-1] = int(arc_first[-1] + counts[-1])
+        arcs = np.arange(int(sub_ptr[-1]), dtype=np.int64) + np.repeat(a0 - arc_first, counts)
+        indices = np.take(self.indices, arcs) - np.repeat(shift, counts).astype(np.int32)
+        matrix = sparse.csr_matrix((np.take(self.weights, arcs), indices,
                                     sub_ptr.astype(np.int32)), shape=(m, m))
         return matrix, first
 

@@ -238,9 +238,18 @@ def first_child(path: Path, query: Query, *, grammar_first: bool) -> dict[str, A
     open_s = (time.perf_counter_ns() - t0) / 1e9
     try:
         _, times = hp_query(store, query)
+        # what the first question spent on the planner's kept search space (every Level
+        # and Pose graph of the view, built once per graph version): built again, apart
+        from planner._search import SearchSpace
+
+        c0, t0 = time.process_time_ns(), time.perf_counter_ns()
+        SearchSpace(store)
+        space_ms = (time.perf_counter_ns() - t0) / 1e6
+        space_cpu_ms = (time.process_time_ns() - c0) / 1e6
     finally:
         store.close()
-    return {"open_s": open_s, "grammar_ms": grammar_ms, **times}
+    return {"open_s": open_s, "grammar_ms": grammar_ms, "search_space_ms": space_ms,
+            "search_space_cpu_ms": space_cpu_ms, **times}
 
 
 def hp_first(path: Path, queries: list[Query]) -> dict[str, Any]:
@@ -259,6 +268,9 @@ def hp_first(path: Path, queries: list[Query]) -> dict[str, Any]:
             "p50_with_grammar_load": statistics.median(r["total"] for r in loading),
             "grammar_ms_p50": statistics.median(r["grammar_ms"] for r in main),
             "open_s": statistics.median(r["open_s"] for r in main),
+            "search_space_ms": statistics.median(r["search_space_ms"] for r in main),
+            "search_space_cpu_ms": statistics.median(r["search_space_cpu_ms"] for r in main),
+            "cpu_p50": statistics.median(r["cpu_total"] for r in main),
             "stages_p50": {k: statistics.median(r[k] for r in main)
                            for k in ("parse", "resolve", "plan")},
             "stages_with_grammar_load_p50": {k: statistics.median(r[k] for r in loading)
@@ -735,6 +747,10 @@ def print_tables(result: dict[str, Any]) -> None:
         print(f"{'':>7} first in a fresh process (open {r['hp_first']['open_s']:.2f} s, grammar "
             f"loaded at process start in {r['hp_first']['grammar_ms_p50']:.1f} ms): "
             + ", ".join(f"{k} {v:.1f}" for k, v in r["hp_first"]["stages_p50"].items())
+            + f" (plan includes building the kept search space: built apart "
+            f"{r['hp_first']['search_space_ms']:.1f} ms, CPU "
+            f"{r['hp_first']['search_space_cpu_ms']:.1f}); first p50 in CPU time "
+            f"{r['hp_first']['cpu_p50']:.1f}"
             + f"; first with the grammar load in the question "
             f"{r['hp_first']['p50_with_grammar_load']:.1f}"
             + f"; cold later in the session (after {hp['settle_questions']} other questions) "

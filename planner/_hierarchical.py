@@ -66,6 +66,7 @@ _LEVELS = "planner/levels"
 _BATCHES = "planner/graph-batches"
 _SEARCH_GRAPHS = "planner/search-graphs"
 _BATCHES_KEPT = 64
+_ROUTES_KEPT = 4096  # landmark routes kept with the search space
 
 
 def shortest_path(
@@ -678,8 +679,15 @@ class _Planner:
         i, j = graph.index[source], graph.index[target]
         if self.batched and self.view.t is None:  # the kept adjacency lists (same route)
             space = search_space(self.view)
-            found = _astar(space.target_neighbours, graph.positions, space.target_metric, i, j,
-                           blocked=0)
+            routes = space.routes
+            found = routes.get((i, j))
+            if found is None:
+                found = _astar(space.target_neighbours, graph.positions, space.target_metric,
+                               i, j, blocked=0)
+                if found is not None:
+                    routes[(i, j)] = found
+                    while len(routes) > _ROUTES_KEPT:  # the oldest first
+                        del routes[next(iter(routes))]
         else:
             found = _astar(graph.neighbours, graph.positions, graph.is_metric, i, j, blocked=0)
         if found is None:
@@ -741,6 +749,9 @@ class _Planner:
         graphs = [number.get(q) for q in level0s]
         if any(g is None for g in graphs):
             return None
+        slots = self.slots
+        for q, g in zip(level0s, graphs, strict=True):
+            slots[("P", q)] = (0, g)  # type: ignore[assignment]
         index = targets.index
         positions = np.take(targets.positions, [index[t] for t in route], axis=0)
         hand = space.handovers(route, graphs, level0s, positions)  # type: ignore[arg-type]

@@ -36,6 +36,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import sparse
 from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
 
 from lsg_db import Layer, LocalGraphs, LSGView
 
@@ -90,6 +91,8 @@ class SearchSpace:
         #: (target, next target) -> (exit pose of the first's Level-0 nearest the next
         #: target, entry pose of the next's Level-0 nearest that exit), batch indices
         self.handover: dict[tuple[str, str], tuple[int, int]] = {}
+        #: (source, target) Target-graph indices -> landmark route (indices) and length
+        self.routes: dict[tuple[int, int], tuple[list[int], float]] = {}
         starts, srcs, dsts, ws = [], [], [], []
         base = 0
         for batch in self.batches:
@@ -344,13 +347,14 @@ class SearchSpace:
 
 
 class ViewPoses:
-    """The nearest of many view poses, exactly, without a KD-tree to build: the poses are
-    whole local graphs (contiguous runs ``lo[k]`` to ``hi[k] - 1`` of ``positions``), each
-    with its bounding box. A query bounds its distance to every box at once, measures the
-    poses of the nearest box, then those of every box that could hold a nearer one.
+    """The nearest of many view poses, exactly, without a KD-tree over every pose: the poses
+    are whole local graphs (contiguous runs ``lo[k]`` to ``hi[k] - 1`` of ``positions``),
+    each with its bounding box, and a KD-tree over the boxes' centres. A query measures the
+    poses of every box whose centre lies within the distance to the nearest centre plus
+    twice the largest box's half-diagonal (the only boxes that can hold the nearest pose).
 
     (A KD-tree over the 120,000 poses of a 1,000-target LSG costs ~10 ms to build, about a
-    quarter of the first question after opening; the boxes cost ~1 ms, a query ~30 us.)
+    quarter of the first question after opening; this one ~1 ms.)
     """
 
     def __init__(self, positions: FloatArray, lo: IntArray, hi: IntArray) -> None:
@@ -365,27 +369,31 @@ class ViewPoses:
             column = np.take(positions[:, axis], rows)
             box_lo[:, axis] = np.minimum.reduceat(column, firsts)
             box_hi[:, axis] = np.maximum.reduceat(column, firsts)
-        self.box_lo, self.box_hi = box_lo, box_hi
+        self.reach = float(np.linalg.norm(box_hi - box_lo, axis=1).max()) / 2.0
+        self.tree = cKDTree((box_lo + box_hi) / 2.0)
+
+    def _closest(self, boxes: Sequence[int], point: FloatArray) -> tuple[float, int]:
+        """Squared distance to the nearest pose of ``boxes`` (ascending) and its index."""
+        lo, hi = self.lo[boxes], self.hi[boxes]
+        counts = hi - lo
+        firsts = np.cumsum(counts) - counts
+        rows = np.arange(int(counts.sum()), dtype=np.int64) + np.repeat(lo - firsts, counts)
+        diff = np.take(self.positions, rows, axis=0) - point
+        d2 = np.einsum("ij,ij->i", diff, diff)
+        i = int(np.argmin(d2))
+        return float(d2[i]), int(rows[i])
 
     def nearest(self, point: FloatArray) -> tuple[float, int]:
         """Distance to the nearest view pose and its index in ``positions`` (between poses
         at the same distance, the first in order)."""
-        gap = np.maximum(np.maximum(self.box_lo - point, point - self.box_hi), 0.0)
-        bound = np.einsum("ij,ij->i", gap, gap)  # squared distance to each box, at least
-        k = int(np.argmin(bound))
-        lo, hi = int(self.lo[k]), int(self.hi[k])
-        diff = self.positions[lo:hi] - point
-        best = float(np.einsum("ij,ij->i", diff, diff).min())
-        # the boxes that may hold a pose as near (a margin for rounding: more is only slower)
-        boxes = np.flatnonzero(bound <= best * (1.0 + 1e-9) + 1e-12)
-        counts = self.hi[boxes] - self.lo[boxes]
-        firsts = np.cumsum(counts) - counts
-        rows = np.arange(int(counts.sum()), dtype=np.int64) + np.repeat(
-            self.lo[boxes] - firsts, counts)
-        diff = np.take(self.positions, rows, axis=0) - point
-        d2 = np.einsum("ij,ij->i", diff, diff)
-        i = int(np.argmin(d2))
-        return math.sqrt(float(d2[i])), int(rows[i])
+        # the box with the nearest centre c holds a pose within |c - point| + reach; every box
+        # with a pose that near has its centre within that plus reach (a margin for
+        # rounding: more boxes are only slower)
+        centre, _ = self.tree.query(point)
+        radius = (float(centre) + 2.0 * self.reach) * (1.0 + 1e-9) + 1e-9
+        boxes = sorted(self.tree.query_ball_point(point, radius))
+        d2, i = self._closest(boxes, point)
+        return math.sqrt(d2), i
 
 
 def _arcs(g: LocalGraphs, base: int

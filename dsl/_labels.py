@@ -10,8 +10,9 @@ equal to it ignoring case.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -20,7 +21,7 @@ import pyarrow.compute as pc
 
 from lsg_db import Layer, LSGView, Status, Terminal
 
-__all__ = ["LABEL_INDEX", "LabelIndex", "Labels", "LevelIndex", "RowLabels"]
+__all__ = ["LABEL_INDEX", "LabelIndex", "Labels", "LevelIndex", "RowLabels", "ScopedLabels"]
 
 #: The label index's name among a view's derived values (:meth:`lsg_db.LSGView.derived`).
 LABEL_INDEX = "dsl/label-index"
@@ -64,6 +65,73 @@ class Labels:
     def labels(self) -> list[str]:
         return list(self.by_label)
 
+    def every(self) -> list[Any]:
+        """Every value, grouped by label (labels in order of first appearance)."""
+        return [value for values in self.by_label.values() for value in values]
+
+
+class _Scope(Protocol):
+    """What :class:`ScopedLabels` reads: :class:`lsg_db.LabelsUnder`."""
+
+    def __len__(self) -> int: ...
+
+    def find(self, label: str) -> npt.NDArray[np.int64]: ...
+
+    def case_twins(self, label: str) -> tuple[str, ...]: ...
+
+    @property
+    def labels(self) -> tuple[str, ...]: ...
+
+
+class ScopedLabels:
+    """The labels of the nodes under one node (a target's levels, a level's poses or
+    features), looked up in the store's dictionary-coded label column
+    (:meth:`lsg_db.LSGView.labels_under`) one label at a time: the exact spelling by its code,
+    then the one label of the scope equal to it ignoring case. Values (Terminals) are made by
+    ``make(i)`` from the position of each node found, only for the labels looked up."""
+
+    __slots__ = ("_made", "_make", "_scope")
+
+    def __init__(self, scope: _Scope, make: Callable[[int], Any]) -> None:
+        self._scope = scope
+        self._make = make
+        self._made: dict[str, list[Any]] = {}
+
+    def __len__(self) -> int:
+        return len(self._scope)
+
+    def get(self, label: str) -> list[Any]:
+        made = self._made.get(label)
+        if made is None:
+            found = self._scope.find(label)
+            if not len(found):
+                twins = self._scope.case_twins(label)
+                if len(twins) == 1:
+                    found = self._scope.find(twins[0])
+            made = self._made[label] = [self._make(i) for i in found.tolist()]
+        return made
+
+    def key(self, label: str) -> str | None:
+        """The label as the scope spells it: itself, or the one label equal to it ignoring
+        case."""
+        if len(self._scope.find(label)):
+            return label
+        keys = self._scope.case_twins(label)
+        return keys[0] if len(keys) == 1 else None
+
+    def twins(self, label: str) -> list[str]:
+        """The labels equal to ``label`` only ignoring case, when there are several (else [])."""
+        if self.key(label) is not None:
+            return []
+        return sorted(self._scope.case_twins(label))
+
+    def labels(self) -> list[str]:
+        return list(self._scope.labels)
+
+    def every(self) -> list[Any]:
+        """Every value, grouped by label (labels in order of first appearance)."""
+        return [value for label in self._scope.labels for value in self.get(label)]
+
 
 class RowLabels(Labels):
     """label -> row numbers, turned into values (Terminals) only for the labels looked up: the
@@ -90,10 +158,10 @@ class RowLabels(Labels):
 
 @dataclass(slots=True)
 class LevelIndex:
-    """Poses and features of one level."""
+    """Poses and features of one level (or of the whole mission)."""
 
-    poses: Labels = field(default_factory=Labels)
-    features: Labels = field(default_factory=Labels)
+    poses: Labels | ScopedLabels = field(default_factory=Labels)
+    features: Labels | ScopedLabels = field(default_factory=Labels)
 
 
 class LabelIndex:
@@ -115,7 +183,7 @@ class LabelIndex:
             self.targets.add(label, node_id)
         self.target_ids: tuple[str, ...] = graph.ids[1:]
         self.positions: dict[str, np.ndarray[Any, Any]] = {}
-        self._levels: dict[str, Labels] = {}
+        self._levels: dict[str, ScopedLabels] = {}
         self._level_parent: dict[str, str] = {}
         self._contents: dict[str, LevelIndex] = {}
         self._all_levels: Labels | None = None
@@ -123,16 +191,17 @@ class LabelIndex:
         self._pruned: set[str] | None = None
 
     # --- per scope
-    def levels_of(self, target: str) -> Labels:
+    def levels_of(self, target: str) -> ScopedLabels:
         found = self._levels.get(target)
         if found is None:
-            found = Labels()
-            graph = self.view.local_graphs(Layer.LEVEL, [target])  # arrays, no LocalGraph
-            kids = graph.child_indices
-            for node_id, label in zip(graph.ids(kids), graph.labels(kids), strict=True):
-                found.add(label, node_id)
-                self._level_parent[node_id] = target
-            self._levels[target] = found
+            levels = self.view.labels_under(Layer.LEVEL, target)
+
+            def level(i: int) -> str:
+                node = levels.id_of(i)
+                self._level_parent[node] = target
+                return node
+
+            found = self._levels[target] = ScopedLabels(levels, level)
         return found
 
     def target_of_level(self, level: str) -> str:
@@ -144,32 +213,23 @@ class LabelIndex:
         return target
 
     def contents(self, level: str) -> LevelIndex:
-        """(pose, feature) labels of a level: values are Terminals, made only for the labels
-        looked up (a level holds hundreds of features; a question names one)."""
+        """(pose, feature) labels of a level: each label is looked up on its own, by its code
+        in the store's label column, and Terminals are made only for the nodes found (a level
+        holds hundreds of features; a question names one)."""
         found = self._contents.get(level)
         if found is None:
             target = self.target_of_level(level)
-            # the level's Pose graph and the Feature graphs of its poses as two batches of
-            # arrays (:meth:`lsg_db.LSGView.local_graphs`): no LocalGraph per pose, no Python
-            # object per feature until its label is looked up
-            poses = self.view.local_graphs(Layer.POSE, [level])
-            features = poses.below()  # graph k is nested in pose poses.child_indices[k]
-            pose_of_graph = poses.child_indices
+            poses = self.view.labels_under(Layer.POSE, level)
+            features = poses.below()
 
             def pose_terminal(i: int) -> Terminal:
                 return Terminal(target, level, poses.id_of(i))
 
             def feature_terminal(i: int) -> Terminal:
-                pose = poses.id_of(int(pose_of_graph[features.graph_of[i]]))
-                return Terminal(target, level, pose, features.id_of(i))
+                return Terminal(target, level, features.parent_of(i), features.id_of(i))
 
-            by_pose: dict[str, Any] = poses.group_by_label(poses.child_indices)
-            by_feature: dict[str, Any] = features.group_by_label(features.child_indices)
-            pose_labels = RowLabels(pose_terminal)
-            pose_labels.by_label = by_pose
-            feature_labels = RowLabels(feature_terminal)
-            feature_labels.by_label = by_feature
-            found = self._contents[level] = LevelIndex(pose_labels, feature_labels)
+            found = self._contents[level] = LevelIndex(ScopedLabels(poses, pose_terminal),
+                                                       ScopedLabels(features, feature_terminal))
         return found
 
     # --- mission-wide (built once, on the first reference that needs them)

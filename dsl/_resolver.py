@@ -235,7 +235,7 @@ class Resolver:
                 _refuse_twins(node, levels.twins(node.text), f"target {target!r}")
                 raise UnknownNameError(
                     f"no level {node.text!r} in target {target!r}"
-                    + ("" if levels.by_label else f" ({target} has no levels: "
+                    + ("" if len(levels) else f" ({target} has no levels: "
                        f"it is {idx.view.status(target).value})"),
                     span=node.span, suggestions=suggest(node.text, levels.labels()))
             return found
@@ -336,8 +336,7 @@ class Resolver:
             level_hits = [Terminal(target, lv) for lv in idx.levels_of(target).get(name.text)]
             if level_hits:
                 return level_hits[0]
-            all_levels = [Terminal(target, lv) for ids in idx.levels_of(target).by_label.values()
-                          for lv in ids]
+            all_levels = [Terminal(target, lv) for lv in idx.levels_of(target).every()]
             if not all_levels:
                 raise UnknownNameError(
                     f"no node {name.text!r} in target {target!r}: it has no levels (it is "

@@ -123,6 +123,20 @@ def _sorting_order(offsets: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
     return order
 
 
+@functools.cache
+def _layers_between(table: str, layer: Layer) -> tuple[Layer, ...] | None:
+    """The layers from the one whose graphs nest in ``table``'s nodes down to ``layer``
+    (None: ``layer``'s nodes do not nest in ``table``'s)."""
+    chain: list[Layer] = []
+    step: Layer | None = layer
+    while step is not None:
+        chain.append(step)
+        if step.parent_table == table:
+            return tuple(reversed(chain))
+        step = None if step is Layer.TARGET else Layer.of_table(step.parent_table)
+    return None
+
+
 def _release_freed_memory() -> None:
     """Hand the memory freed during a rebuild (the engine's Arrow results, temporaries) back
     to the operating system: glibc keeps freed blocks in its heap otherwise, about 200 bytes
@@ -770,3 +784,50 @@ class Mirror:
             _below=below, _row_of=functools.partial(self._row_in, layer.table),
         )
     # =============================================================== end batch read accessors
+
+    # =================================================================== scoped reads
+    # Nodes of one layer nested, at any depth, in one node (a level's features): row arrays
+    # gathered through the children groupings, for lookups that need a few of them by label
+    # (the DSL's resolver) without building the local graphs in between.
+    def rows_under(self, layer: Layer, scope: str, t: float | None = None
+                   ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """Rows of ``layer``'s own table nested in node ``scope`` (its children if ``scope``
+        is a node of the layer's parent table, else its children's children ...), alive at
+        ``t`` with every node between them and ``scope``, and the row of each one's parent.
+
+        Rows come in the order of the local graphs they belong to (the parents' order, each
+        parent's children ascending), as :meth:`local_graphs` lays them out.
+
+        Raises
+        ------
+        ValidationError
+            ``scope`` is not a node of a table above ``layer``'s.
+        UnknownNodeError
+            No node ``scope``, or it is not alive at ``t``.
+        """
+        table, row = self.locate(scope)
+        chain = _layers_between(table, layer)
+        if chain is None:
+            raise ValidationError(f"{scope!r} is a {table} node; {layer.table} nodes do not "
+                                  f"nest in {table} nodes")
+        if not _alive(self.nodes[table].times[row : row + 1], t)[0]:
+            when = "now" if t is None else f"at t={t:g}"
+            raise UnknownNodeError(f"node {scope!r} is not alive {when}")
+        rows = np.array([row], dtype=np.int64)
+        parents = np.full(1, -1, dtype=np.int64)
+        for down in chain:
+            rows, parents = self.rows_below(down, rows, t)
+        return rows, parents
+
+    def rows_below(self, layer: Layer, prows: npt.NDArray[np.int64], t: float | None = None
+                   ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """Rows of ``layer``'s own table alive at ``t`` whose parents are the rows ``prows``
+        of the layer's parent table (in that order, each one's children ascending), and the
+        row of each one's parent."""
+        kids, which = self.children[layer].get_many(prows)
+        times = self.nodes[layer.table].times.values
+        keep = np.isnan(times[kids, 1]) if t is None else _alive(times[kids], t)
+        if keep.all():
+            return kids, prows[which]
+        return kids[keep], prows[which[keep]]
+    # =============================================================== end scoped reads

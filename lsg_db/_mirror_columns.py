@@ -98,12 +98,14 @@ class Ints(_Growable):
 class Codes:
     """A column of strings (or None) stored as int32 codes into a table of distinct values."""
 
-    __slots__ = ("_code_of", "codes", "values")
+    __slots__ = ("_code_of", "_folded", "_folded_upto", "codes", "values")
 
     def __init__(self) -> None:
         self.values: list[str | None] = [None]  # code 0 is None
         self._code_of: dict[str | None, int] = {None: 0}
         self.codes = _Growable((), np.int32, 0)
+        self._folded: dict[str, list[int]] = {}  # casefolded value -> codes, built on use
+        self._folded_upto = 1  # values[1:_folded_upto] are in _folded
 
     def code(self, value: str | None) -> int:
         code = self._code_of.get(value)
@@ -114,6 +116,21 @@ class Codes:
 
     def append(self, value: str | None) -> None:
         self.codes.append(self.code(value))
+
+    def find(self, value: str | None) -> int | None:
+        """The code of ``value``, or None when no cell holds it (nothing is added)."""
+        return self._code_of.get(value)
+
+    def find_folded(self, value: str) -> list[int]:
+        """Codes of the values equal to ``value`` ignoring case (``str.casefold``), in code
+        order; the case-folded table is built on first use and grows with the values."""
+        values, folded = self.values, self._folded
+        for code in range(self._folded_upto, len(values)):
+            known = values[code]
+            if known is not None:
+                folded.setdefault(known.casefold(), []).append(code)
+        self._folded_upto = len(values)
+        return list(folded.get(value.casefold(), ()))
 
     def extend_arrow(self, data: pa.Array | pa.ChunkedArray | None, n: int,
                      order: IntArray | None = None) -> None:
@@ -361,6 +378,40 @@ class Groups:
             base = self._rows[self._offsets[key] : self._offsets[key + 1]]
             return base if extra is None else np.concatenate([base, extra])
         return np.asarray(extra if extra is not None else (), dtype=np.int64)
+
+    def get_many(self, keys: IntArray) -> tuple[IntArray, IntArray]:
+        """:meth:`get` for many keys at once: the rows under each key in turn (in the order
+        :meth:`get` gives them), and for each row the position of its key in ``keys``; one
+        gather over the CSR part, no Python loop but over keys with appended rows."""
+        keys = np.asarray(keys, dtype=np.int64)
+        offsets = self._offsets
+        if len(keys) == 1:  # one key: a slice
+            key = int(keys[0])
+            rows = self._rows[offsets[key] : offsets[key + 1]] if 0 <= key < len(offsets) - 1 \
+                else np.empty(0, dtype=np.int64)
+            which = np.zeros(len(rows), dtype=np.int64)
+        else:
+            top = len(offsets) - 1
+            inside = (keys >= 0) & (keys < top)
+            if inside.all():
+                starts, ends = offsets[keys], offsets[keys + 1]
+            else:
+                starts = np.where(inside, offsets[np.where(inside, keys, 0)], 0)
+                ends = np.where(inside, offsets[np.where(inside, keys + 1, 0)], 0)
+            counts = ends - starts
+            which = np.repeat(np.arange(len(keys), dtype=np.int64), counts)
+            shift = starts - np.cumsum(counts) + counts  # row k of the batch: shift + k
+            rows = self._rows[shift[which] + np.arange(len(which), dtype=np.int64)]
+        if self._extra:
+            more = [(k, extra) for k, key in enumerate(keys.tolist())
+                    if (extra := self._extra.get(key)) is not None]
+            if more:  # after each key's CSR rows, as get() puts them
+                rows = np.concatenate([rows, *(np.asarray(e, dtype=np.int64) for _, e in more)])
+                which = np.concatenate([which, *(np.full(len(e), k, dtype=np.int64)
+                                                 for k, e in more)])
+                order = np.argsort(which, kind="stable")
+                rows, which = rows[order], which[order]
+        return rows, which
 
     def append(self, key: int, row: int) -> None:
         self._extra.setdefault(key, []).append(row)

@@ -18,7 +18,7 @@ from ._mirror import LocalGraph, Mirror
 from ._model import AGENT_TABLE, Layer, Status
 from ._stats import LayerStats, layer_stats
 
-__all__ = ["LSGView", "LayerNodes"]
+__all__ = ["LSGView", "LabelsUnder", "LayerNodes"]
 
 T = TypeVar("T")
 _LAYER_NODES = "lsg_db/layer-nodes/"
@@ -100,6 +100,87 @@ class LayerNodes:
         return {node_id: i for i, node_id in enumerate(self.ids)}
 
 
+@dataclass(frozen=True, eq=False)
+class LabelsUnder:
+    """The nodes of one layer nested in one node (a level's poses, or its features) alive at a
+    view's time, found by label: :meth:`LSGView.labels_under`.
+
+    Node ``i`` is the ``i``-th in the order of their local graphs (see
+    :meth:`LSGView.local_graphs`); labels are compared as integer codes, and ids are made only
+    for the nodes asked for, so a lookup in a level of 240 features builds no Python object per
+    feature.
+
+    Examples
+    --------
+    >>> features = store.labels_under(Layer.FEATURE, "car-1/Level-0")
+    >>> [features.id_of(i) for i in features.find("front-bumper-1")]
+    ['car-1/Level-0/pose-10/front-bumper-1']
+    """
+
+    layer: Layer
+    scope: str
+    t: float | None
+    _mirror: Mirror = field(repr=False)
+    _rows: npt.NDArray[np.int64] = field(repr=False)
+    _parent_rows: npt.NDArray[np.int64] = field(repr=False)
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    @functools.cached_property
+    def _codes(self) -> npt.NDArray[np.int32]:
+        codes: npt.NDArray[np.int32] = self._mirror.nodes[self.layer.table].labels.codes.values[
+            self._rows]
+        return codes
+
+    def find(self, label: str) -> npt.NDArray[np.int64]:
+        """Positions (ascending) of the nodes labelled exactly ``label``."""
+        code = self._mirror.nodes[self.layer.table].labels.find(label)
+        if code is None or not len(self._rows):
+            return np.empty(0, dtype=np.int64)
+        return np.flatnonzero(self._codes == code).astype(np.int64, copy=False)
+
+    def case_twins(self, label: str) -> tuple[str, ...]:
+        """The distinct labels of these nodes equal to ``label`` ignoring case
+        (``str.casefold``; ``label`` itself included if some node has it), in order of first
+        appearance."""
+        column = self._mirror.nodes[self.layer.table].labels
+        codes = column.find_folded(label)
+        if not codes or not len(self._rows):
+            return ()
+        hits = np.flatnonzero(np.isin(self._codes, codes))
+        if not len(hits):
+            return ()
+        _, first = np.unique(self._codes[hits], return_index=True)
+        return tuple(column.take(self._rows[hits[np.sort(first)]]))
+
+    @functools.cached_property
+    def labels(self) -> tuple[str, ...]:
+        """The distinct labels, in order of first appearance."""
+        codes = self._codes
+        if not len(codes):
+            return ()
+        _, first = np.unique(codes, return_index=True)
+        return tuple(self._mirror.nodes[self.layer.table].labels.take(self._rows[np.sort(first)]))
+
+    def id_of(self, i: int) -> str:
+        return self._mirror.nodes[self.layer.table].ids[int(self._rows[i])]
+
+    def below(self) -> LabelsUnder:
+        """The nodes of the layer below nested in these nodes (a level's features from its
+        poses): :meth:`LSGView.labels_under` one layer down, without walking down again."""
+        layer = self.layer.below
+        if layer is None:
+            raise ValidationError(f"nothing nests in {self.layer.table} nodes")
+        rows, parents = self._mirror.rows_below(layer, self._rows, self.t)
+        return LabelsUnder(layer=layer, scope=self.scope, t=self.t, _mirror=self._mirror,
+                           _rows=_readonly(rows), _parent_rows=_readonly(parents))
+
+    def parent_of(self, i: int) -> str:
+        """Id of node ``i``'s parent (the pose a feature was seen from)."""
+        return self._mirror.nodes[self.layer.parent_table].ids[int(self._parent_rows[i])]
+
+
 def _readonly(array: npt.NDArray[T]) -> npt.NDArray[T]:  # type: ignore[type-var]
     array.flags.writeable = False
     return array
@@ -145,6 +226,22 @@ class LSGView:
         a :class:`LocalGraph` or a Python object per node (for questions that touch many
         graphs once). Not cached: a batch costs about what one :class:`LocalGraph` does."""
         return self._mirror.local_graphs(layer, parents, self._t)
+
+    def labels_under(self, layer: Layer, scope: str) -> LabelsUnder:
+        """The nodes of ``layer`` nested in node ``scope`` (at any depth: a level's features
+        are the children of its poses) alive at this view's time, to be found by label (see
+        :class:`LabelsUnder`). Not cached: it costs a few tens of microseconds.
+
+        Raises
+        ------
+        ValidationError
+            ``scope`` is not a node of a layer above ``layer``.
+        UnknownNodeError
+            No node ``scope``, or it is not alive at this view's time.
+        """
+        rows, parents = self._mirror.rows_under(layer, scope, self._t)
+        return LabelsUnder(layer=layer, scope=scope, t=self._t, _mirror=self._mirror,
+                           _rows=_readonly(rows), _parent_rows=_readonly(parents))
 
     @property
     def version(self) -> int:

@@ -4,8 +4,11 @@ Measures, per engine:
   * per-frame commit latency: 1 view pose + 6 features + their 7 edges in one transaction;
   * per synthetic LSG size (default 10, 100 and 1,000 targets x 3 levels x 40 poses x 6
     features; 1,000 targets = 844k nodes), each in fresh processes (medians over ``--repeats``):
-    reopen time with the mirror rebuild, resident memory per node above the imported libraries
-    (RSS after importing numpy, pyarrow, scipy, the engine and lsg_db, then after opening), and
+    reopen time with the mirror rebuild (wall, and CPU of all threads: on a shared machine the
+    wall time is mostly the share of the cores the process gets), resident memory per node
+    above the imported libraries (RSS after importing numpy, pyarrow, scipy, the engine,
+    lsg_db and pandas, which pyarrow imports on its first conversion, then after opening;
+    the pandas import is timed and its RSS reported apart), and
     for each read path (``local_graph`` live and as of a time ``t``; ``status``, ``targets``,
     ``layer_nodes``, ``nodes`` and ``stats``
     as of ``t``) three figures: the first read after opening, cold reads (distinct parents and
@@ -136,10 +139,20 @@ def _open_worker(path: Path, engine: str, n_targets: int, n_queries: int) -> dic
     importlib.import_module(engine)
     proc = psutil.Process()
     gc.collect()
+    # pyarrow imports pandas on its first conversion (pa.array, to_numpy), whoever calls it:
+    # a library import paid once per process (~0.3 s, ~28 MiB here), timed and counted apart
+    rss_before_pandas = proc.memory_info().rss
+    start = time.perf_counter()
+    import pandas  # noqa: F401
+    pandas_import_s = time.perf_counter() - start
+    gc.collect()
     rss_libraries = proc.memory_info().rss
     start = time.perf_counter()
+    cpu = os.times()
     store = MissionStore.open(path, engine=engine, read_only=True)
     reopen_s = time.perf_counter() - start
+    done = os.times()
+    reopen_cpu_s = (done.user - cpu.user) + (done.system - cpu.system)  # every thread's
     gc.collect()
     rss_open = proc.memory_info().rss
     start = time.perf_counter()
@@ -159,7 +172,9 @@ def _open_worker(path: Path, engine: str, n_targets: int, n_queries: int) -> dic
     # graph equals the live one in shape (the cost is the build, not an empty graph)
     times = [t_last - 1e-3 * (i + 1) for i in range(len(levels))]
     n = min(n_queries, len(levels) - 1)
-    out: dict[str, Any] = {"nodes": n_nodes, "reopen_s": reopen_s,
+    out: dict[str, Any] = {"nodes": n_nodes, "reopen_s": reopen_s, "reopen_cpu_s": reopen_cpu_s,
+                           "pandas_import_s": pandas_import_s,
+                           "rss_pandas_mb": (rss_libraries - rss_before_pandas) / 2**20,
                            "stats_first_ms": stats_first_s * 1e3,
                            "stats_again_ms": stats_again_s * 1e3,
                            "rss_libraries_mb": rss_libraries / 2**20,
@@ -341,9 +356,15 @@ def table(results: list[dict[str, Any]]) -> str:
         row("bulk build, when not cached (s)", ".1f", lambda r, s: s["bulk_build_s"]),
         row("reopen incl. mirror rebuild, first (s)", ".2f", lambda r, s: s["reopen_first_s"]),
         row("reopen incl. mirror rebuild, median (s)", ".2f", lambda r, s: s["reopen_s"]),
+        row("reopen CPU, all threads, median (s)", ".2f", lambda r, s: s["reopen_cpu_s"]),
+        row("pandas import before the open (s)", ".2f", lambda r, s: s["pandas_import_s"]),
+        row("first read after open, slowest path (ms)", ".1f",
+            lambda r, s: max(s[k]["first_us"] for k, _ in _FIGURES if k in s) / 1e3),
         row("stats() first after open (ms)", ",.1f", lambda r, s: s["stats_first_ms"]),
         row("stats() again (ms)", ",.1f", lambda r, s: s["stats_again_ms"]),
         row("RSS after the libraries (MiB)", ",.0f", lambda r, s: s["rss_libraries_mb"]),
+        row("  of which pandas, imported by pyarrow (MiB)", ",.0f",
+            lambda r, s: s["rss_pandas_mb"]),
         row("RSS after open (MiB)", ",.0f", lambda r, s: s["rss_open_mb"]),
         row("RSS per node above the libraries (B)", ",.0f",
             lambda r, s: s["rss_bytes_per_node"]),

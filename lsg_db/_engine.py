@@ -36,7 +36,7 @@ from ._errors import (
     recovery_message,
 )
 
-__all__ = ["ENGINES", "Engine", "EngineConfig", "engine_name", "load_engine",
+__all__ = ["ENGINES", "Engine", "EngineConfig", "Reader", "engine_name", "load_engine",
            "writing_statement"]
 
 ENGINES = ("ladybug", "kuzu")
@@ -335,7 +335,51 @@ class Engine:
         it does not wait for the lock); it then fails with "Interrupted". No-op when idle."""
         self._conn.interrupt()
 
+    def reader(self) -> Reader:
+        """A second connection to this database for read-only statements that run beside the
+        main connection's (the mirror rebuild's bulk scans on two threads). Close it before
+        the engine; it refuses writing statements whatever the database's mode."""
+        return Reader(self)
+
     def close(self) -> None:
         with self.lock:
             self._conn.close()
             self._db.close()
+
+
+class Reader:
+    """A read-only side connection of an :class:`Engine` (see :meth:`Engine.reader`): its own
+    lock, the engine's limits, the same error mapping; never a transaction."""
+
+    def __init__(self, engine: Engine) -> None:
+        self.engine = engine
+        self.lock = threading.RLock()
+        config = engine.config
+        try:
+            self._conn = engine.module.Connection(engine._db, num_threads=config.threads)
+            self._conn.set_query_timeout(max(1, int(config.query_timeout_s * 1000)))
+        except RuntimeError as exc:
+            raise engine_error(exc, context=f"opening a read connection to {engine.path}") \
+                from exc
+
+    def execute(self, query: str, *, context: str) -> Any:
+        """Run one read-only statement; engine errors become :class:`LSGError`."""
+        keyword = writing_statement(query)
+        if keyword is not None:
+            raise ReadOnlyError(f"{context}: a read connection runs no {keyword}; nothing ran")
+        with self.lock:
+            try:
+                return self._conn.execute(query)
+            except RuntimeError as exc:
+                raise self.engine._limit_error(engine_error(exc, context=context),
+                                               context) from exc
+
+    def close(self) -> None:
+        with self.lock:
+            self._conn.close()
+
+    def __enter__(self) -> Reader:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

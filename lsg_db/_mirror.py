@@ -16,8 +16,11 @@ import ctypes
 import functools
 import math
 import sys
+import threading
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -82,7 +85,16 @@ def _flat(data: pa.Table, name: str, width: int) -> FloatArray:
     return flat.reshape(len(column), width)
 
 
-def _scan(engine: Engine, query: str, *, context: str) -> pa.Table:
+class _Connection(Protocol):
+    """What a bulk scan runs on: :class:`Engine` or one of its :class:`Reader` connections."""
+
+    @property
+    def lock(self) -> threading.RLock: ...
+
+    def execute(self, query: str, *, context: str) -> Any: ...
+
+
+def _scan(engine: _Connection, query: str, *, context: str) -> pa.Table:
     """Rows of a read-only bulk scan as Arrow; the engine's result is closed here, on the
     thread that ran it, so no open result is left for the garbage collector to close on
     another thread while the next scan runs (see :meth:`Mirror.from_engine`).
@@ -462,11 +474,14 @@ class Mirror:
         the engine's insertion order, so rows keep their creation order) and one per edge
         pair, whose ends come back as the engine's node offsets, mapped to rows with numpy.
 
-        The scans run in order on one worker thread, each while the previous result is
-        loaded (the engine releases the GIL), so the engine's work and numpy's overlap."""
+        The scans run on two worker threads, each on its own connection (the leaf table's,
+        the largest, on a side connection; the others in order on the main one), all queued
+        at once: the engine converts two results to Arrow at a time (it releases the GIL)
+        while this thread loads the results in order, parents before children, nodes before
+        edges."""
         mirror = cls(catalogue)
         offsets: dict[str, npt.NDArray[np.int64]] = {}
-        steps: list[tuple[Callable[[], pa.Table], Callable[[pa.Table], None]]] = []
+        steps: list[tuple[bool, Callable[[_Connection], pa.Table], Callable[[pa.Table], None]]] = []
         for table in catalogue.lsg_tables:
             fields = _returns("n", {column: field for column, field in MIRROR_COLUMNS.items()
                                     if table.has(column)})
@@ -474,9 +489,9 @@ class Mirror:
             def nodes(data: pa.Table, table: NodeTable = table) -> None:
                 offsets[table.name] = mirror._load_nodes(table, data)
 
-            steps.append((functools.partial(
-                _scan, engine, f"MATCH (n:{table.name}) RETURN offset(id(n)) AS _offset, {fields}",
-                context=f"loading {table.name} nodes"), nodes))
+            query = f"MATCH (n:{table.name}) RETURN offset(id(n)) AS _offset, {fields}"
+            steps.append((table.name == Layer.FEATURE.table, functools.partial(
+                _scan, query=query, context=f"loading {table.name} nodes"), nodes))
         edge_fields = _returns("e", {"kind": "kind", "weight": "weight",
                                      "t_created": "t_created"})
         for layer in reversed(Layer):  # the largest first: its load overlaps the others' scans
@@ -487,24 +502,31 @@ class Mirror:
                           dst: str = dst) -> None:
                     mirror._load_edges(layer, src, dst, data, offsets)
 
-                steps.append((functools.partial(
-                    _scan, engine, f"MATCH (a:{src})-[e:{layer.edge_table}]->(b:{dst}) RETURN "
-                    f"offset(id(a)) AS u, offset(id(b)) AS v, {edge_fields}",
-                    context=f"loading {layer.edge_table} edges {src} -> {dst}"), edges))
+                query = (f"MATCH (a:{src})-[e:{layer.edge_table}]->(b:{dst}) RETURN "
+                         f"offset(id(a)) AS u, offset(id(b)) AS v, {edge_fields}")
+                steps.append((False, functools.partial(
+                    _scan, query=query, context=f"loading {layer.edge_table} edges {src} -> "
+                    f"{dst}"), edges))
         events = catalogue.events
         if events is not None:  # through Engine.arrow: few rows, nullable columns
-            steps.append((functools.partial(
-                engine.arrow, f"MATCH (e:{events.name}) RETURN "
-                + ", ".join(f"e.{c} AS {c}" for c in events.names),
-                context="loading mission events"), mirror.load_events))
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="lsg-mirror-scan") as pool:
-            pending: Future[pa.Table] = pool.submit(steps[0][0])
-            for i, (_, load) in enumerate(steps):
-                data = pending.result()
-                if i + 1 < len(steps):
-                    pending = pool.submit(steps[i + 1][0])
-                load(data)
-                del data
+            query = (f"MATCH (e:{events.name}) RETURN "
+                     + ", ".join(f"e.{c} AS {c}" for c in events.names))
+            steps.append((False, lambda _: engine.arrow(query, context="loading mission events"),
+                          mirror.load_events))
+        with engine.reader() as side, \
+                ThreadPoolExecutor(max_workers=1, thread_name_prefix="lsg-mirror-scan") as main, \
+                ThreadPoolExecutor(max_workers=1, thread_name_prefix="lsg-mirror-side") as other:
+            futures = deque(other.submit(scan, side) if beside else main.submit(scan, engine)
+                            for beside, scan, _ in steps)
+            try:
+                for _, _, load in steps:
+                    data = futures.popleft().result()  # no reference left to a loaded result
+                    load(data)
+                    del data
+            finally:  # on an error, run no more scans (the with waits for the running ones)
+                for future in futures:
+                    future.cancel()
+                futures.clear()
         _release_freed_memory()
         return mirror
 
@@ -541,14 +563,18 @@ class Mirror:
             data = data.take(pa.array(order))
         start = len(cols)
         names = data.column_names
-        id_column = data.column("id").combine_chunks()
-        if isinstance(id_column, pa.ChunkedArray):  # pragma: no cover  (old pyarrow)
-            id_column = pa.concat_arrays(id_column.chunks)
-        ids = id_column.to_pylist()
-        # kept for the tables whose ids children look up on load (a leaf table's would cost
-        # ~40 bytes a node more; it is made again when asked for)
+        # the Arrow ids are kept for the tables whose ids children look up on load (a leaf
+        # table's would cost ~40 bytes a node more; it is made again when asked for): only
+        # those are combined into one array, a copy
         is_parent = any(layer.parent_table == table for layer in Layer)
-        arrow_ids = id_column if start == 0 and is_parent else None
+        arrow_ids = None
+        if start == 0 and is_parent:
+            arrow_ids = data.column("id").combine_chunks()
+            if isinstance(arrow_ids, pa.ChunkedArray):  # pragma: no cover  (old pyarrow)
+                arrow_ids = pa.concat_arrays(arrow_ids.chunks)
+            ids = arrow_ids.to_pylist()
+        else:
+            ids = data.column("id").to_pylist()
         base = cols.number << ROW_BITS
         cols.ids.extend(ids)
         cols.set_arrow_ids(arrow_ids)

@@ -173,6 +173,22 @@ def writing_statement(query: str) -> str | None:
     return None
 
 
+_WRITING_WORDS = _WRITING | {"REMOVE", "DETACH", "LOAD"}
+
+
+def _writing_word(query: str) -> str | None:
+    """The first word of ``query`` (strings, quoted names and comments skipped) that names a
+    writing clause or statement, or None."""
+    try:
+        tokens = tokenize_cypher(query)
+    except CypherLexError:
+        return "a statement with an unterminated string, quoted name or comment"
+    for token in tokens:
+        if token.kind == "word" and token.text.upper() in _WRITING_WORDS:
+            return token.text.upper()
+    return None
+
+
 def engine_name(engine: str | None = None) -> str:
     """Resolve the engine: the argument, else ``$LSG_ENGINE``, else ``"ladybug"``."""
     name = engine or os.environ.get("LSG_ENGINE") or "ladybug"
@@ -363,10 +379,20 @@ class Reader:
                 from exc
 
     def execute(self, query: str, *, context: str) -> Any:
-        """Run one read-only statement; engine errors become :class:`LSGError`."""
-        keyword = writing_statement(query)
+        """Run one read-only statement; engine errors become :class:`LSGError`.
+
+        Raises
+        ------
+        ReadOnlyError
+            A word of the statement (outside strings, quoted names and comments) is a clause
+            that writes (``CREATE``, ``SET``, ``DELETE`` ...) or a statement that writes files;
+            nothing ran. Stricter than :meth:`Engine.execute`'s check of each statement's first
+            keyword: the database may be writable, and this connection must never write.
+        """
+        keyword = _writing_word(query)
         if keyword is not None:
-            raise ReadOnlyError(f"{context}: a read connection runs no {keyword}; nothing ran")
+            raise ReadOnlyError(f"{context}: a read connection runs reads only, not {keyword}; "
+                                "nothing ran")
         with self.lock:
             try:
                 return self._conn.execute(query)

@@ -25,8 +25,15 @@ def test_reader_reads_the_rows_the_main_connection_reads(tmp_path: Path, read_on
                 assert result.get_as_arrow().to_pylist() == want
             finally:
                 result.close()
-            for statement in ("CREATE (n:Target {id: 'x'})", "CHECKPOINT",
-                              "MATCH (n:Feature) DELETE n"):
-                with pytest.raises(ReadOnlyError, match="a read connection runs no"):
+            for statement, word in (("CREATE (n:Target {id: 'x'})", "CREATE"),
+                                    ("CHECKPOINT", "CHECKPOINT"),
+                                    ("MATCH (n:Feature) DELETE n", "DELETE"),
+                                    ("MATCH (n:Feature) /* x */ SET n.label = 'y'", "SET"),
+                                    ("MATCH (n:Feature) RETURN 'unclosed", "unterminated")):
+                with pytest.raises(ReadOnlyError, match=f"reads only, not .*{word}"):
                     reader.execute(statement, context="test")
+            # a writing word inside a string or a comment is no clause
+            for quoted in ("MATCH (n:Feature) WHERE n.label = 'DELETE' RETURN n.id",
+                           "MATCH (n:Feature) RETURN n.id // SET"):
+                reader.execute(quoted, context="test").close()
         assert store.query(query).to_pylist() == want  # nothing was written

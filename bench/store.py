@@ -358,8 +358,6 @@ def table(results: list[dict[str, Any]]) -> str:
         row("reopen incl. mirror rebuild, median (s)", ".2f", lambda r, s: s["reopen_s"]),
         row("reopen CPU, all threads, median (s)", ".2f", lambda r, s: s["reopen_cpu_s"]),
         row("pandas import before the open (s)", ".2f", lambda r, s: s["pandas_import_s"]),
-        row("first read after open, slowest path (ms)", ".1f",
-            lambda r, s: max(s[k]["first_us"] for k, _ in _FIGURES if k in s) / 1e3),
         row("stats() first after open (ms)", ",.1f", lambda r, s: s["stats_first_ms"]),
         row("stats() again (ms)", ",.1f", lambda r, s: s["stats_again_ms"]),
         row("RSS after the libraries (MiB)", ",.0f", lambda r, s: s["rss_libraries_mb"]),

@@ -511,8 +511,10 @@ class Mirror:
         if events is not None:  # through Engine.arrow: few rows, nullable columns
             query = (f"MATCH (e:{events.name}) RETURN "
                      + ", ".join(f"e.{c} AS {c}" for c in events.names))
-            steps.append((False, lambda _: engine.arrow(query, context="loading mission events"),
-                          mirror.load_events))
+            def event_rows(_: _Connection, query: str = query) -> pa.Table:
+                return engine.arrow(query, context="loading mission events")
+
+            steps.append((False, event_rows, mirror.load_events))
         with engine.reader() as side, \
                 ThreadPoolExecutor(max_workers=1, thread_name_prefix="lsg-mirror-scan") as main, \
                 ThreadPoolExecutor(max_workers=1, thread_name_prefix="lsg-mirror-side") as other:

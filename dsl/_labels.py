@@ -12,14 +12,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from lsg_db import Layer, LSGView, Status, Terminal
+from lsg_db import LabelsUnder, Layer, LSGView, Status, Terminal
 
 __all__ = ["LABEL_INDEX", "LabelIndex", "Labels", "LevelIndex", "RowLabels", "ScopedLabels"]
 
@@ -70,19 +70,6 @@ class Labels:
         return [value for values in self.by_label.values() for value in values]
 
 
-class _Scope(Protocol):
-    """What :class:`ScopedLabels` reads: :class:`lsg_db.LabelsUnder`."""
-
-    def __len__(self) -> int: ...
-
-    def find(self, label: str) -> npt.NDArray[np.int64]: ...
-
-    def case_twins(self, label: str) -> tuple[str, ...]: ...
-
-    @property
-    def labels(self) -> tuple[str, ...]: ...
-
-
 class ScopedLabels:
     """The labels of the nodes under one node (a target's levels, a level's poses or
     features), looked up in the store's dictionary-coded label column
@@ -92,7 +79,7 @@ class ScopedLabels:
 
     __slots__ = ("_made", "_make", "_scope")
 
-    def __init__(self, scope: _Scope, make: Callable[[int], Any]) -> None:
+    def __init__(self, scope: LabelsUnder, make: Callable[[int], Any]) -> None:
         self._scope = scope
         self._make = make
         self._made: dict[str, list[Any]] = {}

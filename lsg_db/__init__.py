@@ -79,7 +79,7 @@ from ._terminal import Terminal
 from ._transaction import Transaction
 from ._validate import as_pose
 from ._verify import Invariant, Violation, repair_mission, verify_mission
-from ._view import LayerNodes, LSGView
+from ._view import LabelsUnder, LayerNodes, LSGView
 from .construction import (
     Candidate,
     ConstructionState,
@@ -125,6 +125,7 @@ __all__ = [
     "LSGConstructor",
     "LSGError",
     "LSGView",
+    "LabelsUnder",
     "Layer",
     "LayerNodes",
     "LayerStats",

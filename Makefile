@@ -42,9 +42,15 @@ lint: setup
 typecheck: setup
 	$(BIN)/mypy
 
+# The tests run on one worker per core (pytest-xdist; `-n auto` is 2 on the 2-core CI machine).
+# loadgroup keeps the tests that share a module-scoped fixture on one worker (conftest.py), and
+# the workers take whole modules with slow tests first, in the order conftest.py sorts them.
+XDIST := -n auto --dist loadgroup --no-loadscope-reorder
+
 pytest: setup
-	$(BIN)/pytest
-	LSG_ENGINE=kuzu $(BIN)/pytest tests/lsg_db tests/dsl tests/planner -m "not ladybug_only"
+	$(BIN)/pytest $(XDIST) --durations=25
+	LSG_ENGINE=kuzu $(BIN)/pytest $(XDIST) --durations=10 tests/lsg_db tests/dsl tests/planner \
+		-m "not ladybug_only"
 
 test: lint typecheck pytest
 

@@ -38,11 +38,45 @@ collect_ignore = sorted({path for module, paths in EXTRA_ONLY.items()
 KNOWN_BROKEN: dict[str, str] = {}
 
 
+#: Fixture scopes wider than a test but narrower than the session: a fixture of one of these
+#: scopes is built once per worker that runs a test using it (see ``_shared_fixture_group``).
+_SHARED_SCOPES = frozenset({"package", "module", "class"})
+
+
+def _shared_fixture_group(item: pytest.Item) -> str | None:
+    """The module's path when ``item`` uses a module-, class- or package-scoped fixture.
+
+    ``make test`` runs the tests on two workers (pytest-xdist, ``--dist loadgroup``). A
+    module-scoped fixture (a mission simulated once for several tests) would be built again on
+    every worker that runs one of its tests; grouping those tests sends them to one worker, so
+    it is built once, as in a serial run. Session-scoped fixtures are built once per worker
+    either way and do not group.
+    """
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:  # a doctest: only the session's fixtures
+        return None
+    for defs in info.name2fixturedefs.values():
+        if defs and defs[-1].scope in _SHARED_SCOPES:
+            return item.nodeid.split("::", 1)[0]
+    return None
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
         reason = KNOWN_BROKEN.get(item.nodeid)
         if reason is not None:
             item.add_marker(pytest.mark.xfail(strict=True, reason=reason))
+    if config.pluginmanager.hasplugin("xdist"):
+        for item in items:
+            group = _shared_fixture_group(item)
+            if group is not None and item.get_closest_marker("xdist_group") is None:
+                item.add_marker(pytest.mark.xdist_group(group))
+    # Modules with slow tests (whole missions) first, each module's tests kept together and in
+    # their order: the workers take work from the front, so the long units start early and the
+    # short ones fill the end of the run instead of one long test running alone at the end.
+    # A stable sort of whole modules; a serial run only runs the modules in another order.
+    slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
+    items.sort(key=lambda item: item.path not in slow)
 
 
 @pytest.fixture(scope="session")

@@ -150,11 +150,19 @@ def test_engine_is_accepted_after_the_command(tmp_path: Path) -> None:
     assert refused.returncode == 1 and f"LSG_ENGINE={other}" in refused.stderr
 
 
+def _sigint_as_in_a_terminal() -> None:
+    """In the child before exec: SIGINT's default action, as a shell in a terminal gives it.
+    A runner started in the background of a script (``make test &``) passes SIGINT on as
+    ignored, and Python then installs no handler: the signal would never reach ``lsg``."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_exits_130_with_one_line(two_car_path: Path) -> None:
     """A real SIGINT while ``lsg query`` waits for statements on stdin."""
     env = {k: v for k, v in os.environ.items() if k != "LSG_DEBUG"}
     proc = subprocess.Popen([*LSG, "query", str(two_car_path)], stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=_sigint_as_in_a_terminal)
     try:
         deadline = time.monotonic() + 20
         wchan = Path(f"/proc/{proc.pid}/wchan")

@@ -24,16 +24,19 @@ from scipy.sparse import csgraph
 
 from lsg_db import LocalGraphs
 
-__all__ = ["search_batches"]
+__all__ = ["dijkstra_lists", "search_batches"]
 
 IntArray = npt.NDArray[np.int64]
 _FEW = 4  # walks searched in Python rather than by one scipy call
 
 
-def _dijkstra(graph: Any, source: int, target: int) -> tuple[list[int], float] | None:
-    """Dijkstra over the search graph's CSR lists (``graph.lists``) from ``source`` until
-    ``target`` is settled; the path and its length, or None."""
-    indptr, indices, data = graph.lists
+def dijkstra_lists(
+    lists: tuple[list[int], list[int], list[float]], source: int, target: int
+) -> tuple[list[int], float] | None:
+    """Dijkstra over CSR lists (``indptr``, ``indices``, ``data`` as Python lists: a small
+    graph searched for one walk costs less in Python than a scipy call) from ``source`` until
+    ``target`` is settled; the path (source first) and its length, or None."""
+    indptr, indices, data = lists
     dist = {source: 0.0}
     prev: dict[int, int] = {}
     done: set[int] = set()
@@ -93,7 +96,7 @@ def search_batches(
     if len(todo) <= _FEW:  # a few walks (a question asked again): Python beats the C call
         for k, s in zip(todo, sources, strict=True):
             b, _, t = walks[k]
-            found = _dijkstra(graph, s, base[b] + t)
+            found = dijkstra_lists(graph.lists, s, base[b] + t)
             if found is not None:
                 path, d = found
                 n = len(batches[b].positions)

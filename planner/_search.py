@@ -26,7 +26,6 @@ paths of equal length the choice may differ from it.
 from __future__ import annotations
 
 import functools
-import heapq
 import itertools
 import math
 from collections.abc import Sequence
@@ -40,6 +39,7 @@ from scipy.spatial import cKDTree
 
 from lsg_db import Layer, LocalGraphs, LSGView
 
+from ._batch import dijkstra_lists
 from ._route import PlanningError
 
 __all__ = ["SearchSpace", "ViewPoses", "search_space"]
@@ -271,12 +271,10 @@ class SearchSpace:
         return out
 
     def _to_batch(self, b: int, p: int, path: list[int]) -> list[int]:
-        """Block-local path (target first) -> batch indices, source first; the source copy
-        is the parent itself."""
+        """Block-local path (source first) -> batch indices; the source copy is the parent
+        itself."""
         lo = self.starts[b][p]
-        order = self.orders[b][p]
-        path.reverse()
-        if path[0] == order:
+        if path[0] == self.orders[b][p]:
             path[0] = 0
         return [lo + j for j in path]
 
@@ -320,30 +318,10 @@ class SearchSpace:
             lists = self._lists[lo] = ((self.indptr[lo : hi + 1] - a0).tolist(),
                                        (self.indices[a0:a1] - lo).tolist(),
                                        self.weights[a0:a1].tolist())
-        ptr, idx, data = lists
-        dist = {source: 0.0}
-        prev: dict[int, int] = {}
-        done: set[int] = set()
-        heap = [(0.0, source)]
-        pop, push = heapq.heappop, heapq.heappush
-        while heap:
-            d, u = pop(heap)
-            if u == target:
-                path = [u]
-                while path[-1] != source:
-                    path.append(prev[path[-1]])
-                return self._to_batch(b, p, path), d
-            if u in done:
-                continue
-            done.add(u)
-            for e in range(ptr[u], ptr[u + 1]):
-                v = idx[e]
-                nd = d + data[e]
-                if nd < dist.get(v, math.inf):
-                    dist[v] = nd
-                    prev[v] = u
-                    push(heap, (nd, v))
-        return None
+        found = dijkstra_lists(lists, source, target)
+        if found is None:
+            return None
+        return self._to_batch(b, p, found[0]), found[1]
 
 
 class ViewPoses:

@@ -24,10 +24,73 @@ from scipy.sparse import csgraph
 
 from lsg_db import LocalGraphs
 
-__all__ = ["dijkstra_lists", "search_batches"]
+__all__ = ["astar_lists", "dijkstra_lists", "euclid_bound", "search_batches"]
 
 IntArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
 _FEW = 4  # walks searched in Python rather than by one scipy call
+
+
+def astar_lists(neighbours: Sequence[Sequence[tuple[int, float]]], source: int, target: int,
+                *, blocked: int, bound: Sequence[float] | None = None
+                ) -> tuple[list[int], float] | None:
+    """A* (Dijkstra without ``bound``) over adjacency lists (node -> (neighbour, length)
+    pairs): the path and its length, or None. ``bound`` is a consistent lower bound of every
+    node's distance to ``target`` (the straight line on a metric graph, or
+    :class:`planner._bounds.TargetBounds`). ``blocked`` (a node, or -1) is never passed
+    through. The result does not depend on the order of the lists (the heap's keys order
+    every pop)."""
+    if source == target:
+        return [source], 0.0
+    n = len(neighbours)
+    h = bound
+    inf = math.inf
+    dist = [inf] * n
+    prev = [-1] * n
+    done = [False] * n
+    dist[source] = 0.0
+    # ties go to the deeper node (-g), which keeps A* on grids from fanning out
+    heap: list[tuple[float, float, int]] = [(h[source] if h else 0.0, 0.0, source)]
+    pop, push = heapq.heappop, heapq.heappush
+    while heap:
+        _, _, u = pop(heap)
+        if u == target:
+            break
+        if done[u] or (u == blocked and u != source):
+            continue
+        done[u] = True
+        d = dist[u]
+        if h is None:
+            for v, w in neighbours[u]:
+                nd = d + w
+                if nd < dist[v]:
+                    dist[v] = nd
+                    prev[v] = u
+                    push(heap, (nd, -nd, v))
+        else:
+            for v, w in neighbours[u]:
+                nd = d + w
+                if nd < dist[v]:
+                    dist[v] = nd
+                    prev[v] = u
+                    push(heap, (nd + h[v], -nd, v))
+    if dist[target] == inf:
+        return None
+    path = [target]
+    while path[-1] != source:
+        path.append(prev[path[-1]])
+    path.reverse()
+    return path, dist[target]
+
+
+def euclid_bound(positions: FloatArray, metric: bool, target: int) -> list[float] | None:
+    """The straight line to ``target`` from every node, as :func:`astar_lists` takes it, on
+    a metric graph of more than 64 nodes (on smaller ones the bound costs more than it
+    saves); None otherwise."""
+    if not metric or len(positions) <= 64:
+        return None
+    bound: list[float] = np.sqrt(((positions - positions[target]) ** 2).sum(axis=1)).tolist()
+    return bound
 
 
 def dijkstra_lists(

@@ -30,7 +30,6 @@ Choices the paper leaves open, and why:
 
 from __future__ import annotations
 
-import heapq
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -51,9 +50,11 @@ from lsg_db import (
     ValidationError,
 )
 
-from ._batch import search_batches
+from ._batch import astar_lists, euclid_bound, search_batches
+from ._bounds import target_route
 from ._route import NoRouteError, Place, PlanningError, Route, Segment
 from ._search import SearchSpace, search_space
+from ._space_route import plan_in_space, robot_index
 
 __all__ = ["localise", "plan_route", "shortest_path"]
 
@@ -79,8 +80,8 @@ def shortest_path(
     The parent (index 0) may be the source or the target, but is not passed through unless
     ``through_parent``. Raises :class:`NoRouteError` when no path exists.
     """
-    found = _astar(graph.neighbours, graph.positions, graph.is_metric, source, target,
-                   blocked=-1 if through_parent else 0)
+    found = astar_lists(graph.neighbours, source, target, blocked=-1 if through_parent else 0,
+                        bound=euclid_bound(graph.positions, graph.is_metric, target))
     if found is None:
         a, b = graph.ids[source], graph.ids[target]
         raise NoRouteError(
@@ -90,58 +91,6 @@ def shortest_path(
     return found
 
 
-def _astar(neighbours: Sequence[Sequence[tuple[int, float]]], positions: FloatArray,
-           metric: bool, source: int, target: int, *, blocked: int
-           ) -> tuple[list[int], float] | None:
-    """:func:`shortest_path` over adjacency lists (node -> (neighbour, length) pairs): the
-    path and its length, or None. ``blocked`` (a node, or -1) is never passed through. The
-    result does not depend on the order of the lists (the heap's keys order every pop)."""
-    if source == target:
-        return [source], 0.0
-    n = len(neighbours)
-    h: list[float] | None = None
-    if metric and n > 64:  # on small graphs the heuristic costs more than it saves
-        goal = positions[target]
-        h = np.sqrt(((positions - goal) ** 2).sum(axis=1)).tolist()
-    inf = math.inf
-    dist = [inf] * n
-    prev = [-1] * n
-    done = [False] * n
-    dist[source] = 0.0
-    # ties go to the deeper node (-g), which keeps A* on grids from fanning out
-    heap: list[tuple[float, float, int]] = [(h[source] if h else 0.0, 0.0, source)]
-    pop, push = heapq.heappop, heapq.heappush
-    while heap:
-        _, _, u = pop(heap)
-        if u == target:
-            break
-        if done[u] or (u == blocked and u != source):
-            continue
-        done[u] = True
-        d = dist[u]
-        if h is None:
-            for v, w in neighbours[u]:
-                nd = d + w
-                if nd < dist[v]:
-                    dist[v] = nd
-                    prev[v] = u
-                    push(heap, (nd, -nd, v))
-        else:
-            for v, w in neighbours[u]:
-                nd = d + w
-                if nd < dist[v]:
-                    dist[v] = nd
-                    prev[v] = u
-                    push(heap, (nd + h[v], -nd, v))
-    if dist[target] == inf:
-        return None
-    path = [target]
-    while path[-1] != source:
-        path.append(prev[path[-1]])
-    path.reverse()
-    return path, dist[target]
-
-
 @dataclass(frozen=True)
 class _PoseIndex:
     """The view poses of the inspected targets: ``nearest(point)`` gives the distance to the
@@ -149,6 +98,8 @@ class _PoseIndex:
 
     nearest: Callable[[FloatArray], tuple[float, int]]
     place: Callable[[int], tuple[str, str, str]]
+    #: the numbers are batch indices of the kept search space's view poses
+    in_space: bool = False
 
 
 def _build_levels(view: LSGView) -> dict[str, list[tuple[str, str]]]:
@@ -232,7 +183,7 @@ def _pose_index_of_space(view: LSGView, space: SearchSpace) -> _PoseIndex | None
     poses = space.view_poses(inspected)
     if poses is None:
         return None
-    return _PoseIndex(poses.nearest, space.place)
+    return _PoseIndex(poses.nearest, space.place, in_space=True)
 
 
 def _pose_index(view: LSGView) -> _PoseIndex | None:
@@ -319,18 +270,26 @@ def localise(view: LSGView, position: Sequence[float], *, snap_radius: float = 1
     The robot is at the view pose nearest to ``position`` if it lies within ``snap_radius``
     metres; otherwise it is at no pose and plans from the agent node.
     """
+    return _localise(view, position, snap_radius=snap_radius)[0]
+
+
+def _localise(view: LSGView, position: Sequence[float], *, snap_radius: float
+              ) -> tuple[Place, int | None]:
+    """:func:`localise`, and the view pose's batch index in the kept search space when the
+    pose index is the space's (else None)."""
     p = np.asarray(position, dtype=np.float64)[:3]
     if p.shape != (3,) or not np.all(np.isfinite(p)):
         raise ValidationError(f"robot position must be 3 finite numbers, got {position!r}")
     xyz = (float(p[0]), float(p[1]), float(p[2]))
     index = _pose_index(view)
     if index is None:
-        return Place(xyz)
+        return Place(xyz), None
     distance, i = index.nearest(p)
     if distance > snap_radius:
-        return Place(xyz, distance=float(distance))
+        return Place(xyz, distance=float(distance)), None
     target, level, pose = index.place(int(i))
-    return Place(xyz, target=target, level=level, pose=pose, distance=float(distance))
+    return (Place(xyz, target=target, level=level, pose=pose, distance=float(distance)),
+            int(i) if index.in_space else None)
 
 
 class _Planner:
@@ -682,14 +641,13 @@ class _Planner:
             routes = space.routes
             found = routes.get((i, j))
             if found is None:
-                found = _astar(space.target_neighbours, graph.positions, space.target_metric,
-                               i, j, blocked=0)
+                found = target_route(self.view, space.target_neighbours, i, j)
                 if found is not None:
                     routes[(i, j)] = found
                     while len(routes) > _ROUTES_KEPT:  # the oldest first
                         del routes[next(iter(routes))]
         else:
-            found = _astar(graph.neighbours, graph.positions, graph.is_metric, i, j, blocked=0)
+            found = target_route(self.view, graph.neighbours, i, j)
         if found is None:
             raise NoRouteError(
                 f"no route from {source!r} to {target!r} in the Target graph: no chain of "
@@ -906,8 +864,23 @@ def plan_route(
     UnknownNodeError, ValidationError
         The terminal names nodes the mission does not hold, or that do not nest in each other.
     """
-    place = start if isinstance(start, Place) else localise(view, start, snap_radius=snap_radius)
+    robot: int | None = None
+    if isinstance(start, Place):
+        place = start
+    else:
+        place, robot = _localise(view, start, snap_radius=snap_radius)
     _check_terminal(view, terminal)
+    if batched and expand_landmarks and view.t is None and place.target is not None and \
+            not terminal.is_base:
+        # the common question (robot at a view pose, goal at another inspected target):
+        # in batch numbers over the kept search space
+        space = search_space(view)
+        if robot is None:
+            robot = robot_index(space, place)
+        if robot is not None:
+            route = plan_in_space(view, space, place, robot, terminal)
+            if route is not None:
+                return route
     p = _Planner(view, expand_landmarks=expand_landmarks, batched=batched)
     here = np.asarray(place.position, dtype=np.float64)
     handover: str | None = None

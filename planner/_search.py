@@ -118,8 +118,32 @@ class SearchSpace:
         self._lists: dict[int, tuple[list[int], list[int], list[float]]] = {}
         #: (level, pose) -> batch index in :attr:`poses`, as questions find them
         self.found: dict[tuple[str, str], int] = {}
+        #: (batch, graph, source, target) -> path and length of walks that depend on the
+        #: graph alone (see :mod:`planner._space_route`)
+        self.paths: dict[tuple[int, int, int, int], tuple[list[int], float]] = {}
         for array in (self.indptr, self.indices, self.weights, *self.block_start):
             array.flags.writeable = False
+
+    @functools.cached_property
+    def level0(self) -> tuple[list[int], list[int], list[int]]:
+        """The layout of the targets, as Python lists: per node of :attr:`targets` (the
+        agent first), the number of its Level graph in :attr:`levels` (-1: the agent); per
+        Level graph, the Pose graph number (in :attr:`poses`) of its Level-0: its first
+        level labelled ``Level-0``, else its first level (-1: it has no levels); and per
+        Pose graph, the batch index of its level node in :attr:`levels`."""
+        levels = self.levels
+        kids = levels.child_indices  # pose graph j is nested in level node kids[j]
+        owner = np.take(levels.graph_of, kids)  # ascending: the graphs' children in order
+        labels = levels.labels(kids)
+        named = np.fromiter((x == "Level-0" for x in labels), dtype=bool, count=len(labels))
+        choice = np.full(len(levels), -1, dtype=np.int64)
+        graphs, first = np.unique(owner, return_index=True)
+        choice[graphs] = first
+        graphs, first = np.unique(owner[named], return_index=True)
+        choice[graphs] = np.flatnonzero(named)[first]
+        of_target = np.full(len(self.targets.positions), -1, dtype=np.int64)
+        of_target[self.targets.child_indices] = np.arange(len(levels))
+        return of_target.tolist(), choice.tolist(), kids.tolist()
 
     @functools.cached_property
     def target_neighbours(self) -> tuple[list[tuple[int, float]], ...]:
@@ -135,17 +159,6 @@ class SearchSpace:
         bounds = np.searchsorted(a[order], np.arange(len(g.positions) + 1)).tolist()
         pairs = list(zip(c[order].tolist(), ww[order].tolist(), strict=True))
         return tuple(pairs[bounds[i] : bounds[i + 1]] for i in range(len(g.positions)))
-
-    @functools.cached_property
-    def target_metric(self) -> bool:
-        """:attr:`lsg_db.LocalGraph.is_metric` of the Target graph."""
-        g = self.targets
-        keep = g.edge_kind != 0
-        if not keep.any():
-            return True
-        ij = g.edge_index[keep]
-        straight = np.linalg.norm(g.positions[ij[:, 0]] - g.positions[ij[:, 1]], axis=1)
-        return bool(np.all(g.edge_weight[keep] >= straight - 1e-9))
 
     def view_poses(self, inspected: npt.NDArray[np.bool_]) -> ViewPoses | None:
         """The view poses of the targets flagged in ``inspected`` (by graph of

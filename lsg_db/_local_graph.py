@@ -220,12 +220,16 @@ class LocalGraphs:
 
     def ids(self, indices: IntArray | Sequence[int]) -> list[str]:
         """Ids of batch nodes (children or parents)."""
-        rows = self._child_rows[np.asarray(indices, dtype=np.int64)].tolist()
+        at = np.asarray(indices, dtype=np.int64)
+        rows = self._child_rows[at]
         ids = self._children.ids
-        if min(rows, default=0) >= 0:
-            return [ids[r] for r in rows]
-        return [ids[r] if r >= 0 else self.id_of(i) for r, i in zip(
-            rows, np.asarray(indices, dtype=np.int64).tolist(), strict=True)]
+        parents = np.flatnonzero(rows < 0).tolist()
+        if parents and not ids:  # parents alone: no child row to read
+            return [self.id_of(i) for i in at.tolist()]
+        out = [ids[r] for r in rows.tolist()]  # a parent's slot (-1) is put right below
+        for k in parents:
+            out[k] = self.id_of(int(at[k]))
+        return out
 
     def labels(self, indices: IntArray | Sequence[int]) -> list[str]:
         """Labels of batch nodes that are children (not parents) of their graph."""

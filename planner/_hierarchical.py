@@ -96,7 +96,7 @@ class _PoseIndex:
     """The view poses of the inspected targets: ``nearest(point)`` gives the distance to the
     nearest and its number, ``place(number)`` its (target, level, pose) ids."""
 
-    nearest: Callable[[FloatArray], tuple[float, int]]
+    nearest: Callable[[FloatArray, float], tuple[float, int]]  # (point, probably within)
     place: Callable[[int], tuple[str, str, str]]
     #: the numbers are batch indices of the kept search space's view poses
     in_space: bool = False
@@ -119,11 +119,11 @@ def _levels(view: LSGView) -> dict[str, list[tuple[str, str]]]:
     return levels
 
 
-def _tree(points: FloatArray) -> Callable[[FloatArray], tuple[float, int]]:
+def _tree(points: FloatArray) -> Callable[[FloatArray, float], tuple[float, int]]:
     # an unbalanced tree with larger leaves builds ~3x faster and answers as fast here
     tree = cKDTree(points, leafsize=64, balanced_tree=False, compact_nodes=False)
 
-    def nearest(point: FloatArray) -> tuple[float, int]:
+    def nearest(point: FloatArray, _within: float = 0.0) -> tuple[float, int]:
         distance, i = tree.query(point)
         return float(distance), int(i)
 
@@ -284,7 +284,7 @@ def _localise(view: LSGView, position: Sequence[float], *, snap_radius: float
     index = _pose_index(view)
     if index is None:
         return Place(xyz), None
-    distance, i = index.nearest(p)
+    distance, i = index.nearest(p, snap_radius)
     if distance > snap_radius:
         return Place(xyz, distance=float(distance)), None
     target, level, pose = index.place(int(i))
@@ -712,7 +712,8 @@ class _Planner:
             slots[("P", q)] = (0, g)  # type: ignore[assignment]
         index = targets.index
         positions = np.take(targets.positions, [index[t] for t in route], axis=0)
-        hand = space.handovers(route, graphs, level0s, positions)  # type: ignore[arg-type]
+        hand = space.handovers([index[t] for t in route], graphs,  # type: ignore[arg-type]
+                               level0s, positions)
         flat = [i for pair in hand for i in pair]
         ids = space.poses.ids(flat)
         for k in range(len(hand)):  # where walk() and position() find them again
@@ -869,11 +870,10 @@ def plan_route(
         place = start
     else:
         place, robot = _localise(view, start, snap_radius=snap_radius)
-    _check_terminal(view, terminal)
     if batched and expand_landmarks and view.t is None and place.target is not None and \
             not terminal.is_base:
         # the common question (robot at a view pose, goal at another inspected target):
-        # in batch numbers over the kept search space
+        # in batch numbers over the kept search space, which checks the terminal itself
         space = search_space(view)
         if robot is None:
             robot = robot_index(space, place)
@@ -881,6 +881,7 @@ def plan_route(
             route = plan_in_space(view, space, place, robot, terminal)
             if route is not None:
                 return route
+    _check_terminal(view, terminal)
     p = _Planner(view, expand_landmarks=expand_landmarks, batched=batched)
     here = np.asarray(place.position, dtype=np.float64)
     handover: str | None = None

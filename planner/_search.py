@@ -88,9 +88,6 @@ class SearchSpace:
         self.starts = (poses.start.tolist(), levels.start.tolist())
         self.orders = tuple(np.diff(g.start).tolist() for g in self.batches)
         self.sizes = tuple(np.diff(g.edge_start).tolist() for g in self.batches)
-        #: (target, next target) -> (exit pose of the first's Level-0 nearest the next
-        #: target, entry pose of the next's Level-0 nearest that exit), batch indices
-        self.handover: dict[tuple[str, str], tuple[int, int]] = {}
         #: (source, target) Target-graph indices -> landmark route (indices) and length
         self.routes: dict[tuple[int, int], tuple[list[int], float]] = {}
         starts, srcs, dsts, ws = [], [], [], []
@@ -177,40 +174,85 @@ class SearchSpace:
         (batch indices; the first of several at the same distance, as ``np.argmin`` over the
         graph's children gives). ``levels`` names the graphs for the error when one has no
         children."""
-        start = self.starts[0]
-        lo = np.fromiter((start[g] + 1 for g in graphs), dtype=np.int64, count=len(graphs))
-        hi = np.fromiter((start[g + 1] for g in graphs), dtype=np.int64, count=len(graphs))
-        counts = hi - lo
-        if not counts.all():
+        g = np.asarray(graphs, dtype=np.int64)
+        start = self.poses.start
+        counts = np.take(start, g + 1) - np.take(start, g) - 1
+        if len(g) and not counts.all():
             raise PlanningError(f"level {levels[int(np.argmin(counts))]!r} has no view poses")
-        width = int(counts.max())
-        offsets = np.arange(width, dtype=np.int64)
-        valid = offsets < counts[:, None]
-        index = np.where(valid, lo[:, None] + offsets, lo[:, None]).ravel()
-        diff = np.take(self.poses.positions, index, axis=0) - np.repeat(points, width, axis=0)
-        d = np.einsum("ij,ij->i", diff, diff).reshape(len(graphs), width)  # as argmin's input
-        d[~valid] = np.inf
-        out: IntArray = lo + np.argmin(d, axis=1)
+        return self._nearest(g, points)
+
+    def _nearest(self, graphs: IntArray, points: FloatArray) -> IntArray:
+        """:meth:`nearest_children` of graphs that all have children, in chunks of at most
+        about a million candidate poses (one large level would otherwise pad them all)."""
+        start = self.poses.start
+        lo = np.take(start, graphs) + 1
+        counts = np.take(start, graphs + 1) - lo
+        out = np.empty(len(graphs), dtype=np.int64)
+        k = 0
+        while k < len(graphs):
+            width = int(counts[k])
+            end = k + 1
+            while end < len(graphs) and max(width, int(counts[end])) * (end + 1 - k) <= 1 << 20:
+                width = max(width, int(counts[end]))
+                end += 1
+            n, c, first = end - k, counts[k:end], lo[k:end]
+            offsets = np.arange(width, dtype=np.int64)
+            valid = offsets < c[:, None]
+            index = np.where(valid, first[:, None] + offsets, first[:, None]).ravel()
+            diff = np.take(self.poses.positions, index, axis=0) - np.repeat(points[k:end], width,
+                                                                            axis=0)
+            d = np.einsum("ij,ij->i", diff, diff).reshape(n, width)  # as argmin's input
+            d[~valid] = np.inf
+            out[k:end] = first + np.argmin(d, axis=1)
+            k = end
         return out
 
-    def handovers(self, route: Sequence[str], graphs: Sequence[int], levels: Sequence[str],
+    @functools.cached_property
+    def handover_table(self) -> dict[tuple[int, int], tuple[int, int]]:
+        """The hand-over between every two targets joined in the Target graph (node indices
+        of :attr:`targets`, each way): the exit pose of the first's Level-0 nearest the
+        second target, and the entry pose of the second's Level-0 nearest that exit (batch
+        indices of :attr:`poses`). Pairs where a Level-0 has no view poses are left out.
+        Found for all pairs at once: two vectorised steps over every edge."""
+        of_target, level0_of, _ = (np.asarray(x, dtype=np.int64) for x in self.level0)
+        g = self.targets
+        n = len(g.positions)
+        keep = np.flatnonzero(g.edge_kind != 0)
+        u, v = np.take(g.edge_index[:, 0], keep), np.take(g.edge_index[:, 1], keep)
+        pair = np.unique(np.concatenate([u * n + v, v * n + u]))
+        a, b = pair // n, pair % n
+        ka, kb = np.take(of_target, a), np.take(of_target, b)
+        ok = (ka >= 0) & (kb >= 0) & (a != b)
+        a, b, ka, kb = a[ok], b[ok], ka[ok], kb[ok]
+        ga, gb = np.take(level0_of, ka), np.take(level0_of, kb)
+        start = self.poses.start
+        ok = (ga >= 0) & (gb >= 0)
+        ok[ok] &= (np.take(start, ga[ok] + 1) - np.take(start, ga[ok]) > 1) & (
+            np.take(start, gb[ok] + 1) - np.take(start, gb[ok]) > 1)
+        a, b, ga, gb = a[ok], b[ok], ga[ok], gb[ok]
+        exits = self._nearest(ga, np.take(g.positions, b, axis=0))
+        entries = self._nearest(gb, np.take(self.poses.positions, exits, axis=0))
+        return dict(zip(zip(a.tolist(), b.tolist(), strict=True),
+                        zip(exits.tolist(), entries.tolist(), strict=True), strict=True))
+
+    def handovers(self, route: Sequence[int], graphs: Sequence[int], levels: Sequence[str],
                   positions: FloatArray) -> list[tuple[int, int]]:
-        """:attr:`handover` for each consecutive pair of the landmark ``route`` (target ids,
-        their Level-0 Pose graphs ``graphs`` named ``levels``, their ``positions``), the
-        missing ones found in two vectorised steps and kept."""
-        pairs = list(itertools.pairwise(route))
-        known = self.handover
-        out = [known.get(pair) for pair in pairs]
+        """:attr:`handover_table` for each consecutive pair of the landmark ``route`` (node
+        indices of :attr:`targets`, their Level-0 Pose graphs ``graphs`` named ``levels``,
+        their ``positions``); a pair not in the table is found as the table finds them (or
+        raises :class:`planner.PlanningError` naming the level without view poses)."""
+        table = self.handover_table
+        out = [table.get(pair) for pair in itertools.pairwise(route)]
         todo = [k for k, h in enumerate(out) if h is None]
         if todo:
-            exits = self.nearest_children([graphs[k] for k in todo], positions[[k + 1 for k in
-                                                                                 todo]],
+            exits = self.nearest_children([graphs[k] for k in todo],
+                                          positions[[k + 1 for k in todo]],
                                           [levels[k] for k in todo])
             entries = self.nearest_children([graphs[k + 1] for k in todo],
                                             np.take(self.poses.positions, exits, axis=0),
                                             [levels[k + 1] for k in todo])
-            for k, e, n in zip(todo, exits.tolist(), entries.tolist(), strict=True):
-                out[k] = known[pairs[k]] = (e, n)
+            for k, e, m in zip(todo, exits.tolist(), entries.tolist(), strict=True):
+                out[k] = (e, m)
         return out  # type: ignore[return-value]
 
     def place(self, i: int) -> tuple[str, str, str]:
@@ -365,6 +407,16 @@ class ViewPoses:
 
     def _closest(self, boxes: Sequence[int], point: FloatArray) -> tuple[float, int]:
         """Squared distance to the nearest pose of ``boxes`` (ascending) and its index."""
+        if len(boxes) <= 4:  # box by box: fewer array operations than gathering them
+            best, at = math.inf, -1
+            for k in boxes:
+                first = int(self.lo[k])
+                diff = self.positions[first : int(self.hi[k])] - point
+                d2 = np.einsum("ij,ij->i", diff, diff)
+                i = int(np.argmin(d2))
+                if d2[i] < best:  # strictly: between equal distances the first in order
+                    best, at = float(d2[i]), first + i
+            return best, at
         lo, hi = self.lo[boxes], self.hi[boxes]
         counts = hi - lo
         firsts = np.cumsum(counts) - counts
@@ -374,12 +426,22 @@ class ViewPoses:
         i = int(np.argmin(d2))
         return float(d2[i]), int(rows[i])
 
-    def nearest(self, point: FloatArray) -> tuple[float, int]:
+    def nearest(self, point: FloatArray, within: float = 0.0) -> tuple[float, int]:
         """Distance to the nearest view pose and its index in ``positions`` (between poses
-        at the same distance, the first in order)."""
+        at the same distance, the first in order). ``within``: a distance the nearest
+        probably lies within (a robot's snap radius); a good guess saves a tree query."""
+        # a box holding a pose at distance d has its centre within d + reach; so when the
+        # boxes with centres within R hold a pose at d with d + reach <= R, no other box can
+        # hold a nearer one (a margin for rounding: more boxes are only slower)
+        if within > 0.0:
+            radius = (within + 2.0 * self.reach) * (1.0 + 1e-9) + 1e-9
+            boxes = sorted(self.tree.query_ball_point(point, radius))
+            if boxes:
+                d2, i = self._closest(boxes, point)
+                if math.sqrt(d2) + self.reach <= radius / (1.0 + 1e-9) - 1e-9:
+                    return math.sqrt(d2), i
         # the box with the nearest centre c holds a pose within |c - point| + reach; every box
-        # with a pose that near has its centre within that plus reach (a margin for
-        # rounding: more boxes are only slower)
+        # with a pose that near has its centre within that plus reach
         centre, _ = self.tree.query(point)
         radius = (float(centre) + 2.0 * self.reach) * (1.0 + 1e-9) + 1e-9
         boxes = sorted(self.tree.query_ball_point(point, radius))

@@ -57,11 +57,12 @@ def plan_in_space(view: LSGView, space: SearchSpace, place: Place, robot: int,
     detected target or the robot's own target) or goes wrong: the general way then answers
     it, or raises its error."""
     target = terminal.target
-    if target is None or target == place.target:
+    if target is None or target == place.target or (terminal.pose is not None and
+                                                    terminal.level is None):
         return None
     targets = view.local_graph(Layer.TARGET)
-    tb = targets.index.get(target)
-    if tb is None or view.status(target) is not Status.INSPECTED:
+    tb = targets.index.get(target)  # alive targets are the graph's children
+    if not tb or view.status(target) is not Status.INSPECTED:
         return None
     level_of_target, level0_of, level_node = space.level0
     poses, levels = space.poses, space.levels
@@ -93,7 +94,7 @@ def plan_in_space(view: LSGView, space: SearchSpace, place: Place, robot: int,
 
     # (c) hand-overs: each landmark's exit toward the next, the next one's entry nearest it
     names = poses.parent_ids
-    hand = space.handovers(landmarks, l0, [names[g] for g in l0],
+    hand = space.handovers(route, l0, [names[g] for g in l0],
                            np.take(targets.positions, route, axis=0))
 
     # (d) the walks, in the order the robot drives them; None stands for the Target segment
@@ -111,16 +112,19 @@ def plan_in_space(view: LSGView, space: SearchSpace, place: Place, robot: int,
         moves.append(((_POSES, l0[k], hand[k - 1][1], hand[k][0]), True))
     entry = hand[-1][1]
     g_in = l0[-1]
-    goal_level = terminal.level or (view.parent_of(terminal.pose) if terminal.pose else None)
-    g_goal = g_in if goal_level is None else space.graph_of["P"].get(goal_level)
-    if g_goal is None:
+    # the terminal's level must be one of the goal's, its pose one of that level's view
+    # poses (else the general way says what is wrong)
+    g_goal = g_in if terminal.level is None else space.graph_of["P"].get(terminal.level)
+    if g_goal is None or levels.graph_of[level_node[g_goal]] != ks[-1]:
         return None
     goal_pose: int | None = None
     if terminal.pose is not None:
         try:
             goal_pose = int(poses.index_of(g_goal, terminal.pose))
         except KeyError:
-            return None  # the general way raises the PlanningError
+            return None
+        if goal_pose == start0[g_goal]:  # the level node itself
+            return None
     end_at_entry = False
     if g_goal == g_in:
         if goal_pose is not None:

@@ -169,9 +169,12 @@ def test_the_nearest_view_pose_is_the_brute_force_one(
         for q in probes:
             d = np.linalg.norm(xyz - q, axis=1)
             k = int(np.argmin(d))
-            distance, i = index.nearest(q)
-            assert distance == pytest.approx(float(d[k]), rel=1e-12)
-            assert space.place(i)[2] == ids[k]
+            # with no guess, and with guesses of where the nearest lies (a snap radius)
+            # too small, about right and far too large
+            for within in (0.0, 0.05, 1.0, 4.0, 1000.0):
+                distance, i = index.nearest(q, within)
+                assert distance == pytest.approx(float(d[k]), rel=1e-12)
+                assert space.place(i)[2] == ids[k]
 
 
 @pytest.mark.parametrize("many", [1, 10**9])

@@ -182,38 +182,48 @@ class SearchSpace:
         return self._nearest(g, points)
 
     def _nearest(self, graphs: IntArray, points: FloatArray) -> IntArray:
-        """:meth:`nearest_children` of graphs that all have children, in chunks of at most
-        about a million candidate poses (one large level would otherwise pad them all)."""
+        """:meth:`nearest_children` of graphs that all have children. Graphs are padded to
+        the widest of their chunk: sorted by size, in chunks of at most about a million
+        candidate poses (one large level would otherwise pad them all)."""
         start = self.poses.start
         lo = np.take(start, graphs) + 1
         counts = np.take(start, graphs + 1) - lo
         out = np.empty(len(graphs), dtype=np.int64)
-        k = 0
-        while k < len(graphs):
-            width = int(counts[k])
-            end = k + 1
-            while end < len(graphs) and max(width, int(counts[end])) * (end + 1 - k) <= 1 << 20:
-                width = max(width, int(counts[end]))
-                end += 1
-            n, c, first = end - k, counts[k:end], lo[k:end]
+        order = np.argsort(counts, kind="stable")
+        ordered = np.take(counts, order)
+        budget = 1 << 20
+        k, total = 0, len(graphs)
+        while k < total:
+            # the longest run from k whose widest graph (its last) times its length fits
+            a, b = k + 1, total
+            while a < b:
+                mid = (a + b + 1) // 2
+                if int(ordered[mid - 1]) * (mid - k) <= budget:
+                    a = mid
+                else:
+                    b = mid - 1
+            end = a
+            rows = order[k:end]
+            c, first = np.take(counts, rows), np.take(lo, rows)
+            width = int(ordered[end - 1])
             offsets = np.arange(width, dtype=np.int64)
             valid = offsets < c[:, None]
             index = np.where(valid, first[:, None] + offsets, first[:, None]).ravel()
-            diff = np.take(self.poses.positions, index, axis=0) - np.repeat(points[k:end], width,
-                                                                            axis=0)
-            d = np.einsum("ij,ij->i", diff, diff).reshape(n, width)  # as argmin's input
+            diff = np.take(self.poses.positions, index, axis=0) - np.repeat(
+                np.take(points, rows, axis=0), width, axis=0)
+            d = np.einsum("ij,ij->i", diff, diff).reshape(len(rows), width)  # as argmin's input
             d[~valid] = np.inf
-            out[k:end] = first + np.argmin(d, axis=1)
+            out[rows] = first + np.argmin(d, axis=1)
             k = end
         return out
 
     @functools.cached_property
-    def handover_table(self) -> dict[tuple[int, int], tuple[int, int]]:
-        """The hand-over between every two targets joined in the Target graph (node indices
-        of :attr:`targets`, each way): the exit pose of the first's Level-0 nearest the
-        second target, and the entry pose of the second's Level-0 nearest that exit (batch
-        indices of :attr:`poses`). Pairs where a Level-0 has no view poses are left out.
-        Found for all pairs at once: two vectorised steps over every edge."""
+    def _handover_table(self) -> tuple[dict[int, int], list[int], list[int]]:
+        """The hand-over between every two targets joined in the Target graph, each way: for
+        the pair of node indices (a, b) of :attr:`targets` (key ``a * order + b`` -> row),
+        the exit pose of a's Level-0 nearest b, and the entry pose of b's Level-0
+        nearest that exit (batch indices of :attr:`poses`). Pairs where a Level-0 has no view
+        poses are left out. Found for all pairs at once, in two vectorised steps."""
         of_target, level0_of, _ = (np.asarray(x, dtype=np.int64) for x in self.level0)
         g = self.targets
         n = len(g.positions)
@@ -223,36 +233,42 @@ class SearchSpace:
         a, b = pair // n, pair % n
         ka, kb = np.take(of_target, a), np.take(of_target, b)
         ok = (ka >= 0) & (kb >= 0) & (a != b)
-        a, b, ka, kb = a[ok], b[ok], ka[ok], kb[ok]
-        ga, gb = np.take(level0_of, ka), np.take(level0_of, kb)
+        ga = np.where(ok, np.take(level0_of, np.maximum(ka, 0)), -1)
+        gb = np.where(ok, np.take(level0_of, np.maximum(kb, 0)), -1)
         start = self.poses.start
-        ok = (ga >= 0) & (gb >= 0)
+        ok &= (ga >= 0) & (gb >= 0)
         ok[ok] &= (np.take(start, ga[ok] + 1) - np.take(start, ga[ok]) > 1) & (
             np.take(start, gb[ok] + 1) - np.take(start, gb[ok]) > 1)
-        a, b, ga, gb = a[ok], b[ok], ga[ok], gb[ok]
+        pair, ga, gb, b = pair[ok], ga[ok], gb[ok], b[ok]
         exits = self._nearest(ga, np.take(g.positions, b, axis=0))
         entries = self._nearest(gb, np.take(self.poses.positions, exits, axis=0))
-        return dict(zip(zip(a.tolist(), b.tolist(), strict=True),
-                        zip(exits.tolist(), entries.tolist(), strict=True), strict=True))
+        # plain ints, which the garbage collector does not track (tuples it would)
+        keys = dict(zip(pair.tolist(), range(len(pair)), strict=True))
+        return keys, exits.tolist(), entries.tolist()
 
     def handovers(self, route: Sequence[int], graphs: Sequence[int], levels: Sequence[str],
                   positions: FloatArray) -> list[tuple[int, int]]:
-        """:attr:`handover_table` for each consecutive pair of the landmark ``route`` (node
-        indices of :attr:`targets`, their Level-0 Pose graphs ``graphs`` named ``levels``,
-        their ``positions``); a pair not in the table is found as the table finds them (or
-        raises :class:`planner.PlanningError` naming the level without view poses)."""
-        table = self.handover_table
-        out = [table.get(pair) for pair in itertools.pairwise(route)]
+        """The hand-over (exit pose, next entry pose) for each consecutive pair of the
+        landmark ``route`` (node indices of :attr:`targets`, their Level-0 Pose graphs
+        ``graphs`` named ``levels``, their ``positions``), from the table of every Target
+        edge; a pair not in it is found as the table finds them (or raises
+        :class:`planner.PlanningError` naming the level without view poses)."""
+        rows, exits, entries = self._handover_table
+        n = len(self.targets.positions)
+        out: list[tuple[int, int] | None] = []
+        for a, b in itertools.pairwise(route):
+            i = rows.get(a * n + b)
+            out.append(None if i is None else (exits[i], entries[i]))
         todo = [k for k, h in enumerate(out) if h is None]
-        if todo:
-            exits = self.nearest_children([graphs[k] for k in todo],
-                                          positions[[k + 1 for k in todo]],
-                                          [levels[k] for k in todo])
-            entries = self.nearest_children([graphs[k + 1] for k in todo],
-                                            np.take(self.poses.positions, exits, axis=0),
-                                            [levels[k + 1] for k in todo])
-            for k, e, m in zip(todo, exits.tolist(), entries.tolist(), strict=True):
-                out[k] = (e, m)
+        if not todo:
+            return out  # type: ignore[return-value]
+        ex = self.nearest_children([graphs[k] for k in todo], positions[[k + 1 for k in todo]],
+                                   [levels[k] for k in todo])
+        en = self.nearest_children([graphs[k + 1] for k in todo],
+                                   np.take(self.poses.positions, ex, axis=0),
+                                   [levels[k + 1] for k in todo])
+        for k, e, m in zip(todo, ex.tolist(), en.tolist(), strict=True):
+            out[k] = (e, m)
         return out  # type: ignore[return-value]
 
     def place(self, i: int) -> tuple[str, str, str]:

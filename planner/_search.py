@@ -420,6 +420,13 @@ class ViewPoses:
             box_hi[:, axis] = np.maximum.reduceat(column, firsts)
         self.reach = float(np.linalg.norm(box_hi - box_lo, axis=1).max()) / 2.0
         self.tree = cKDTree((box_lo + box_hi) / 2.0)
+        # for a guessed query: the boxes as Python ints, and inf at every node of
+        # ``positions`` that is in no box (parents, poses of other targets)
+        self._lo, self._hi = lo.tolist(), hi.tolist()
+        outside = np.full(len(positions), np.inf)
+        outside[rows] = 0.0
+        outside.flags.writeable = False
+        self._outside = outside
 
     def _closest(self, boxes: Sequence[int], point: FloatArray) -> tuple[float, int]:
         """Squared distance to the nearest pose of ``boxes`` (ascending) and its index."""
@@ -451,9 +458,20 @@ class ViewPoses:
         # hold a nearer one (a margin for rounding: more boxes are only slower)
         if within > 0.0:
             radius = (within + 2.0 * self.reach) * (1.0 + 1e-9) + 1e-9
-            boxes = sorted(self.tree.query_ball_point(point, radius))
+            boxes = self.tree.query_ball_point(point, radius)
             if boxes:
-                d2, i = self._closest(boxes, point)
+                # the run of nodes from the first box to the last, measured at once when
+                # it is short: nodes in no box are at infinity, and poses of boxes not
+                # asked for are real poses (the nearest of a superset is no farther)
+                first = min(self._lo[k] for k in boxes)
+                end = max(self._hi[k] for k in boxes)
+                if end - first <= 4 * sum(self._hi[k] - self._lo[k] for k in boxes) + 64:
+                    diff = self.positions[first:end] - point
+                    d = np.einsum("ij,ij->i", diff, diff) + self._outside[first:end]
+                    i = int(np.argmin(d))
+                    d2, i = float(d[i]), first + i
+                else:
+                    d2, i = self._closest(sorted(boxes), point)
                 if math.sqrt(d2) + self.reach <= radius / (1.0 + 1e-9) - 1e-9:
                     return math.sqrt(d2), i
         # the box with the nearest centre c holds a pose within |c - point| + reach; every box

@@ -111,6 +111,9 @@ class SearchSpace:
         self.weights = np.take(w, order)
         self.block_start: tuple[IntArray, IntArray] = (starts[0], starts[1])
         self.block_lists = (starts[0].tolist(), starts[1].tolist())
+        #: every block's first search node, poses' then levels' (block ``p`` of batch 1 is
+        #: global block ``len(poses) + p``), one entry more: the node count
+        self.global_start = np.concatenate([starts[0][:-1], starts[1]])
         self.nodes = base
         self._lists: dict[int, tuple[list[int], list[int], list[float]]] = {}
         #: (level, pose) -> batch index in :attr:`poses`, as questions find them
@@ -118,7 +121,8 @@ class SearchSpace:
         #: (batch, graph, source, target) -> path and length of walks that depend on the
         #: graph alone (see :mod:`planner._space_route`)
         self.paths: dict[tuple[int, int, int, int], tuple[list[int], float]] = {}
-        for array in (self.indptr, self.indices, self.weights, *self.block_start):
+        for array in (self.indptr, self.indices, self.weights, *self.block_start,
+                      self.global_start):
             array.flags.writeable = False
 
     @functools.cached_property
@@ -312,22 +316,21 @@ class SearchSpace:
                     break
             else:
                 rounds.append({(b, p): ls})
+        shift = len(self.batches[0])
         for sources in rounds:
             blocks = list(sources)
-            matrix, first = self._subgraph(blocks)
-            at = {bp: f for bp, f in zip(blocks, first.tolist(), strict=False)}
+            matrix, first = self._subgraph([p + shift * b for b, p in blocks])
+            at = dict(zip(blocks, first, strict=False))
             dist, pred, _ = csgraph.dijkstra(
                 matrix, directed=True, min_only=True, return_predecessors=True,
                 indices=[at[bp] + ls for bp, ls in sources.items()])
             back = pred.tolist()
-            far = dist.tolist()
-            for k, b, p, ls, lt in todo:
-                if out[k] is not None or sources.get((b, p)) != ls:
-                    continue
-                f = at[(b, p)]
-                d = far[f + lt]
+            mine = [w for w in todo if out[w[0]] is None and sources.get((w[1], w[2])) == w[3]]
+            far = np.take(dist, [at[(b, p)] + lt for _, b, p, _, lt in mine]).tolist()
+            for (k, b, p, ls, lt), d in zip(mine, far, strict=True):
                 if d == math.inf:
                     continue
+                f = at[(b, p)]
                 lo = self.starts[b][p]
                 path = [lo + lt]
                 j = f + lt
@@ -349,35 +352,31 @@ class SearchSpace:
             path[0] = 0
         return [lo + j for j in path]
 
-    def _subgraph(self, blocks: list[tuple[int, int]]) -> tuple[Any, IntArray]:
-        """The search graph cut down to ``blocks`` (in that order) and the first node of each
-        block in it (one entry more: the node count)."""
-        starts = self.block_lists
-        los = np.fromiter((starts[b][p] for b, p in blocks), dtype=np.int64, count=len(blocks))
-        his = np.fromiter((starts[b][p + 1] for b, p in blocks), dtype=np.int64,
-                          count=len(blocks))
-        sizes = his - los
-        first = np.zeros(len(blocks) + 1, dtype=np.int64)
-        np.cumsum(sizes, out=first[1:])
-        m = int(first[-1])
-        shift = los - first[:-1]
-        rows = np.arange(m + 1, dtype=np.int64)
-        rows[:-1] += np.repeat(shift, sizes)
-        rows[-1] = his[-1]
-        indptr = np.take(self.indptr, rows)  # arcs of each row, still in the whole graph
-        a0, a1 = np.take(self.indptr, los), np.take(self.indptr, his)
-        counts = a1 - a0
-        arc_first = np.zeros(len(blocks), dtype=np.int64)
-        np.cumsum(counts[:-1], out=arc_first[1:])
-        cut = np.repeat(a0 - arc_first, sizes)  # how far each row's arcs move down
-        sub_ptr = indptr
-        sub_ptr[:-1] -= cut
-        sub_ptr[-1] = int(arc_first[-1] + counts[-1])
-        arcs = np.arange(int(sub_ptr[-1]), dtype=np.int64) + np.repeat(a0 - arc_first, counts)
-        indices = np.take(self.indices, arcs) - np.repeat(shift, counts).astype(np.int32)
+    def _subgraph(self, blocks: list[int]) -> tuple[Any, list[int]]:
+        """The search graph cut down to ``blocks`` (global block numbers, in that order:
+        :attr:`global_start`) and the first node of each block in it (one entry more: the
+        node count)."""
+        g = np.array(blocks, dtype=np.int64)
+        los = np.take(self.global_start, g)
+        sizes = np.take(self.global_start, g + 1) - los
+        ends = np.cumsum(sizes)
+        m = int(ends[-1])
+        shift = np.repeat(los - ends + sizes, sizes)  # whole-graph node = sub node + shift
+        a0 = np.take(self.indptr, los)
+        counts = np.take(self.indptr, los + sizes) - a0
+        arc_ends = np.cumsum(counts)
+        arc_shift = a0 - arc_ends + counts  # whole-graph arc = sub arc + arc_shift
+        # each row's first arc, moved down by its block's arc shift; then the end
+        sub_ptr = np.empty(m + 1, dtype=np.int64)
+        sub_ptr[:m] = np.take(self.indptr, np.arange(m, dtype=np.int64) + shift) - np.repeat(
+            arc_shift, sizes)
+        sub_ptr[m] = int(arc_ends[-1])
+        arcs = np.arange(int(arc_ends[-1]), dtype=np.int64) + np.repeat(arc_shift, counts)
+        indices = np.take(self.indices, arcs) - np.repeat(los - ends + sizes,
+                                                          counts).astype(np.int32)
         matrix = sparse.csr_matrix((np.take(self.weights, arcs), indices,
                                     sub_ptr.astype(np.int32)), shape=(m, m))
-        return matrix, first
+        return matrix, [0, *ends.tolist()]
 
     def _one(self, b: int, p: int, source: int, target: int) -> Found:
         """Dijkstra over one block in Python (block-local numbers) until ``target`` is

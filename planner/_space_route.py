@@ -17,6 +17,7 @@ hand-over poses); walks from the robot's pose or to the goal pose are searched e
 
 from __future__ import annotations
 
+import itertools
 import time
 
 import numpy as np
@@ -157,40 +158,42 @@ def plan_in_space(view: LSGView, space: SearchSpace, place: Place, robot: int,
             del kept[next(iter(kept))]
 
     # node ids and waypoint poses, read once for the whole route
-    flat_p = [i for (w, _), hit in zip(walks, paths, strict=True) if w[0] == _POSES
-              for i in hit[0]]  # type: ignore[index]
-    flat_l = [i for (w, _), hit in zip(walks, paths, strict=True) if w[0] == _LEVELS
-              for i in hit[0]]  # type: ignore[index]
+    hits = [hit for hit in paths if hit is not None]
+    in_poses = [w[0] == _POSES for w, _ in walks]
+    lens = [len(hit[0]) for hit in hits]
+    flat_p = np.fromiter(itertools.chain.from_iterable(
+        hit[0] for hit, pose in zip(hits, in_poses, strict=True) if pose), dtype=np.int64,
+        count=sum(n for n, pose in zip(lens, in_poses, strict=True) if pose))
     ids_p = poses.ids(flat_p)
-    ids_l = levels.ids(flat_l) if flat_l else []
+    ids_l = levels.ids(list(itertools.chain.from_iterable(
+        hit[0] for hit, pose in zip(hits, in_poses, strict=True) if not pose)))
+    # the waypoints: every pose walked but the parents, which only ever end a walk
+    tops = np.repeat([start0[w[1]] for (w, _), pose in zip(walks, in_poses, strict=True)
+                      if pose], [n for n, pose in zip(lens, in_poses, strict=True) if pose])
+    waypoints = flat_p[flat_p != tops]
+    if end_at_entry:  # a bare target ends at its entry view pose
+        waypoints = np.append(waypoints, entry)
     sizes, orders = space.sizes, space.orders
     parents = (poses.parent_ids, levels.parent_ids)
     share = (time.perf_counter_ns() - t1) / max(len(walks), 1) / 1e6
     segments: list[Segment] = []
-    waypoints: list[int] = []
-    at_p = at_l = 0
-    n = 0
+    at_p = at_l = n = 0
     for move in moves:
         if move is None:
             segments.append(target_segment)
             continue
-        (b, p, _, _), _ = move
-        path, length = paths[n]  # type: ignore[misc]
+        b, p = move[0][0], move[0][1]
+        length, size = hits[n][1], lens[n]
         n += 1
         if b == _POSES:
-            nodes = tuple(ids_p[at_p : at_p + len(path)])
-            at_p += len(path)
-            top = start0[p]  # the parent only ever at an end of a walk
-            lo = 1 if path[0] == top else 0
-            hi = len(path) - (1 if path[-1] == top and len(path) > 1 else 0)
-            block = path[lo:hi]
-            waypoints.extend(block)  # consecutive walks are in different graphs
+            nodes = tuple(ids_p[at_p : at_p + size])
+            at_p += size
+            layer = Layer.POSE
         else:
-            nodes = tuple(ids_l[at_l : at_l + len(path)])
-            at_l += len(path)
-        segments.append(Segment(Layer.POSE if b == _POSES else Layer.LEVEL, parents[b][p],
-                                nodes, length, share, sizes[b][p], orders[b][p]))
-    if end_at_entry:  # the last walk ended in another target's graph
-        waypoints.append(entry)
+            nodes = tuple(ids_l[at_l : at_l + size])
+            at_l += size
+            layer = Layer.LEVEL
+        segments.append(Segment(layer, parents[b][p], nodes, length, share, sizes[b][p],
+                                orders[b][p]))
     return Route(place, terminal, tuple(segments), poses.poses_of(waypoints), None, 0.0,
                  landmarks)

@@ -121,6 +121,8 @@ class SearchSpace:
         #: (batch, graph, source, target) -> path and length of walks that depend on the
         #: graph alone (see :mod:`planner._space_route`)
         self.paths: dict[tuple[int, int, int, int], tuple[list[int], float]] = {}
+        #: hand-overs met so far (:meth:`handovers`), by ``a * len(targets.positions) + b``
+        self.handover: dict[int, tuple[int, int]] = {}
         for array in (self.indptr, self.indices, self.weights, *self.block_start,
                       self.global_start):
             array.flags.writeable = False
@@ -186,93 +188,69 @@ class SearchSpace:
         return self._nearest(g, points)
 
     def _nearest(self, graphs: IntArray, points: FloatArray) -> IntArray:
-        """:meth:`nearest_children` of graphs that all have children. Graphs are padded to
-        the widest of their chunk: sorted by size, in chunks of at most about a million
-        candidate poses (one large level would otherwise pad them all)."""
+        """:meth:`nearest_children` of graphs that all have children: each graph's children
+        padded to the widest by repeating its last child (``argmin`` takes the first of
+        equal distances, so a repeat never wins over the child it repeats); sorted by size
+        and cut into runs of at most about a million candidate poses when one large level
+        would otherwise pad them all."""
         start = self.poses.start
         lo = np.take(start, graphs) + 1
         counts = np.take(start, graphs + 1) - lo
+        budget = 1 << 20
+        if not len(graphs) or int(counts.max()) * len(graphs) <= budget:
+            return self._nearest_run(lo, counts, points)
         out = np.empty(len(graphs), dtype=np.int64)
         order = np.argsort(counts, kind="stable")
         ordered = np.take(counts, order)
-        budget = 1 << 20
-        k, total = 0, len(graphs)
-        while k < total:
-            # the longest run from k whose widest graph (its last) times its length fits
-            a, b = k + 1, total
+        k = 0
+        while k < len(graphs):  # the longest run from k whose widest graph (its last) fits
+            a, b = k + 1, len(graphs)
             while a < b:
                 mid = (a + b + 1) // 2
-                if int(ordered[mid - 1]) * (mid - k) <= budget:
-                    a = mid
-                else:
-                    b = mid - 1
-            end = a
-            rows = order[k:end]
-            c, first = np.take(counts, rows), np.take(lo, rows)
-            width = int(ordered[end - 1])
-            offsets = np.arange(width, dtype=np.int64)
-            valid = offsets < c[:, None]
-            index = np.where(valid, first[:, None] + offsets, first[:, None]).ravel()
-            diff = np.take(self.poses.positions, index, axis=0) - np.repeat(
-                np.take(points, rows, axis=0), width, axis=0)
-            d = np.einsum("ij,ij->i", diff, diff).reshape(len(rows), width)  # as argmin's input
-            d[~valid] = np.inf
-            out[rows] = first + np.argmin(d, axis=1)
-            k = end
+                a, b = (mid, b) if int(ordered[mid - 1]) * (mid - k) <= budget else (a, mid - 1)
+            rows = order[k:a]
+            out[rows] = self._nearest_run(np.take(lo, rows), np.take(counts, rows),
+                                          np.take(points, rows, axis=0))
+            k = a
         return out
 
-    @functools.cached_property
-    def _handover_table(self) -> tuple[dict[int, int], list[int], list[int]]:
-        """The hand-over between every two targets joined in the Target graph, each way: for
-        the pair of node indices (a, b) of :attr:`targets` (key ``a * order + b`` -> row),
-        the exit pose of a's Level-0 nearest b, and the entry pose of b's Level-0
-        nearest that exit (batch indices of :attr:`poses`). Pairs where a Level-0 has no view
-        poses are left out. Found for all pairs at once, in two vectorised steps."""
-        of_target, level0_of, _ = (np.asarray(x, dtype=np.int64) for x in self.level0)
-        g = self.targets
-        n = len(g.positions)
-        keep = np.flatnonzero(g.edge_kind != 0)
-        u, v = np.take(g.edge_index[:, 0], keep), np.take(g.edge_index[:, 1], keep)
-        pair = np.unique(np.concatenate([u * n + v, v * n + u]))
-        a, b = pair // n, pair % n
-        ka, kb = np.take(of_target, a), np.take(of_target, b)
-        ok = (ka >= 0) & (kb >= 0) & (a != b)
-        ga = np.where(ok, np.take(level0_of, np.maximum(ka, 0)), -1)
-        gb = np.where(ok, np.take(level0_of, np.maximum(kb, 0)), -1)
-        start = self.poses.start
-        ok &= (ga >= 0) & (gb >= 0)
-        ok[ok] &= (np.take(start, ga[ok] + 1) - np.take(start, ga[ok]) > 1) & (
-            np.take(start, gb[ok] + 1) - np.take(start, gb[ok]) > 1)
-        pair, ga, gb, b = pair[ok], ga[ok], gb[ok], b[ok]
-        exits = self._nearest(ga, np.take(g.positions, b, axis=0))
-        entries = self._nearest(gb, np.take(self.poses.positions, exits, axis=0))
-        # plain ints, which the garbage collector does not track (tuples it would)
-        keys = dict(zip(pair.tolist(), range(len(pair)), strict=True))
-        return keys, exits.tolist(), entries.tolist()
+    def _nearest_run(self, lo: IntArray, counts: IntArray, points: FloatArray) -> IntArray:
+        if not len(lo):
+            return np.empty(0, dtype=np.int64)
+        width = int(counts.max())
+        index = lo[:, None] + np.minimum(np.arange(width, dtype=np.int64), counts[:, None] - 1)
+        diff = np.take(self.poses.positions, index.ravel(), axis=0) - np.repeat(points, width,
+                                                                                axis=0)
+        d = np.einsum("ij,ij->i", diff, diff).reshape(len(lo), width)  # as argmin's input
+        out: IntArray = lo + np.argmin(d, axis=1)
+        return out
 
     def handovers(self, route: Sequence[int], graphs: Sequence[int], levels: Sequence[str],
                   positions: FloatArray) -> list[tuple[int, int]]:
-        """The hand-over (exit pose, next entry pose) for each consecutive pair of the
-        landmark ``route`` (node indices of :attr:`targets`, their Level-0 Pose graphs
-        ``graphs`` named ``levels``, their ``positions``), from the table of every Target
-        edge; a pair not in it is found as the table finds them (or raises
-        :class:`planner.PlanningError` naming the level without view poses)."""
-        rows, exits, entries = self._handover_table
-        n = len(self.targets.positions)
-        out: list[tuple[int, int] | None] = []
-        for a, b in itertools.pairwise(route):
-            i = rows.get(a * n + b)
-            out.append(None if i is None else (exits[i], entries[i]))
+        """The hand-over for each consecutive pair (a, b) of the landmark ``route`` (node
+        indices of :attr:`targets`, their Level-0 Pose graphs ``graphs`` named ``levels``,
+        their ``positions``): the exit pose of a's Level-0 nearest b, and the entry pose of
+        b's Level-0 nearest that exit (batch indices of :attr:`poses`). Pairs met before
+        are read from :attr:`handover`; the others are found in two vectorised steps (the
+        exits, then the entries) and kept. Raises :class:`planner.PlanningError` naming a
+        level without view poses.
+
+        (Finding every Target edge's hand-over at once costs ~8 ms at 1,000 targets, a
+        fifth of the first question after opening; a question's ~20 new pairs ~0.06 ms.)"""
+        known, n = self.handover, len(self.targets.positions)
+        keys = [a * n + b for a, b in itertools.pairwise(route)]
+        out = [known.get(key) for key in keys]
         todo = [k for k, h in enumerate(out) if h is None]
         if not todo:
             return out  # type: ignore[return-value]
-        ex = self.nearest_children([graphs[k] for k in todo], positions[[k + 1 for k in todo]],
-                                   [levels[k] for k in todo])
-        en = self.nearest_children([graphs[k + 1] for k in todo],
-                                   np.take(self.poses.positions, ex, axis=0),
-                                   [levels[k + 1] for k in todo])
-        for k, e, m in zip(todo, ex.tolist(), en.tolist(), strict=True):
-            out[k] = (e, m)
+        exits = self.nearest_children([graphs[k] for k in todo],
+                                      positions[[k + 1 for k in todo]],
+                                      [levels[k] for k in todo])
+        entries = self.nearest_children([graphs[k + 1] for k in todo],
+                                        np.take(self.poses.positions, exits, axis=0),
+                                        [levels[k + 1] for k in todo])
+        for k, e, m in zip(todo, exits.tolist(), entries.tolist(), strict=True):
+            out[k] = known[keys[k]] = (e, m)
         return out  # type: ignore[return-value]
 
     def place(self, i: int) -> tuple[str, str, str]:

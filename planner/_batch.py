@@ -24,7 +24,7 @@ from scipy.sparse import csgraph
 
 from lsg_db import LocalGraphs
 
-__all__ = ["astar_lists", "dijkstra_lists", "euclid_bound", "search_batches"]
+__all__ = ["astar_lists", "csr_of_arcs", "dijkstra_lists", "euclid_bound", "search_batches"]
 
 IntArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]
@@ -197,6 +197,21 @@ def search_batches(
     return out
 
 
+def csr_of_arcs(src: IntArray, dst: IntArray, w: FloatArray, n: int) -> Any:
+    """The ``n``-node CSR matrix (scipy) of the arcs ``src -> dst`` of lengths ``w``: one arc
+    per ordered pair, the shortest of parallel ones, in a canonical order (what it holds does
+    not depend on how the arcs were listed); explicit zeros stay arcs, as scipy's searches
+    take them."""
+    order = np.lexsort((w, dst, src))  # parallel arcs: the shortest first, then dropped
+    src, dst, w = src[order], dst[order], w[order]
+    first = np.ones(len(src), dtype=bool)
+    first[1:] = (src[1:] != src[:-1]) | (dst[1:] != dst[:-1])
+    src, dst, w = src[first], dst[first], w[first]
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(src, minlength=n), out=indptr[1:])
+    return sparse.csr_matrix((w, dst.astype(np.int32), indptr), shape=(n, n))
+
+
 def _search_graph(batches: tuple[LocalGraphs, ...], cache: dict[tuple[int, ...], Any] | None
                   ) -> tuple[Any, list[int]]:
     """The directed search graph over ``batches`` and each batch's first node in it (kept
@@ -230,15 +245,10 @@ def _search_graph(batches: tuple[LocalGraphs, ...], cache: dict[tuple[int, ...],
     src = np.concatenate(srcs)
     dst = np.concatenate(dsts)
     w = np.concatenate(ws)
-    order = np.lexsort((w, dst, src))  # parallel arcs: the shortest first, then dropped
-    src, dst, w = src[order], dst[order], w[order]
-    first = np.ones(len(src), dtype=bool)
-    first[1:] = (src[1:] != src[:-1]) | (dst[1:] != dst[:-1])
-    src, dst, w = src[first], dst[first], w[first]
-    indptr = np.zeros(total + 1, dtype=np.int32)
-    np.cumsum(np.bincount(src, minlength=total), out=indptr[1:])
-    matrix = sparse.csr_matrix((w, dst.astype(np.int32), indptr), shape=(total, total))
-    graph = SimpleNamespace(matrix=matrix, lists=(indptr.tolist(), dst.tolist(), w.tolist()))
+    matrix = csr_of_arcs(src, dst, w, total)
+    graph = SimpleNamespace(matrix=matrix, lists=(matrix.indptr.tolist(),
+                                                  matrix.indices.tolist(),
+                                                  matrix.data.tolist()))
     if cache is not None:
         cache[key] = (batches, graph, starts)  # holds the batches: their ids stay theirs
         while len(cache) > 16:

@@ -20,12 +20,11 @@ from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
-from scipy import sparse
 from scipy.sparse import csgraph
 
 from lsg_db import EdgeKind, Layer, LocalGraph, LSGView
 
-from ._batch import astar_lists
+from ._batch import astar_lists, csr_of_arcs
 
 __all__ = ["TargetBounds", "target_bounds", "target_route"]
 
@@ -58,17 +57,9 @@ class TargetBounds:
         else:
             u = v = np.empty(0, dtype=np.int64)
             w = np.empty(0)
-        # one arc per ordered pair, the shortest of parallel edges, in a canonical order (the
-        # distances do not depend on how the edges were listed); explicit zeros stay arcs
-        a, b, ww = np.concatenate([u, v]), np.concatenate([v, u]), np.concatenate([w, w])
-        order = np.lexsort((ww, b, a))
-        a, b, ww = a[order], b[order], ww[order]
-        first = np.ones(len(a), dtype=bool)
-        first[1:] = (a[1:] != a[:-1]) | (b[1:] != b[:-1])
-        a, b, ww = a[first], b[first], ww[first]
-        indptr = np.zeros(n + 1, dtype=np.int32)
-        np.cumsum(np.bincount(a, minlength=n), out=indptr[1:])
-        matrix = sparse.csr_matrix((ww, b.astype(np.int32), indptr), shape=(n, n))
+        # both ways, canonical: the distances do not depend on how the edges were listed
+        matrix = csr_of_arcs(np.concatenate([u, v]), np.concatenate([v, u]),
+                             np.concatenate([w, w]), n)
         xy = graph.positions[1:, :2]
         anchors = sorted({1 + int(np.argmax(xy @ d)) for d in _DIRECTIONS}) if n > 1 else []
         self.anchors = tuple(anchors)

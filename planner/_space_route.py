@@ -67,6 +67,24 @@ def plan_in_space(view: LSGView, space: SearchSpace, place: Place, robot: int,
         return None
     level_of_target, level0_of, level_node = space.level0
     poses, levels = space.poses, space.levels
+    start0 = space.starts[_POSES]
+    # the terminal's level must be one of the goal's, its pose one of that level's view
+    # poses (else the general way says what is wrong, before anything is planned)
+    k_goal = level_of_target[tb]
+    g_in = level0_of[k_goal]
+    if g_in < 0:
+        return None
+    g_goal = g_in if terminal.level is None else space.graph_of["P"].get(terminal.level)
+    if g_goal is None or levels.graph_of[level_node[g_goal]] != k_goal:
+        return None
+    goal_pose: int | None = None
+    if terminal.pose is not None:
+        try:
+            goal_pose = int(poses.index_of(g_goal, terminal.pose))
+        except KeyError:
+            return None
+        if goal_pose == start0[g_goal]:  # the level node itself
+            return None
     g_robot = int(poses.graph_of[robot])
     k_robot = int(levels.graph_of[level_node[g_robot]])
     ta = space.targets.child_indices[k_robot]
@@ -99,7 +117,6 @@ def plan_in_space(view: LSGView, space: SearchSpace, place: Place, robot: int,
                            np.take(targets.positions, route, axis=0))
 
     # (d) the walks, in the order the robot drives them; None stands for the Target segment
-    start0 = space.starts[_POSES]
     moves: list[tuple[Walk, bool] | None] = []
     exit0 = hand[0][0]
     if g_robot != l0[0]:  # up from the robot's level to Level-0 first
@@ -112,20 +129,6 @@ def plan_in_space(view: LSGView, space: SearchSpace, place: Place, robot: int,
     for k in range(1, len(route) - 1):
         moves.append(((_POSES, l0[k], hand[k - 1][1], hand[k][0]), True))
     entry = hand[-1][1]
-    g_in = l0[-1]
-    # the terminal's level must be one of the goal's, its pose one of that level's view
-    # poses (else the general way says what is wrong)
-    g_goal = g_in if terminal.level is None else space.graph_of["P"].get(terminal.level)
-    if g_goal is None or levels.graph_of[level_node[g_goal]] != ks[-1]:
-        return None
-    goal_pose: int | None = None
-    if terminal.pose is not None:
-        try:
-            goal_pose = int(poses.index_of(g_goal, terminal.pose))
-        except KeyError:
-            return None
-        if goal_pose == start0[g_goal]:  # the level node itself
-            return None
     end_at_entry = False
     if g_goal == g_in:
         if goal_pose is not None:
@@ -133,7 +136,6 @@ def plan_in_space(view: LSGView, space: SearchSpace, place: Place, robot: int,
         else:  # a bare target (or its Level-0) ends at its entry view pose
             end_at_entry = True
     else:
-        k_goal = ks[-1]
         moves.append(((_POSES, g_in, entry, start0[g_in]), True))
         moves.append(((_LEVELS, k_goal, level_node[g_in], level_node[g_goal]), True))
         if goal_pose is None:  # the goal level's view pose nearest the entry

@@ -19,7 +19,17 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from lsg_db import EdgeKind, Layer, LocalGraph, Status, Terminal, synthetic_lsg
+from lsg_db import (
+    EdgeKind,
+    Layer,
+    LocalGraph,
+    LSGError,
+    Status,
+    Terminal,
+    UnknownNodeError,
+    ValidationError,
+    synthetic_lsg,
+)
 from planner import plan_route
 from planner._bounds import TargetBounds
 from planner._search import search_space
@@ -183,5 +193,34 @@ def test_the_fast_path_answers_the_common_question_as_the_per_graph_way(
                 assert np.array_equal(fast.waypoints, np.array(want))
                 asked += 1
         assert asked > 80
+    finally:
+        store.close()
+
+
+def test_wrong_terminals_fail_as_the_per_graph_way_says(tmp_path: Path) -> None:
+    """The fast path checks a terminal itself: a level of another target, a pose of another
+    level, a level node given as a pose, the agent or an unknown id as the target: each
+    raises what plan_route(batched=False) raises, word for word, whatever the route."""
+    store = synthetic_lsg(tmp_path / "grid", 9, levels=2, poses=6, features=0, seed=3,
+                          spacing=12.0)
+    try:
+        start = store.local_graph(Layer.POSE, "car-0/Level-1").poses[2]
+        wrong = [Terminal("car-8", "car-4/Level-0"),
+                 Terminal("car-8", "car-8/Level-0", "car-8/Level-1/pose-2"),
+                 Terminal("car-8", "car-8/Level-1", "car-8/Level-1"),
+                 Terminal("car-8", "car-8/Level-0", "car-4/Level-0/pose-1"),
+                 Terminal(store.agent),
+                 Terminal("car-99")]
+        for terminal in wrong:
+            errors = []
+            for batched in (True, False):
+                with pytest.raises(LSGError) as caught:
+                    plan_route(store, start, terminal, batched=batched)
+                errors.append((type(caught.value), str(caught.value)))
+            assert errors[0] == errors[1], terminal
+            assert errors[0][0] in (ValidationError, UnknownNodeError)
+        assert plan_route(store, start, Terminal("car-8", "car-8/Level-1",
+                                                 "car-8/Level-1/pose-2")).landmarks[-1] == \
+            "car-8"
     finally:
         store.close()

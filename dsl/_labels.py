@@ -172,20 +172,33 @@ class LabelIndex:
         self.positions: dict[str, np.ndarray[Any, Any]] = {}
         self._levels: dict[str, ScopedLabels] = {}
         self._level_parent: dict[str, str] = {}
+        self._level_at: dict[str, tuple[LabelsUnder, int]] = {}  # level -> (its target's, i)
+        self._targets_under: LabelsUnder | None = None
         self._contents: dict[str, LevelIndex] = {}
         self._all_levels: Labels | None = None
         self._all_contents: LevelIndex | None = None
         self._pruned: set[str] | None = None
 
     # --- per scope
+    def _target_nodes(self) -> LabelsUnder:
+        """The view's targets as nodes under the agent: a target's levels are read from its
+        position there (no id lookup per question)."""
+        if self._targets_under is None:
+            self._targets_under = self.view.labels_under(Layer.TARGET, self.agent)
+        return self._targets_under
+
     def levels_of(self, target: str) -> ScopedLabels:
         found = self._levels.get(target)
         if found is None:
-            levels = self.view.labels_under(Layer.LEVEL, target)
+            targets = self._target_nodes()
+            at = targets.index.get(target)
+            levels = (self.view.labels_under(Layer.LEVEL, target) if at is None
+                      else targets.under(at))
 
             def level(i: int) -> str:
                 node = levels.id_of(i)
                 self._level_parent[node] = target
+                self._level_at[node] = (levels, i)
                 return node
 
             found = self._levels[target] = ScopedLabels(levels, level)
@@ -206,7 +219,9 @@ class LabelIndex:
         found = self._contents.get(level)
         if found is None:
             target = self.target_of_level(level)
-            poses = self.view.labels_under(Layer.POSE, level)
+            at = self._level_at.get(level)
+            poses = (self.view.labels_under(Layer.POSE, level) if at is None
+                     else at[0].under(at[1]))
             features = poses.below()
 
             def pose_terminal(i: int) -> Terminal:

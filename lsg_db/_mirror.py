@@ -179,6 +179,8 @@ class Mirror:
             parent = None if layer is None else self.nodes[layer.parent_table]
             self.nodes[table.name] = NodeCols(table.name, number, parent,
                                               oriented=table.has("pose"))
+        #: each layer's own node table (``nodes[layer.table]``, without the name's lookup)
+        self.layer_cols = {layer: self.nodes[layer.table] for layer in Layer}
         self.children = {layer: Groups(functools.partial(self._row_in, layer.parent_table))
                          for layer in Layer}
         self.edges = {layer: EdgeCols(self._id_of, self.arrow_ids) for layer in Layer}
@@ -891,10 +893,12 @@ class Mirror:
     # gathered through the children groupings, for lookups that need a few of them by label
     # (the DSL's resolver) without building the local graphs in between.
     def rows_under(self, layer: Layer, scope: str, t: float | None = None
-                   ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+                   ) -> tuple[npt.NDArray[np.int64], bool]:
         """Rows of ``layer``'s own table nested in node ``scope`` (its children if ``scope``
         is a node of the layer's parent table, else its children's children ...), alive at
-        ``t`` with every node between them and ``scope``, and the row of each one's parent.
+        ``t`` with every node between them and ``scope``, and whether they are ``scope``'s
+        own children (then they ascend). A row's parent is its parent column
+        (``nodes[layer.table].parents.rows``), as the children groupings are keyed by it.
 
         Rows come in the order of the local graphs they belong to (the parents' order, each
         parent's children ascending), as :meth:`local_graphs` lays them out.
@@ -915,20 +919,26 @@ class Mirror:
             when = "now" if t is None else f"at t={t:g}"
             raise UnknownNodeError(f"node {scope!r} is not alive {when}")
         rows = np.array([row], dtype=np.int64)
-        parents = np.full(1, -1, dtype=np.int64)
-        for down in chain:
-            rows, parents = self.rows_below(down, rows, t)
-        return rows, parents
+        for k, down in enumerate(chain):  # one parent's children ascend: the first two steps
+            rows = self.rows_below(down, rows, t, ascending=k < 2)
+        return rows, len(chain) == 1
 
-    def rows_below(self, layer: Layer, prows: npt.NDArray[np.int64], t: float | None = None
-                   ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    def rows_below(self, layer: Layer, prows: npt.NDArray[np.int64], t: float | None = None,
+                   *, ascending: bool = False) -> npt.NDArray[np.int64]:
         """Rows of ``layer``'s own table alive at ``t`` whose parents are the rows ``prows``
-        of the layer's parent table (in that order, each one's children ascending), and the
-        row of each one's parent."""
-        kids, which = self.children[layer].get_many(prows)
-        times = self.nodes[layer.table].times.values
-        keep = np.isnan(times[kids, 1]) if t is None else _alive(times[kids], t)
-        if keep.all():
-            return kids, prows[which]
-        return kids[keep], prows[which[keep]]
+        of the layer's parent table (in that order, each one's children ascending); possibly
+        a read-only view of the children grouping. ``ascending``: ``prows`` ascend strictly
+        (see :meth:`Groups.rows_of`)."""
+        kids = self.children[layer].rows_of(prows, ascending=ascending)
+        if not len(kids):
+            return kids
+        times = self.layer_cols[layer].times.values
+        if t is None:
+            removed = times[:, 1][kids]
+            if not np.count_nonzero(removed == removed):  # all NaN: none removed
+                return kids
+            alive: npt.NDArray[np.int64] = kids[np.isnan(removed)]
+            return alive
+        keep = _alive(times[kids], t)
+        return kids if keep.all() else kids[keep]
     # =============================================================== end scoped reads

@@ -413,6 +413,24 @@ class Groups:
                 rows, which = rows[order], which[order]
         return rows, which
 
+    def rows_of(self, keys: IntArray, *, ascending: bool = False) -> IntArray:
+        """The rows of :meth:`get_many` alone (without each row's key), cheaper in the usual
+        case of a scoped read: keys that are a run of consecutive integers (a level's poses
+        are consecutive rows, as a bulk load lays them out) and no appended rows are one slice
+        of the CSR part (a view of it: do not write into it). ``ascending`` promises that
+        ``keys`` ascend strictly (one parent's children do), so that a run is told by its
+        ends alone. Any other keys go through :meth:`get_many`."""
+        n = len(keys)
+        if n and not self._extra:
+            first, last = int(keys[0]), int(keys[-1])
+            offsets = self._offsets
+            if first >= 0 and last < len(offsets) - 1 and last - first == n - 1 and (
+                    ascending or n <= 2 or not np.count_nonzero(
+                        keys - np.arange(first, last + 1))):
+                rows: IntArray = self._rows[offsets[first] : offsets[last + 1]]
+                return rows
+        return self.get_many(keys)[0]
+
     def append(self, key: int, row: int) -> None:
         self._extra.setdefault(key, []).append(row)
 

@@ -100,7 +100,6 @@ class LayerNodes:
         return {node_id: i for i, node_id in enumerate(self.ids)}
 
 
-@dataclass(frozen=True, eq=False)
 class LabelsUnder:
     """The nodes of one layer nested in one node (a level's poses, or its features) alive at a
     view's time, found by label: :meth:`LSGView.labels_under`.
@@ -108,7 +107,9 @@ class LabelsUnder:
     Node ``i`` is the ``i``-th in the order of their local graphs (see
     :meth:`LSGView.local_graphs`); labels are compared as integer codes, and ids are made only
     for the nodes asked for, so a lookup in a level of 240 features builds no Python object per
-    feature.
+    feature. :meth:`below` and :meth:`under` step one layer down without looking an id up.
+    Read only (a handle on the mirror's arrays, made per question: a plain slotted class, as a
+    frozen dataclass costs several times as much to make).
 
     Examples
     --------
@@ -117,34 +118,59 @@ class LabelsUnder:
     ['car-1/Level-0/pose-10/front-bumper-1']
     """
 
-    layer: Layer
-    scope: str
-    t: float | None
-    _mirror: Mirror = field(repr=False)
-    _rows: npt.NDArray[np.int64] = field(repr=False)
-    _parent_rows: npt.NDArray[np.int64] = field(repr=False)
+    __slots__ = ("_ascending", "_codes", "_cols", "_index", "_labels", "_layer", "_mirror",
+                 "_rows", "_scope", "_t")
+
+    def __init__(self, mirror: Mirror, layer: Layer, scope: str, t: float | None,
+                 rows: npt.NDArray[np.int64], *, ascending: bool) -> None:
+        """``rows``: rows of ``layer``'s own table (read only from here on); ``ascending``:
+        they ascend strictly (one parent's children do; see :meth:`Mirror.rows_below`)."""
+        cols = mirror.layer_cols[layer]
+        rows.flags.writeable = False  # possibly a view of the mirror's children grouping
+        self._layer = layer
+        self._scope = scope
+        self._t = t
+        self._mirror = mirror
+        self._rows = rows
+        self._cols = cols  # the layer's own node table
+        self._codes: npt.NDArray[np.int32] = cols.labels.codes.values[rows]  # label codes
+        self._ascending = ascending
+        self._labels: tuple[str, ...] | None = None
+        self._index: dict[str, int] | None = None
+
+    @property
+    def layer(self) -> Layer:
+        return self._layer
+
+    @property
+    def scope(self) -> str:
+        """Id of the node these nodes are nested in."""
+        return self._scope
+
+    @property
+    def t(self) -> float | None:
+        return self._t
+
+    def __repr__(self) -> str:
+        return f"LabelsUnder(layer={self._layer!r}, scope={self._scope!r}, t={self._t!r}, " \
+            f"n={len(self._rows)})"
 
     def __len__(self) -> int:
         return len(self._rows)
 
-    @functools.cached_property
-    def _codes(self) -> npt.NDArray[np.int32]:
-        codes: npt.NDArray[np.int32] = self._mirror.nodes[self.layer.table].labels.codes.values[
-            self._rows]
-        return codes
-
     def find(self, label: str) -> npt.NDArray[np.int64]:
         """Positions (ascending) of the nodes labelled exactly ``label``."""
-        code = self._mirror.nodes[self.layer.table].labels.find(label)
+        code = self._cols.labels.find(label)
         if code is None or not len(self._rows):
             return np.empty(0, dtype=np.int64)
-        return np.flatnonzero(self._codes == code).astype(np.int64, copy=False)
+        found: npt.NDArray[np.int64] = (self._codes == code).nonzero()[0]
+        return found
 
     def case_twins(self, label: str) -> tuple[str, ...]:
         """The distinct labels of these nodes equal to ``label`` ignoring case
         (``str.casefold``; ``label`` itself included if some node has it), in order of first
         appearance."""
-        column = self._mirror.nodes[self.layer.table].labels
+        column = self._cols.labels
         codes = column.find_folded(label)
         if not codes or not len(self._rows):
             return ()
@@ -154,31 +180,61 @@ class LabelsUnder:
         _, first = np.unique(self._codes[hits], return_index=True)
         return tuple(column.take(self._rows[hits[np.sort(first)]]))
 
-    @functools.cached_property
+    @property
     def labels(self) -> tuple[str, ...]:
         """The distinct labels, in order of first appearance."""
-        codes = self._codes
-        if not len(codes):
-            return ()
-        _, first = np.unique(codes, return_index=True)
-        return tuple(self._mirror.nodes[self.layer.table].labels.take(self._rows[np.sort(first)]))
+        if self._labels is None:
+            codes = self._codes
+            if not len(codes):
+                self._labels = ()
+            else:
+                _, first = np.unique(codes, return_index=True)
+                self._labels = tuple(self._cols.labels.take(self._rows[np.sort(first)]))
+        return self._labels
 
     def id_of(self, i: int) -> str:
-        return self._mirror.nodes[self.layer.table].ids[int(self._rows[i])]
+        return self._cols.ids[int(self._rows[i])]
+
+    @property
+    def index(self) -> Mapping[str, int]:
+        """Node id -> position among these nodes."""
+        if self._index is None:
+            ids = self._cols.ids
+            self._index = {ids[r]: i for i, r in enumerate(self._rows.tolist())}
+        return self._index
 
     def below(self) -> LabelsUnder:
         """The nodes of the layer below nested in these nodes (a level's features from its
         poses): :meth:`LSGView.labels_under` one layer down, without walking down again."""
-        layer = self.layer.below
+        layer = _BELOW[self._layer]
         if layer is None:
-            raise ValidationError(f"nothing nests in {self.layer.table} nodes")
-        rows, parents = self._mirror.rows_below(layer, self._rows, self.t)
-        return LabelsUnder(layer=layer, scope=self.scope, t=self.t, _mirror=self._mirror,
-                           _rows=_readonly(rows), _parent_rows=_readonly(parents))
+            raise ValidationError(f"nothing nests in {self._layer.table} nodes")
+        rows = self._mirror.rows_below(layer, self._rows, self._t, ascending=self._ascending)
+        return LabelsUnder(self._mirror, layer, self._scope, self._t, rows,
+                           ascending=len(self._rows) <= 1)
+
+    def under(self, i: int) -> LabelsUnder:
+        """The nodes of the layer below nested in node ``i`` (a level's poses, from the
+        target's levels): ``view.labels_under(<layer below>, self.id_of(i))``, without looking
+        the id up."""
+        layer = _BELOW[self._layer]
+        if layer is None:
+            raise ValidationError(f"nothing nests in {self._layer.table} nodes")
+        n = len(self._rows)
+        if not -n <= i < n:
+            raise IndexError(f"no node {i} among {n}")
+        i %= n
+        rows = self._mirror.rows_below(layer, self._rows[i : i + 1], self._t)
+        return LabelsUnder(self._mirror, layer, self.id_of(i), self._t, rows, ascending=True)
 
     def parent_of(self, i: int) -> str:
         """Id of node ``i``'s parent (the pose a feature was seen from)."""
-        return self._mirror.nodes[self.layer.parent_table].ids[int(self._parent_rows[i])]
+        parent = self._cols.parents[int(self._rows[i])]
+        assert parent is not None  # a node found through its parent's children has one
+        return parent
+
+
+_BELOW: dict[Layer, Layer | None] = {layer: layer.below for layer in Layer}
 
 
 def _readonly(array: npt.NDArray[T]) -> npt.NDArray[T]:  # type: ignore[type-var]
@@ -239,9 +295,8 @@ class LSGView:
         UnknownNodeError
             No node ``scope``, or it is not alive at this view's time.
         """
-        rows, parents = self._mirror.rows_under(layer, scope, self._t)
-        return LabelsUnder(layer=layer, scope=scope, t=self._t, _mirror=self._mirror,
-                           _rows=_readonly(rows), _parent_rows=_readonly(parents))
+        rows, ascending = self._mirror.rows_under(layer, scope, self._t)
+        return LabelsUnder(self._mirror, layer, scope, self._t, rows, ascending=ascending)
 
     @property
     def version(self) -> int:

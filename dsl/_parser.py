@@ -12,6 +12,7 @@ exceptions never escape. :func:`lex` and :func:`expected_at` serve the console.
 from __future__ import annotations
 
 import functools
+import math
 import re
 from collections.abc import Sequence
 from typing import NamedTuple, cast
@@ -19,7 +20,7 @@ from typing import NamedTuple, cast
 from lark import Lark
 from lark.exceptions import LarkError, UnexpectedCharacters, UnexpectedInput, UnexpectedToken
 
-from ._ast import Span, Statement
+from ._ast import GoTo, Inspect, Name, Ref, Span, Statement, Visit
 from ._build import AstBuilder
 from ._errors import InvalidQueryError, QueryError, QuerySyntaxError, clip
 from ._grammar import (
@@ -56,6 +57,75 @@ def _lark() -> Lark:
         transformer=AstBuilder(),
         cache=True,
     )
+
+
+# ----------------------------------------------------------------------------- the fast path
+# The navigation statements a question to the planner usually is (``visit <label> [in <label>]
+# [of <label>] [as of <number>]``, ``go to ...``, ``inspect ...``; plain labels, one line)
+# are read by one regular expression instead of lark's LALR loop (~10 us against ~90 us),
+# into the very AST lark's transformer builds, spans included. Its pieces are the grammar's
+# own terminals (``grammars/lsg.lark``: the keywords, NAME, NUMBER and the ignored
+# whitespace) with the same flags, and it accepts only what the LALR parser reads the same
+# way: where the grammar takes a keyword a word must be that keyword, a subject that is the
+# keyword ``base`` is left to lark, and anything else -- quoted labels, paths, newlines, a
+# number out of range, any text it does not match -- goes to lark, which parses it or
+# raises its error. ``tests/dsl/test_parser_fast_path.py`` checks it against lark.
+def _kw(word: str) -> str:
+    """A keyword terminal of the grammar, ``/word(?![\\w\\-])/i``."""
+    return rf"(?:{word})(?![\w\-])"
+
+
+_WS = r"[ \t\r\f]"  # the grammar's %ignore'd whitespace, but newlines (they move lines)
+_NAME = r"[^\W\d][\w\-]*"  # the grammar's NAME
+_NUMBER = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?"  # the grammar's NUMBER
+_FAST = re.compile(
+    rf"{_WS}*(?:(?P<visit>{_kw('visit')})|(?P<inspect>{_kw('inspect')})"
+    rf"|(?P<go>{_kw('go')}){_WS}*(?P<to>{_kw('to')}))"
+    rf"{_WS}*(?P<subject>{_NAME})"
+    rf"(?:{_WS}+(?P<in>{_kw('in')}){_WS}*(?P<level>{_NAME}))?"
+    rf"(?:{_WS}+(?P<of>{_kw('of')}){_WS}*(?P<target>{_NAME}))?"
+    rf"(?:{_WS}+(?P<as>{_kw('as')}){_WS}*{_kw('of')}{_WS}*(?P<number>{_NUMBER}))?"
+    rf"{_WS}*\Z",
+    re.IGNORECASE,
+)
+_BASE = re.compile(_kw("base"), re.IGNORECASE)
+
+
+def _fast(text: str) -> Statement | None:
+    """The statement as lark's parser builds it, or None to leave it to lark."""
+    m = _FAST.match(text)
+    if m is None:
+        return None
+    start, end = m.start, m.end
+    if _BASE.match(text, start("subject")):  # the keyword base, not a label
+        return None
+    as_of: float | None = None
+    last = end("target") if m["target"] else end("level") if m["level"] else end("subject")
+    ref_end = last
+    if m["number"] is not None:
+        as_of = float(m["number"])
+        if not math.isfinite(as_of):
+            return None  # lark's transformer names the number out of range
+        last = end("number")
+    # one line: a token's column is its offset + 1 (lark's line counter)
+    subject = start("subject")
+    ref = Ref(_fast_name(m, "subject"),
+              _fast_name(m, "level") if m["level"] else None,
+              _fast_name(m, "target") if m["target"] else None,
+              Span(subject, ref_end, 1, subject + 1))
+    if m["visit"] is not None:
+        first = start("visit")
+        return Visit(ref, as_of, Span(first, last, 1, first + 1))
+    if m["inspect"] is not None:
+        first = start("inspect")
+        return Inspect(ref, as_of, Span(first, last, 1, first + 1))
+    first = start("go")
+    return GoTo(ref, as_of, Span(first, last, 1, first + 1))
+
+
+def _fast_name(m: re.Match[str], group: str) -> Name:
+    at = m.start(group)
+    return Name(m[group], False, Span(at, m.end(group), 1, at + 1))
 
 
 # ----------------------------------------------------------------------------- errors
@@ -151,6 +221,9 @@ def parse(text: str) -> Statement:
     if len(text) > MAX_LENGTH:
         raise InvalidQueryError(f"the statement is {len(text)} characters long; the most is "
                                 f"{MAX_LENGTH}")
+    fast = _fast(text)
+    if fast is not None:
+        return fast
     try:
         statement = cast(Statement, _lark().parse(text))
     except UnexpectedInput as exc:

@@ -229,9 +229,9 @@ class LabelsUnder:
 
     def parent_of(self, i: int) -> str:
         """Id of node ``i``'s parent (the pose a feature was seen from)."""
-        parent = self._cols.parents[int(self._rows[i])]
-        assert parent is not None  # a node found through its parent's children has one
-        return parent
+        parents = self._cols.parents  # a node found through its parent's children has one
+        assert parents.parent is not None
+        return parents.parent.ids[int(parents.rows.values[self._rows[i]])]
 
 
 _BELOW: dict[Layer, Layer | None] = {layer: layer.below for layer in Layer}

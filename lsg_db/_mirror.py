@@ -36,6 +36,7 @@ from ._local_graph import LocalGraph, LocalGraphs
 from ._mirror_columns import (
     ROW_BITS,
     ROW_MASK,
+    Counts,
     EdgeCols,
     Groups,
     IdCodes,
@@ -183,6 +184,9 @@ class Mirror:
         self.layer_cols = {layer: self.nodes[layer.table] for layer in Layer}
         self.children = {layer: Groups(functools.partial(self._row_in, layer.parent_table))
                          for layer in Layer}
+        #: per layer, parent row -> how many of its children were ever removed (a scoped read
+        #: tests its rows' liveness only under parents that have some)
+        self.removed_children = {layer: Counts() for layer in Layer}
         self.edges = {layer: EdgeCols(self._id_of, self.arrow_ids) for layer in Layer}
         self.graph_edges = {layer: Groups(functools.partial(self._row_in, layer.parent_table))
                             for layer in Layer}
@@ -290,7 +294,8 @@ class Mirror:
         index or the engine)."""
         return (sum(c.nbytes for c in self.nodes.values())
                 + sum(e.nbytes for e in self.edges.values())
-                + sum(g.nbytes for g in (*self.children.values(), *self.graph_edges.values())))
+                + sum(g.nbytes for g in (*self.children.values(), *self.graph_edges.values()))
+                + sum(c.nbytes for c in self.removed_children.values()))
 
     # ----------------------------------------------------------------- mutation
     def add_node(
@@ -362,6 +367,8 @@ class Mirror:
     def set_removed(self, node_id: str, t: float) -> None:
         table, row = self.locate(node_id)
         cols = self.nodes[table]
+        if table != AGENT_TABLE and math.isnan(cols.times[row, 1]):
+            self.removed_children[Layer.of_table(table)].add(cols.parents.rows[row : row + 1])
         cols.times[row, 1] = t
         if cols.status[row] is not None:
             cols.status[row] = Status.PRUNED.value
@@ -610,6 +617,7 @@ class Mirror:
                     (start + int(i), p) for i, p in zip(missing, named, strict=True)
                     if p is not None)
             self.children[layer].extend(rows, start)
+            self.removed_children[layer].add(rows[~np.isnan(times[:, 1])])
         self.t_last = max(self.t_last, float(np.nanmax(times)))
         self.resolve_parents()
         self._cache.clear()
@@ -627,6 +635,8 @@ class Mirror:
                     del cols.parents.pending[row]
                     cols.parents.rows[row] = found
                     self.children[layer].append(found, row)
+                    if not math.isnan(cols.times[row, 1]):
+                        self.removed_children[layer].add(np.array([found]))
 
     def _load_edges(self, layer: Layer, src: str, dst: str, data: pa.Table,
                     offsets: Mapping[str, npt.NDArray[np.int64]]) -> None:
@@ -927,17 +937,29 @@ class Mirror:
                    *, ascending: bool = False) -> npt.NDArray[np.int64]:
         """Rows of ``layer``'s own table alive at ``t`` whose parents are the rows ``prows``
         of the layer's parent table (in that order, each one's children ascending); possibly
-        a read-only view of the children grouping. ``ascending``: ``prows`` ascend strictly
-        (see :meth:`Groups.rows_of`)."""
-        kids = self.children[layer].rows_of(prows, ascending=ascending)
+        a read-only view of the children grouping. ``ascending`` promises that ``prows``
+        ascend strictly (one parent's children do): a run of consecutive rows is then told by
+        its ends alone.
+
+        Parents that are a run of consecutive rows are read as one slice of the children
+        grouping (:meth:`Groups.run`), and a read of the live graph tests its rows' liveness
+        only where one of the parents has a removed child (:attr:`removed_children`)."""
+        n = len(prows)
+        if not n:
+            return np.empty(0, dtype=np.int64)
+        first, last = int(prows[0]), int(prows[-1])
+        run = first >= 0 and last - first == n - 1 and (
+            ascending or n <= 2 or not np.count_nonzero(prows - np.arange(first, last + 1)))
+        groups = self.children[layer]
+        kids = groups.run(first, last) if run else groups.get_many(prows)[0]
         if not len(kids):
             return kids
         times = self.layer_cols[layer].times.values
         if t is None:
-            removed = times[:, 1][kids]
-            if not np.count_nonzero(removed == removed):  # all NaN: none removed
-                return kids
-            alive: npt.NDArray[np.int64] = kids[np.isnan(removed)]
+            removed = self.removed_children[layer]
+            if not (removed.any_in(first, last) if run else removed.any_of(prows)):
+                return kids  # no parent has a removed child: all alive
+            alive: npt.NDArray[np.int64] = kids[np.isnan(times[:, 1][kids])]
             return alive
         keep = _alive(times[kids], t)
         return kids if keep.all() else kids[keep]

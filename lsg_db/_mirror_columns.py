@@ -20,9 +20,8 @@ import pyarrow.compute as pc
 
 from ._errors import ValidationError
 
-__all__ = ["ROW_BITS", "ROW_MASK", "Codes", "EdgeCols", "Floats", "Groups", "IdCodes", "IdIndex",
-           "Ints",
-           "Labels", "NodeCols", "ParentColumn", "RefColumn", "kinds_to_codes"]
+__all__ = ["ROW_BITS", "ROW_MASK", "Codes", "Counts", "EdgeCols", "Floats", "Groups", "IdCodes",
+           "IdIndex", "Ints", "Labels", "NodeCols", "ParentColumn", "RefColumn", "kinds_to_codes"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -413,23 +412,15 @@ class Groups:
                 rows, which = rows[order], which[order]
         return rows, which
 
-    def rows_of(self, keys: IntArray, *, ascending: bool = False) -> IntArray:
-        """The rows of :meth:`get_many` alone (without each row's key), cheaper in the usual
-        case of a scoped read: keys that are a run of consecutive integers (a level's poses
-        are consecutive rows, as a bulk load lays them out) and no appended rows are one slice
-        of the CSR part (a view of it: do not write into it). ``ascending`` promises that
-        ``keys`` ascend strictly (one parent's children do), so that a run is told by its
-        ends alone. Any other keys go through :meth:`get_many`."""
-        n = len(keys)
-        if n and not self._extra:
-            first, last = int(keys[0]), int(keys[-1])
-            offsets = self._offsets
-            if first >= 0 and last < len(offsets) - 1 and last - first == n - 1 and (
-                    ascending or n <= 2 or not np.count_nonzero(
-                        keys - np.arange(first, last + 1))):
-                rows: IntArray = self._rows[offsets[first] : offsets[last + 1]]
-                return rows
-        return self.get_many(keys)[0]
+    def run(self, first: int, last: int) -> IntArray:
+        """:meth:`get_many` rows of the keys ``first, first + 1, ..., last`` (a level's poses
+        are such a run of rows, as a bulk load lays them out): without appended rows one slice
+        of the CSR part (a view of it: never write into it)."""
+        offsets = self._offsets
+        if not self._extra and first >= 0 and last < len(offsets) - 1:
+            rows: IntArray = self._rows[offsets[first] : offsets[last + 1]]
+            return rows
+        return self.get_many(np.arange(first, last + 1, dtype=np.int64))[0]
 
     def append(self, key: int, row: int) -> None:
         self._extra.setdefault(key, []).append(row)
@@ -469,6 +460,49 @@ class Groups:
     @property
     def nbytes(self) -> int:
         return int(self._rows.nbytes + self._offsets.nbytes) + 64 * len(self._extra)
+
+
+class Counts:
+    """A count per key (a parent's row), growable; a key past the end counts 0. The mirror
+    keeps, per layer, how many children of each parent row were ever removed, so that a
+    scoped read skips the per-row liveness test where none was."""
+
+    __slots__ = ("_buf",)
+
+    def __init__(self) -> None:
+        self._buf = np.zeros(16, dtype=np.int64)
+
+    def add(self, keys: IntArray) -> None:
+        """Count each of ``keys`` once more (keys < 0 are skipped)."""
+        keys = np.asarray(keys, dtype=np.int64).reshape(-1)
+        keys = keys[keys >= 0]
+        if not len(keys):
+            return
+        top = int(keys.max()) + 1
+        if top > len(self._buf):
+            grown = np.zeros(max(top, 2 * len(self._buf)), dtype=np.int64)
+            grown[: len(self._buf)] = self._buf
+            self._buf = grown
+        self._buf[:top] += np.bincount(keys, minlength=top)
+
+    def __getitem__(self, key: int) -> int:
+        return int(self._buf[key]) if 0 <= key < len(self._buf) else 0
+
+    def any_in(self, first: int, last: int) -> bool:
+        """Whether a key of ``first .. last`` (both >= 0) counts more than 0."""
+        if first == last:
+            return first < len(self._buf) and bool(self._buf[first])
+        return bool(np.count_nonzero(self._buf[first : last + 1]))
+
+    def any_of(self, keys: IntArray) -> bool:
+        """Whether one of ``keys`` counts more than 0."""
+        buf = self._buf
+        keys = keys[(keys >= 0) & (keys < len(buf))]
+        return bool(np.count_nonzero(buf[keys]))
+
+    @property
+    def nbytes(self) -> int:
+        return int(self._buf.nbytes)
 
 
 class IdCodes:

@@ -123,17 +123,17 @@ class LabelsUnder:
 
     def __init__(self, mirror: Mirror, layer: Layer, scope: str, t: float | None,
                  rows: npt.NDArray[np.int64], *, ascending: bool) -> None:
-        """``rows``: rows of ``layer``'s own table (read only from here on); ``ascending``:
-        they ascend strictly (one parent's children do; see :meth:`Mirror.rows_below`)."""
+        """``rows``: rows of ``layer``'s own table (never written: possibly a view of the
+        mirror's children grouping); ``ascending``: they ascend strictly (one parent's children
+        do; see :meth:`Mirror.rows_below`)."""
         cols = mirror.layer_cols[layer]
-        rows.flags.writeable = False  # possibly a view of the mirror's children grouping
         self._layer = layer
         self._scope = scope
         self._t = t
         self._mirror = mirror
         self._rows = rows
         self._cols = cols  # the layer's own node table
-        self._codes: npt.NDArray[np.int32] = cols.labels.codes.values[rows]  # label codes
+        self._codes: npt.NDArray[np.int32] | None = None  # each node's label code, on use
         self._ascending = ascending
         self._labels: tuple[str, ...] | None = None
         self._index: dict[str, int] | None = None
@@ -158,12 +158,18 @@ class LabelsUnder:
     def __len__(self) -> int:
         return len(self._rows)
 
+    def _label_codes(self) -> npt.NDArray[np.int32]:
+        codes = self._codes
+        if codes is None:
+            codes = self._codes = self._cols.labels.codes.values[self._rows]
+        return codes
+
     def find(self, label: str) -> npt.NDArray[np.int64]:
         """Positions (ascending) of the nodes labelled exactly ``label``."""
         code = self._cols.labels.find(label)
         if code is None or not len(self._rows):
             return np.empty(0, dtype=np.int64)
-        found: npt.NDArray[np.int64] = (self._codes == code).nonzero()[0]
+        found: npt.NDArray[np.int64] = (self._label_codes() == code).nonzero()[0]
         return found
 
     def case_twins(self, label: str) -> tuple[str, ...]:
@@ -174,17 +180,18 @@ class LabelsUnder:
         codes = column.find_folded(label)
         if not codes or not len(self._rows):
             return ()
-        hits = np.flatnonzero(np.isin(self._codes, codes))
+        own = self._label_codes()
+        hits = np.flatnonzero(np.isin(own, codes))
         if not len(hits):
             return ()
-        _, first = np.unique(self._codes[hits], return_index=True)
+        _, first = np.unique(own[hits], return_index=True)
         return tuple(column.take(self._rows[hits[np.sort(first)]]))
 
     @property
     def labels(self) -> tuple[str, ...]:
         """The distinct labels, in order of first appearance."""
         if self._labels is None:
-            codes = self._codes
+            codes = self._label_codes()
             if not len(codes):
                 self._labels = ()
             else:

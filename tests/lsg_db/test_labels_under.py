@@ -180,6 +180,14 @@ def test_labels_under_matches_a_walk_of_the_local_graphs(
                     assert got.case_twins(probe) == folded, (where, probe)
                     twins += len(folded) > 1
                     checked += 1
+                assert dict(got.index) == {node: i for i, (node, _, _) in enumerate(want)}
+                if layer.below is not None:  # one node's children, stepping down by position
+                    for i, (node, _, _) in enumerate(want):
+                        sub, want_sub = got.under(i), brute(view, layer.below, node)
+                        assert sub.scope == node and sub.layer is layer.below, where
+                        assert [(sub.id_of(j), sub.parent_of(j)) for j in range(len(sub))] == [
+                            (kid, parent) for kid, parent, _ in want_sub], where
+                        assert sub.labels == tuple(dict.fromkeys(lab for *_, lab in want_sub))
                 if layer is Layer.POSE:
                     below = got.below()
                     feats = brute(view, Layer.FEATURE, scope)
@@ -233,3 +241,42 @@ def test_get_many_equals_a_scan_of_the_parent_column(
                          for k in keys.tolist()]
                 assert rows.tolist() == [r for part in under for r in part]
                 assert which.tolist() == [j for j, part in enumerate(under) for _ in part]
+
+
+def test_runs_and_rows_below_equal_a_scan_of_the_columns(
+        stores: list[tuple[MissionStore, float]]) -> None:
+    """A run of consecutive parent rows read as one slice (bulk part and appended rows), and
+    the live rows below any parents (in the parents' order), from the parent and time columns
+    themselves; runs are asked for with and without the promise that the parents ascend."""
+    rng = np.random.default_rng(1)
+    runs = 0
+    for store, last in stores:
+        mirror = store._mirror  # the grouping is the mirror's own structure
+        for layer in (Layer.LEVEL, Layer.POSE, Layer.FEATURE):
+            parent_rows = mirror.nodes[layer.table].parents.rows.values
+            times = mirror.nodes[layer.table].times.values
+            n_parents = len(mirror.nodes[layer.parent_table])
+            for _ in range(40):
+                first = int(rng.integers(0, n_parents))
+                top = int(rng.integers(first, n_parents + 2))
+                under = [np.flatnonzero(parent_rows == k).tolist() for k in range(first, top + 1)]
+                assert mirror.children[layer].run(first, top).tolist() == [
+                    r for part in under for r in part]
+                shape = rng.integers(0, 3)
+                if shape == 0:  # a run
+                    keys = np.arange(first, min(top, n_parents - 1) + 1)
+                elif shape == 1:  # ascending with gaps
+                    keys = np.unique(rng.integers(0, n_parents, size=rng.integers(1, 6)))
+                else:  # any order
+                    keys = rng.integers(0, n_parents, size=rng.integers(1, 6))
+                ascending = bool(len(keys)) and bool(np.all(np.diff(keys) > 0))
+                runs += shape == 0
+                for t in (None, float(rng.integers(1, int(last) + 2))):
+                    alive = np.isnan(times[:, 1]) if t is None else (times[:, 0] <= t) & (
+                        np.isnan(times[:, 1]) | (t < times[:, 1]))
+                    want = [r for k in keys.tolist() for r in np.flatnonzero(
+                        (parent_rows == k) & alive).tolist()]
+                    assert mirror.rows_below(layer, keys, t).tolist() == want
+                    if ascending:
+                        assert mirror.rows_below(layer, keys, t, ascending=True).tolist() == want
+    assert runs > 20

@@ -368,7 +368,7 @@ class Mirror:
         table, row = self.locate(node_id)
         cols = self.nodes[table]
         if table != AGENT_TABLE and math.isnan(cols.times[row, 1]):
-            self.removed_children[Layer.of_table(table)].add(cols.parents.rows[row : row + 1])
+            self.removed_children[Layer.of_table(table)].add_one(int(cols.parents.rows[row]))
         cols.times[row, 1] = t
         if cols.status[row] is not None:
             cols.status[row] = Status.PRUNED.value
@@ -636,7 +636,7 @@ class Mirror:
                     cols.parents.rows[row] = found
                     self.children[layer].append(found, row)
                     if not math.isnan(cols.times[row, 1]):
-                        self.removed_children[layer].add(np.array([found]))
+                        self.removed_children[layer].add_one(found)
 
     def _load_edges(self, layer: Layer, src: str, dst: str, data: pa.Table,
                     offsets: Mapping[str, npt.NDArray[np.int64]]) -> None:

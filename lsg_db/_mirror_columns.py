@@ -480,10 +480,24 @@ class Counts:
             return
         top = int(keys.max()) + 1
         if top > len(self._buf):
-            grown = np.zeros(max(top, 2 * len(self._buf)), dtype=np.int64)
-            grown[: len(self._buf)] = self._buf
-            self._buf = grown
-        self._buf[:top] += np.bincount(keys, minlength=top)
+            self._grow(top)
+        if len(keys) < 256:  # a few: O(keys), not O(top)
+            np.add.at(self._buf, keys, 1)
+        else:  # a bulk load's many
+            self._buf[:top] += np.bincount(keys, minlength=top)
+
+    def add_one(self, key: int) -> None:
+        """Count ``key`` once more (a key < 0 is skipped): :meth:`add` for one key."""
+        if key < 0:
+            return
+        if key >= len(self._buf):
+            self._grow(key + 1)
+        self._buf[key] += 1
+
+    def _grow(self, top: int) -> None:
+        grown = np.zeros(max(top, 2 * len(self._buf)), dtype=np.int64)
+        grown[: len(self._buf)] = self._buf
+        self._buf = grown
 
     def __getitem__(self, key: int) -> int:
         return int(self._buf[key]) if 0 <= key < len(self._buf) else 0

@@ -10,6 +10,7 @@ between graphs and labels that differ only in case.
 from __future__ import annotations
 
 import random
+from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -33,6 +34,7 @@ from lsg_db import (
     UnknownNodeError,
     ValidationError,
 )
+from lsg_db._mirror_columns import Counts
 
 PARTS = ("hood", "door", "Door", "DOOR", "roof", "wheel")
 PROBES = ("hood-0", "door-0", "Door-0", "DOOR-0", "dOOr-0", "ROOF-1", "wheel-2", "pose-1",
@@ -280,3 +282,28 @@ def test_runs_and_rows_below_equal_a_scan_of_the_columns(
                     if ascending:
                         assert mirror.rows_below(layer, keys, t, ascending=True).tolist() == want
     assert runs > 20
+
+
+def test_counts_equal_a_tally() -> None:
+    """The per-parent counts (one key at a time and in batches small and large, keys < 0
+    skipped, growing past their end) against a Counter, and their range and set queries
+    against the Counter's."""
+    rng = random.Random(3)
+    counts, tally = Counts(), Counter[int]()
+    for _ in range(300):
+        if rng.random() < 0.5:
+            key = rng.randrange(-2, 5000)
+            counts.add_one(key)
+            keys = [key]
+        else:
+            keys = [rng.randrange(-2, 5000) for _ in range(rng.choice([0, 3, 40, 700]))]
+            counts.add(np.array(keys, dtype=np.int64))
+        tally.update(k for k in keys if k >= 0)
+        first = rng.randrange(0, 5100)
+        last = first + rng.choice([0, 1, 5, 60])
+        assert counts.any_in(first, last) == any(tally[k] for k in range(first, last + 1))
+        probe = [rng.randrange(-3, 5100) for _ in range(rng.randrange(0, 8))]
+        assert counts.any_of(np.array(probe, dtype=np.int64)) == any(
+            tally[k] for k in probe if k >= 0)
+    assert [counts[k] for k in range(-3, 5100)] == [tally[k] if k >= 0 else 0
+                                                    for k in range(-3, 5100)]

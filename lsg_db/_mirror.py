@@ -187,6 +187,8 @@ class Mirror:
         #: per layer, parent row -> how many of its children were ever removed (a scoped read
         #: tests its rows' liveness only under parents that have some)
         self.removed_children = {layer: Counts() for layer in Layer}
+        self._below = {layer: (self.children[layer], self.layer_cols[layer],
+                               self.removed_children[layer]) for layer in Layer}  # one lookup
         self.edges = {layer: EdgeCols(self._id_of, self.arrow_ids) for layer in Layer}
         self.graph_edges = {layer: Groups(functools.partial(self._row_in, layer.parent_table))
                             for layer in Layer}
@@ -950,17 +952,15 @@ class Mirror:
         first, last = int(prows[0]), int(prows[-1])
         run = first >= 0 and last - first == n - 1 and (
             ascending or n <= 2 or not np.count_nonzero(prows - np.arange(first, last + 1)))
-        groups = self.children[layer]
+        groups, cols, removed = self._below[layer]
         kids = groups.run(first, last) if run else groups.get_many(prows)[0]
         if not len(kids):
             return kids
-        times = self.layer_cols[layer].times.values
         if t is None:
-            removed = self.removed_children[layer]
             if not (removed.any_in(first, last) if run else removed.any_of(prows)):
                 return kids  # no parent has a removed child: all alive
-            alive: npt.NDArray[np.int64] = kids[np.isnan(times[:, 1][kids])]
+            alive: npt.NDArray[np.int64] = kids[np.isnan(cols.times.values[:, 1][kids])]
             return alive
-        keep = _alive(times[kids], t)
+        keep = _alive(cols.times.values[kids], t)
         return kids if keep.all() else kids[keep]
     # =============================================================== end scoped reads

@@ -467,10 +467,11 @@ class Counts:
     keeps, per layer, how many children of each parent row were ever removed, so that a
     scoped read skips the per-row liveness test where none was."""
 
-    __slots__ = ("_buf",)
+    __slots__ = ("_buf", "_total")
 
     def __init__(self) -> None:
         self._buf = np.zeros(16, dtype=np.int64)
+        self._total = 0  # the sum of all counts: 0 answers every query at once
 
     def add(self, keys: IntArray) -> None:
         """Count each of ``keys`` once more (keys < 0 are skipped)."""
@@ -485,6 +486,7 @@ class Counts:
             np.add.at(self._buf, keys, 1)
         else:  # a bulk load's many
             self._buf[:top] += np.bincount(keys, minlength=top)
+        self._total += len(keys)
 
     def add_one(self, key: int) -> None:
         """Count ``key`` once more (a key < 0 is skipped): :meth:`add` for one key."""
@@ -493,6 +495,7 @@ class Counts:
         if key >= len(self._buf):
             self._grow(key + 1)
         self._buf[key] += 1
+        self._total += 1
 
     def _grow(self, top: int) -> None:
         grown = np.zeros(max(top, 2 * len(self._buf)), dtype=np.int64)
@@ -504,12 +507,16 @@ class Counts:
 
     def any_in(self, first: int, last: int) -> bool:
         """Whether a key of ``first .. last`` (both >= 0) counts more than 0."""
+        if not self._total:
+            return False
         if first == last:
             return first < len(self._buf) and bool(self._buf[first])
         return bool(np.count_nonzero(self._buf[first : last + 1]))
 
     def any_of(self, keys: IntArray) -> bool:
         """Whether one of ``keys`` counts more than 0."""
+        if not self._total:
+            return False
         buf = self._buf
         keys = keys[(keys >= 0) & (keys < len(buf))]
         return bool(np.count_nonzero(buf[keys]))

@@ -142,6 +142,11 @@ def test_answers_follow_commits(store: MissionStore) -> None:
     assert {k.removesuffix(" as of 2"): v for k, v in ask_all(store, 2.0).items()} == grown
     assert {k.removesuffix(" as of 1"): v for k, v in ask_all(store, 1.0).items()} == before
 
+    # reopened, the removals come from the bulk load alone
+    store.close()
+    with MissionStore.open(store.path, read_only=True) as reopened:
+        assert ask_all(reopened) == pruned
+
 
 def test_removed_children_counts_follow_commits(store: MissionStore) -> None:
     """The mirror's removed-children counts equal a count over its columns (every row with a

@@ -307,3 +307,9 @@ def test_counts_equal_a_tally() -> None:
             tally[k] for k in probe if k >= 0)
     assert [counts[k] for k in range(-3, 5100)] == [tally[k] if k >= 0 else 0
                                                     for k in range(-3, 5100)]
+    for size in (1, 300):  # batches alone (as a bulk load counts)
+        only = Counts()
+        only.add(np.full(size, 7, dtype=np.int64))
+        assert only.any_in(7, 7) and only.any_in(0, 9) and only.any_of(np.array([7]))
+        assert not only.any_in(8, 20) and not only.any_of(np.array([6, 8]))
+        assert only[7] == size

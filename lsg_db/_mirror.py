@@ -36,6 +36,7 @@ from ._local_graph import LocalGraph, LocalGraphs
 from ._mirror_columns import (
     ROW_BITS,
     ROW_MASK,
+    Counts,
     EdgeCols,
     Groups,
     IdCodes,
@@ -179,8 +180,15 @@ class Mirror:
             parent = None if layer is None else self.nodes[layer.parent_table]
             self.nodes[table.name] = NodeCols(table.name, number, parent,
                                               oriented=table.has("pose"))
+        #: each layer's own node table (``nodes[layer.table]``, without the name's lookup)
+        self.layer_cols = {layer: self.nodes[layer.table] for layer in Layer}
         self.children = {layer: Groups(functools.partial(self._row_in, layer.parent_table))
                          for layer in Layer}
+        #: per layer, parent row -> how many of its children were ever removed (a scoped read
+        #: tests its rows' liveness only under parents that have some)
+        self.removed_children = {layer: Counts() for layer in Layer}
+        self._below = {layer: (self.children[layer], self.layer_cols[layer],
+                               self.removed_children[layer]) for layer in Layer}  # one lookup
         self.edges = {layer: EdgeCols(self._id_of, self.arrow_ids) for layer in Layer}
         self.graph_edges = {layer: Groups(functools.partial(self._row_in, layer.parent_table))
                             for layer in Layer}
@@ -288,7 +296,8 @@ class Mirror:
         index or the engine)."""
         return (sum(c.nbytes for c in self.nodes.values())
                 + sum(e.nbytes for e in self.edges.values())
-                + sum(g.nbytes for g in (*self.children.values(), *self.graph_edges.values())))
+                + sum(g.nbytes for g in (*self.children.values(), *self.graph_edges.values()))
+                + sum(c.nbytes for c in self.removed_children.values()))
 
     # ----------------------------------------------------------------- mutation
     def add_node(
@@ -360,6 +369,8 @@ class Mirror:
     def set_removed(self, node_id: str, t: float) -> None:
         table, row = self.locate(node_id)
         cols = self.nodes[table]
+        if table != AGENT_TABLE and math.isnan(cols.times[row, 1]):
+            self.removed_children[Layer.of_table(table)].add_one(int(cols.parents.rows[row]))
         cols.times[row, 1] = t
         if cols.status[row] is not None:
             cols.status[row] = Status.PRUNED.value
@@ -608,6 +619,7 @@ class Mirror:
                     (start + int(i), p) for i, p in zip(missing, named, strict=True)
                     if p is not None)
             self.children[layer].extend(rows, start)
+            self.removed_children[layer].add(rows[~np.isnan(times[:, 1])])
         self.t_last = max(self.t_last, float(np.nanmax(times)))
         self.resolve_parents()
         self._cache.clear()
@@ -625,6 +637,8 @@ class Mirror:
                     del cols.parents.pending[row]
                     cols.parents.rows[row] = found
                     self.children[layer].append(found, row)
+                    if not math.isnan(cols.times[row, 1]):
+                        self.removed_children[layer].add_one(found)
 
     def _load_edges(self, layer: Layer, src: str, dst: str, data: pa.Table,
                     offsets: Mapping[str, npt.NDArray[np.int64]]) -> None:
@@ -891,10 +905,12 @@ class Mirror:
     # gathered through the children groupings, for lookups that need a few of them by label
     # (the DSL's resolver) without building the local graphs in between.
     def rows_under(self, layer: Layer, scope: str, t: float | None = None
-                   ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+                   ) -> tuple[npt.NDArray[np.int64], bool]:
         """Rows of ``layer``'s own table nested in node ``scope`` (its children if ``scope``
         is a node of the layer's parent table, else its children's children ...), alive at
-        ``t`` with every node between them and ``scope``, and the row of each one's parent.
+        ``t`` with every node between them and ``scope``, and whether they are ``scope``'s
+        own children (then they ascend). A row's parent is its parent column
+        (``nodes[layer.table].parents.rows``), as the children groupings are keyed by it.
 
         Rows come in the order of the local graphs they belong to (the parents' order, each
         parent's children ascending), as :meth:`local_graphs` lays them out.
@@ -915,20 +931,36 @@ class Mirror:
             when = "now" if t is None else f"at t={t:g}"
             raise UnknownNodeError(f"node {scope!r} is not alive {when}")
         rows = np.array([row], dtype=np.int64)
-        parents = np.full(1, -1, dtype=np.int64)
-        for down in chain:
-            rows, parents = self.rows_below(down, rows, t)
-        return rows, parents
+        for k, down in enumerate(chain):  # one parent's children ascend: the first two steps
+            rows = self.rows_below(down, rows, t, ascending=k < 2)
+        return rows, len(chain) == 1
 
-    def rows_below(self, layer: Layer, prows: npt.NDArray[np.int64], t: float | None = None
-                   ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    def rows_below(self, layer: Layer, prows: npt.NDArray[np.int64], t: float | None = None,
+                   *, ascending: bool = False) -> npt.NDArray[np.int64]:
         """Rows of ``layer``'s own table alive at ``t`` whose parents are the rows ``prows``
-        of the layer's parent table (in that order, each one's children ascending), and the
-        row of each one's parent."""
-        kids, which = self.children[layer].get_many(prows)
-        times = self.nodes[layer.table].times.values
-        keep = np.isnan(times[kids, 1]) if t is None else _alive(times[kids], t)
-        if keep.all():
-            return kids, prows[which]
-        return kids[keep], prows[which[keep]]
+        of the layer's parent table (in that order, each one's children ascending); possibly
+        a read-only view of the children grouping. ``ascending`` promises that ``prows``
+        ascend strictly (one parent's children do): a run of consecutive rows is then told by
+        its ends alone.
+
+        Parents that are a run of consecutive rows are read as one slice of the children
+        grouping (:meth:`Groups.run`), and a read of the live graph tests its rows' liveness
+        only where one of the parents has a removed child (:attr:`removed_children`)."""
+        n = len(prows)
+        if not n:
+            return np.empty(0, dtype=np.int64)
+        first, last = int(prows[0]), int(prows[-1])
+        run = first >= 0 and last - first == n - 1 and (
+            ascending or n <= 2 or not np.count_nonzero(prows - np.arange(first, last + 1)))
+        groups, cols, removed = self._below[layer]
+        kids = groups.run(first, last) if run else groups.get_many(prows)[0]
+        if not len(kids):
+            return kids
+        if t is None:
+            if not (removed.any_in(first, last) if run else removed.any_of(prows)):
+                return kids  # no parent has a removed child: all alive
+            alive: npt.NDArray[np.int64] = kids[np.isnan(cols.times.values[:, 1][kids])]
+            return alive
+        keep = _alive(cols.times.values[kids], t)
+        return kids if keep.all() else kids[keep]
     # =============================================================== end scoped reads

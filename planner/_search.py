@@ -179,50 +179,47 @@ class SearchSpace:
         """Per Pose graph ``graphs[k]`` (of :attr:`poses`), its child nearest ``points[k]``
         (batch indices; the first of several at the same distance, as ``np.argmin`` over the
         graph's children gives). ``levels`` names the graphs for the error when one has no
-        children."""
-        g = np.asarray(graphs, dtype=np.int64)
-        start = self.poses.start
-        counts = np.take(start, g + 1) - np.take(start, g) - 1
-        if len(g) and not counts.all():
-            raise PlanningError(f"level {levels[int(np.argmin(counts))]!r} has no view poses")
-        return self._nearest(g, points)
+        children.
 
-    def _nearest(self, graphs: IntArray, points: FloatArray) -> IntArray:
-        """:meth:`nearest_children` of graphs that all have children: each graph's children
-        padded to the widest by repeating its last child (``argmin`` takes the first of
-        equal distances, so a repeat never wins over the child it repeats); sorted by size
-        and cut into runs of at most about a million candidate poses when one large level
-        would otherwise pad them all."""
-        start = self.poses.start
-        lo = np.take(start, graphs) + 1
-        counts = np.take(start, graphs + 1) - lo
+        Each graph's children are padded to the widest by repeating its last child
+        (``argmin`` takes the first of equal distances, so a repeat never wins over the
+        child it repeats); graphs are sorted by size and cut into runs of at most about a
+        million candidate poses when one large level would otherwise pad them all."""
+        start = self.starts[0]
+        lo = [start[g] + 1 for g in graphs]
+        counts = [start[g + 1] - first for g, first in zip(graphs, lo, strict=True)]
+        for k, count in enumerate(counts):
+            if count <= 0:
+                raise PlanningError(f"level {levels[k]!r} has no view poses")
+        if not counts:
+            return np.empty(0, dtype=np.int64)
         budget = 1 << 20
-        if not len(graphs) or int(counts.max()) * len(graphs) <= budget:
-            return self._nearest_run(lo, counts, points)
-        out = np.empty(len(graphs), dtype=np.int64)
+        if max(counts) * len(counts) <= budget:
+            return self._nearest_run(np.array(lo), np.array(counts), points)
+        out = np.empty(len(counts), dtype=np.int64)
         order = np.argsort(counts, kind="stable")
-        ordered = np.take(counts, order)
+        ordered = [counts[r] for r in order.tolist()]
+        lo_a, counts_a = np.array(lo), np.array(counts)
         k = 0
-        while k < len(graphs):  # the longest run from k whose widest graph (its last) fits
-            a, b = k + 1, len(graphs)
+        while k < len(counts):  # the longest run from k whose widest graph (its last) fits
+            a, b = k + 1, len(counts)
             while a < b:
                 mid = (a + b + 1) // 2
-                a, b = (mid, b) if int(ordered[mid - 1]) * (mid - k) <= budget else (a, mid - 1)
+                a, b = (mid, b) if ordered[mid - 1] * (mid - k) <= budget else (a, mid - 1)
             rows = order[k:a]
-            out[rows] = self._nearest_run(np.take(lo, rows), np.take(counts, rows),
+            out[rows] = self._nearest_run(np.take(lo_a, rows), np.take(counts_a, rows),
                                           np.take(points, rows, axis=0))
             k = a
         return out
 
     def _nearest_run(self, lo: IntArray, counts: IntArray, points: FloatArray) -> IntArray:
-        if not len(lo):
-            return np.empty(0, dtype=np.int64)
         width = int(counts.max())
-        index = lo[:, None] + np.minimum(np.arange(width, dtype=np.int64), counts[:, None] - 1)
+        index = np.minimum(np.arange(width, dtype=np.int64), (counts - 1)[:, None]) + lo[:, None]
+        # one flat gather and a repeat: a 2-D gather with broadcasting costs twice as much
         diff = np.take(self.poses.positions, index.ravel(), axis=0) - np.repeat(points, width,
                                                                                 axis=0)
-        d = np.einsum("ij,ij->i", diff, diff).reshape(len(lo), width)  # as argmin's input
-        out: IntArray = lo + np.argmin(d, axis=1)
+        d = np.einsum("ij,ij->i", diff, diff)  # as argmin's input
+        out: IntArray = lo + np.argmin(d.reshape(len(lo), width), axis=1)
         return out
 
     def handovers(self, route: Sequence[int], graphs: Sequence[int], levels: Sequence[str],

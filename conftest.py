@@ -10,6 +10,7 @@ pyproject.toml); see ``docs/architecture.md#testing-the-architecture``.
 
 from __future__ import annotations
 
+import gc
 import importlib.util
 from collections.abc import Iterator
 from pathlib import Path
@@ -77,6 +78,20 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     # A stable sort of whole modules; a serial run only runs the modules in another order.
     slow = {item.path for item in items if item.get_closest_marker("slow") is not None}
     items.sort(key=lambda item: item.path not in slow)
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """Move what collection made (every imported module: torch, Open3D, pybullet, the test
+    items) out of the cyclic garbage collector's reach with :func:`gc.freeze`.
+
+    Those objects live for the whole run, yet every full collection walks them again: with the
+    extras imported, one ``gc.collect()`` takes about a third of a second, so a test that
+    collects once per reopen cycle spent most of its time walking torch. Frozen objects are
+    still freed by reference counting; what a test creates after this point is collected as
+    before (``gc.collect()`` still frees a test's cycles and lets ``id()`` values be reused).
+    """
+    gc.collect()
+    gc.freeze()
 
 
 @pytest.fixture(scope="session")

@@ -1,8 +1,8 @@
 # Two commands do everything on a fresh Debian machine:
 #   make mission   set up, then run the main job: the FLIE mission in small-city end to end
 #                  (writes missions/small-city and prints its summary)
-#   make test      set up, then lint, type checks and the tests (ladybug; store, DSL and
-#                  planner tests again on kuzu)
+#   make test      set up, then lint, type checks and the tests (ladybug; store and DSL tests
+#                  again on kuzu)
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -47,10 +47,15 @@ typecheck: setup
 # the workers take whole modules with slow tests first, in the order conftest.py sorts them.
 XDIST := -n auto --dist loadgroup --no-loadscope-reorder
 
+# The kuzu pass runs what reaches the engine: the store's tests and the DSL's (its Cypher goes
+# to the engine as written). The planner's tests are not in it: the planner reads the mirror
+# only, and every statement they make the library send to kuzu is also sent by the store and
+# DSL tests (their own reference queries aside). Tests marked engine_independent check Python
+# above the engine (e.g. the mirror's cache keys) and are left out of it too.
 pytest: setup
 	$(BIN)/pytest $(XDIST) --durations=25
-	LSG_ENGINE=kuzu $(BIN)/pytest $(XDIST) --durations=10 tests/lsg_db tests/dsl tests/planner \
-		-m "not ladybug_only"
+	LSG_ENGINE=kuzu $(BIN)/pytest $(XDIST) --durations=10 tests/lsg_db tests/dsl \
+		-m "not ladybug_only and not engine_independent"
 
 test: lint typecheck pytest
 

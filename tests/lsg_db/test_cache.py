@@ -23,6 +23,7 @@ def _fingerprint(view: LSGView) -> tuple[object, ...]:
     return (tuple(view.targets()), view.t, view.stats()[next(iter(view.stats()))].order)
 
 
+@pytest.mark.engine_independent  # the token and version are the mirror's, not the engine's
 def test_keys_of_100_reopen_cycles_never_collide(tmp_path: Path) -> None:
     seen: dict[tuple[int, int, float | None], tuple[object, ...]] = {}
 

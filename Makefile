@@ -52,9 +52,20 @@ XDIST := -n auto --dist loadgroup --no-loadscope-reorder
 # only, and every statement they make the library send to kuzu is also sent by the store and
 # DSL tests (their own reference queries aside). Tests marked engine_independent check Python
 # above the engine (e.g. the mirror's cache keys) and are left out of it too.
+#
+# Each pass writes its temporary files (pytest's tmp_path and the TMPDIR of every process it
+# starts) in a fresh directory, removed after it, on /dev/shm where that is a writable tmpfs
+# with 4 GB free, else in $TMPDIR or /tmp. A mission commits with fdatasync (about 70 for the
+# two-car example, one or more per frame of a simulated mission): on disk each waits a few
+# milliseconds with the core idle, on tmpfs it returns at once. No test depends on the disk:
+# a SIGKILLed writer leaves the page cache as it was, on either.
+TEST_TMP := $(shell df -Pk /dev/shm 2>/dev/null | awk 'NR == 2 && $$4 > 4000000 {print "/dev/shm"}' \
+	| grep -q . && [ -w /dev/shm ] && echo /dev/shm || echo "$${TMPDIR:-/tmp}")
+IN_TMP = tmp=$$(mktemp -d "$(TEST_TMP)/lsg-tests.XXXXXX") && trap 'rm -rf "$$tmp"' EXIT && TMPDIR=$$tmp
+
 pytest: setup
-	$(BIN)/pytest $(XDIST) --durations=25
-	LSG_ENGINE=kuzu $(BIN)/pytest $(XDIST) --durations=10 tests/lsg_db tests/dsl \
+	$(IN_TMP) $(BIN)/pytest $(XDIST) --durations=25
+	$(IN_TMP) LSG_ENGINE=kuzu $(BIN)/pytest $(XDIST) --durations=10 tests/lsg_db tests/dsl \
 		-m "not ladybug_only and not engine_independent"
 
 test: lint typecheck pytest

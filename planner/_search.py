@@ -72,6 +72,9 @@ class SearchSpace:
         entry more than graphs: the end of the last block).
     """
 
+    #: most candidate poses :meth:`nearest_children` pads into one run
+    pad_budget = 1 << 20
+
     def __init__(self, view: LSGView) -> None:
         targets = view.local_graphs(Layer.TARGET, [view.agent])
         levels = targets.below()
@@ -110,7 +113,6 @@ class SearchSpace:
         self.indices = np.take(dst, order)  # int32, as scipy's CSR keeps them
         self.weights = np.take(w, order)
         self.block_start: tuple[IntArray, IntArray] = (starts[0], starts[1])
-        self.block_lists = (starts[0].tolist(), starts[1].tolist())
         #: every block's first search node, poses' then levels' (block ``p`` of batch 1 is
         #: global block ``len(poses) + p``), one entry more: the node count
         self.global_start = np.concatenate([starts[0][:-1], starts[1]])
@@ -193,7 +195,7 @@ class SearchSpace:
                 raise PlanningError(f"level {levels[k]!r} has no view poses")
         if not counts:
             return np.empty(0, dtype=np.int64)
-        budget = 1 << 20
+        budget = self.pad_budget
         if max(counts) * len(counts) <= budget:
             return self._nearest_run(np.array(lo), np.array(counts), points)
         out = np.empty(len(counts), dtype=np.int64)

@@ -177,6 +177,30 @@ def test_the_nearest_view_pose_is_the_brute_force_one(
                 assert space.place(i)[2] == ids[k]
 
 
+@pytest.mark.parametrize("budget", [SearchSpace.pad_budget, 1, 40])
+def test_nearest_children_are_the_brute_force_ones(
+        missions: list[tuple[MissionStore, list[float]]], budget: int) -> None:
+    """Each graph's child nearest a point, as an argmin over that graph's LocalGraph gives
+    (the first of equal distances), in one padded run and cut into runs of every size."""
+    rng = np.random.default_rng(5)
+    for store, _ in missions:
+        space = SearchSpace(store)
+        space.pad_budget = budget
+        levels = [q for q in space.poses.parent_ids
+                  if store.local_graph(Layer.POSE, q).order > 1]
+        for _ in range(20):
+            picked = [levels[int(k)] for k in rng.integers(0, len(levels), 9)]
+            graphs = [space.graph_of["P"][q] for q in picked]
+            points = rng.normal(0.0, 30.0, (len(picked), 3))
+            points[::3] = [store.local_graph(Layer.POSE, q).positions[1] for q in picked[::3]]
+            got = space.poses.ids(space.nearest_children(graphs, points, picked))
+            for q, point, node in zip(picked, points, got, strict=True):
+                g = store.local_graph(Layer.POSE, q)
+                d = np.linalg.norm(g.positions[1:] - point, axis=1)
+                assert node == g.ids[1 + int(np.argmin(d))]
+    assert len(space.nearest_children([], np.empty((0, 3)), [])) == 0
+
+
 @pytest.mark.parametrize("many", [1, 10**9])
 def test_batches_read_either_way_are_the_local_graphs(
         missions: list[tuple[MissionStore, list[float]]], many: int,

@@ -12,14 +12,14 @@ STAMP := $(VENV)/.installed-stamp
 
 # The main job installs only what it runs (the simulator and the learned perception of the
 # vision extra); the tests install the dev extra.
-$(VENV)/.mission-stamp: pyproject.toml scripts/setup-system.sh
+$(VENV)/.mission-stamp: pyproject.toml scripts/setup-system.sh hatch_build.py
 	PY=$(PY) scripts/setup-system.sh
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[sim,vision]'
 	touch $@
 
-$(STAMP): pyproject.toml scripts/setup-system.sh scripts/setup-analysis.sh
+$(STAMP): pyproject.toml scripts/setup-system.sh scripts/setup-analysis.sh hatch_build.py
 	PY=$(PY) scripts/setup-system.sh
 	scripts/setup-analysis.sh
 	$(PY) -m venv $(VENV)
@@ -27,9 +27,13 @@ $(STAMP): pyproject.toml scripts/setup-system.sh scripts/setup-analysis.sh
 	$(BIN)/python -m pip install -q -e '.[dev]'
 	touch $@ $(VENV)/.mission-stamp
 
+# The install compiles the planner's C search kernel (hatch_build.py); after an edit of
+# planner/_csearch.c, setup and mission compile it again (a no-op when it is up to date).
 setup: $(STAMP)
+	$(BIN)/python scripts/build_kernel.py
 
 mission: $(VENV)/.mission-stamp
+	$(BIN)/python scripts/build_kernel.py
 	rm -rf missions/small-city
 	$(BIN)/lsg mission run small-city --seed 0 --out missions/small-city \
 		--then "visit front-bumper-1 in Level-0 of car-6" \
@@ -64,7 +68,7 @@ TEST_TMP := $(shell df -Pk /dev/shm 2>/dev/null | awk 'NR == 2 && $$4 > 4000000 
 IN_TMP = tmp=$$(mktemp -d "$(TEST_TMP)/lsg-tests.XXXXXX") && trap 'rm -rf "$$tmp"' EXIT && TMPDIR=$$tmp
 
 pytest: setup
-	$(IN_TMP) $(BIN)/pytest $(XDIST) --durations=25
+	$(IN_TMP) LSG_REQUIRE_NATIVE=1 $(BIN)/pytest $(XDIST) --durations=25
 	$(IN_TMP) LSG_ENGINE=kuzu $(BIN)/pytest $(XDIST) --durations=10 tests/lsg_db tests/dsl \
 		-m "not ladybug_only and not engine_independent"
 

@@ -50,6 +50,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -281,25 +282,34 @@ def three(first: float, cold: list[float], warm: list[float]) -> dict[str, Any]:
     return {"first_ms": first, "cold": pct(cold), "warm": pct(warm)}
 
 
+@dataclass(frozen=True)
+class Timed:
+    """An answer with the time of the question alone (ms): for work that first reads what
+    is given, not asked (where the robot stands), and times the question itself."""
+
+    answer: Any
+    ms: float
+
+
 def timed_set(work: Callable[[Query], Any], queries: list[Query], repeats: int = 3
               ) -> tuple[float, list[float], list[float], list[Any]]:
     """first (queries[0]), cold (each later query once) and warm (median of ``repeats``
-    reruns of each right after its cold run) in ms, and the answers."""
-    answers = []
-    t0 = time.perf_counter_ns()
-    answers.append(work(queries[0]))
-    first = (time.perf_counter_ns() - t0) / 1e6
+    reruns of each right after its cold run) in ms, and the answers. Work is timed whole,
+    unless it returns a :class:`Timed`."""
+    def run(query: Query) -> tuple[Any, float]:
+        t0 = time.perf_counter_ns()
+        out = work(query)
+        ms = (time.perf_counter_ns() - t0) / 1e6
+        return (out.answer, out.ms) if isinstance(out, Timed) else (out, ms)
+
+    answer, first = run(queries[0])
+    answers = [answer]
     cold, warm = [], []
     for query in queries[1:]:
-        t0 = time.perf_counter_ns()
-        answers.append(work(query))
-        cold.append((time.perf_counter_ns() - t0) / 1e6)
-        again = []
-        for _ in range(repeats):
-            t0 = time.perf_counter_ns()
-            work(query)
-            again.append((time.perf_counter_ns() - t0) / 1e6)
-        warm.append(statistics.median(again))
+        answer, ms = run(query)
+        answers.append(answer)
+        cold.append(ms)
+        warm.append(statistics.median(run(query)[1] for _ in range(repeats)))
     return first, cold, warm, answers
 
 
@@ -496,11 +506,11 @@ def synthetic(cache: Path, root: Path, n: int, n_queries: int, slow_queries: int
         stages: dict[str, list[float]] = {k: [] for k in (
             "parse", "resolve", "plan", "cpu_parse", "cpu_resolve", "cpu_plan", "cpu_total")}
 
-        def hp(query: Query) -> Route:
+        def hp(query: Query) -> Timed:  # parse + resolve + plan; the robot's pose is given
             route, times = hp_query(store, query)
             for k in stages:
                 stages[k].append(times[k])
-            return route
+            return Timed(route, times["total"])
 
         first, cold, warm, routes = timed_set(hp, queries)
         out["hp"] = three(out["hp_first"]["p50"], cold, warm)
@@ -517,9 +527,8 @@ def synthetic(cache: Path, root: Path, n: int, n_queries: int, slow_queries: int
             hp_query(store, query)
         settled, settled_cpu = [], []
         for query in later[settle:]:
-            t0 = time.perf_counter_ns()
             _, times = hp_query(store, query)
-            settled.append((time.perf_counter_ns() - t0) / 1e6)
+            settled.append(times["total"])
             settled_cpu.append(times["cpu_total"])
         out["hp"]["cold_settled"] = pct(settled)
         out["hp"]["cold_settled_cpu"] = pct(settled_cpu)
@@ -614,13 +623,16 @@ def hp_vs_vp(cache: Path, n: int, engine: str, n_queries: int, seed: int) -> dic
         store.close()
     store = MissionStore.open(path, read_only=True)  # HP's first plan after a fresh open
     try:
-        def hp(query: Query) -> tuple[np.ndarray, float]:
+        def hp(query: Query) -> Timed:  # the plan alone, as VP's search: both get the poses
             start = np.asarray(start_pose(store, query["start"]))
             goal = query["goal"]
             terminal = Terminal(goal.split("/")[0], goal.rsplit("/", 1)[0], goal)
+            t0 = time.perf_counter_ns()
             route = plan_route(store, start, terminal)
+            ms = (time.perf_counter_ns() - t0) / 1e6
             pts = np.vstack([start[:3], route.waypoints[:, :3]])
-            return pts[-1], float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+            return Timed((pts[-1], float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())),
+                         ms)
 
         hp_first, hp_cold, hp_warm, hp_answers = timed_set(hp, queries)
         ends = {q["goal"]: a[0] for q, a in zip(queries, hp_answers, strict=True)}

@@ -25,6 +25,7 @@ from scipy.sparse import csgraph
 from lsg_db import EdgeKind, Layer, LocalGraph, LSGView
 
 from ._batch import astar_lists, csr_of_arcs
+from ._native import CSRPaths, native_kernel
 
 __all__ = ["TargetBounds", "target_bounds", "target_route"]
 
@@ -70,6 +71,10 @@ class TargetBounds:
             d = np.zeros((0, n))
         d.flags.writeable = False
         self.distances: npt.NDArray[np.float64] = d
+        #: the same search in C over the graph's CSR arrays (None: the kernel is not built)
+        self.native = None if native_kernel() is None else CSRPaths(
+            matrix.indptr, matrix.indices, matrix.data, blocked=0,
+            anchors=None if n <= _SMALL or not len(d) else d)
 
     def to(self, target: int) -> list[float] | None:
         """The bound on every node's distance to ``target`` (None on a small graph, where
@@ -92,6 +97,12 @@ def target_route(view: LSGView, neighbours: Sequence[Sequence[tuple[int, float]]
                  source: int, target: int) -> tuple[list[int], float] | None:
     """The shortest landmark route between two nodes of the view's Target graph over its
     adjacency lists ``neighbours`` (weighted and traversal edges; the agent, node 0, never
-    passed through), by A* with :class:`TargetBounds`; None when no route joins them."""
-    return astar_lists(neighbours, source, target, blocked=0,
-                       bound=target_bounds(view).to(target))
+    passed through), by A* with :class:`TargetBounds`; None when no route joins them.
+
+    With the C kernel the search runs over the bounds' CSR copy of the same edges (the
+    shortest of parallel ones, which is all a search uses) and pops in the same order, so the
+    route is the same."""
+    bounds = target_bounds(view)
+    if bounds.native is not None:
+        return bounds.native.paths([source], [target])[0]
+    return astar_lists(neighbours, source, target, blocked=0, bound=bounds.to(target))

@@ -40,6 +40,7 @@ from scipy.spatial import cKDTree
 from lsg_db import Layer, LocalGraphs, LSGView
 
 from ._batch import dijkstra_lists
+from ._native import CSRPaths, native_kernel
 from ._route import PlanningError
 
 __all__ = ["SearchSpace", "ViewPoses", "search_space"]
@@ -117,6 +118,8 @@ class SearchSpace:
         #: global block ``len(poses) + p``), one entry more: the node count
         self.global_start = np.concatenate([starts[0][:-1], starts[1]])
         self.nodes = base
+        #: per batch, each graph's first search node as a Python list (hot lookups)
+        self._firsts = (starts[0].tolist(), starts[1].tolist())
         self._lists: dict[int, tuple[list[int], list[int], list[float]]] = {}
         #: (level, pose) -> batch index in :attr:`poses`, as questions find them
         self.found: dict[tuple[str, str], int] = {}
@@ -269,6 +272,9 @@ class SearchSpace:
         """Shortest paths for ``walks`` (batch number, graph number, source, target: batch
         node indices of that graph): per walk the path (batch node indices, source first)
         and its length, or None where no path joins the two."""
+        native = self._native
+        if native is not None:
+            return self._search_native(native, walks)
         out: list[Found] = [None] * len(walks)
         todo: list[tuple[int, int, int, int, int]] = []  # walk, b, p, local source, target
         for k, (b, p, s, t) in enumerate(walks):
@@ -319,6 +325,41 @@ class SearchSpace:
                     path[-1] = lo
                 path.reverse()
                 out[k] = (path, d)
+        return out
+
+    @functools.cached_property
+    def _native(self) -> CSRPaths | None:
+        """The C kernel over the whole search graph (None: not built). Its scratch arrays
+        hold one entry per search node, lent to each call and given back as they were."""
+        if native_kernel() is None:
+            return None
+        return CSRPaths(self.indptr, self.indices, self.weights)
+
+    def _search_native(self, native: CSRPaths,
+                       walks: Sequence[tuple[int, int, int, int]]) -> list[Found]:
+        """:meth:`search` by the C kernel, in search-node numbers: the blocks are disjoint,
+        so a search from a node of one never leaves it."""
+        out: list[Found] = [None] * len(walks)
+        sources: list[int] = []
+        targets: list[int] = []
+        todo: list[tuple[int, int, int]] = []  # walk, batch index - search node, parent or -1
+        starts, orders, firsts = self.starts, self.orders, self._firsts
+        for k, (b, p, s, t) in enumerate(walks):
+            if s == t:
+                out[k] = ([s], 0.0)
+                continue
+            lo, f = starts[b][p], firsts[b][p]
+            # a walk from the parent leaves from its source copy (block-local ``order``)
+            sources.append(f + orders[b][p] if s == lo else f + s - lo)
+            targets.append(f + t - lo)
+            todo.append((k, lo - f, lo if s == lo else -1))
+        for (k, shift, parent), hit in zip(todo, native.paths(sources, targets), strict=True):
+            if hit is None:
+                continue
+            path = [j + shift for j in hit[0]]
+            if parent >= 0:  # the source copy: the parent itself
+                path[0] = parent
+            out[k] = (path, hit[1])
         return out
 
     def _to_batch(self, b: int, p: int, path: list[int]) -> list[int]:

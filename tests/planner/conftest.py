@@ -82,6 +82,20 @@ def build_random_lsg(path: Path, seed: int) -> MissionStore:
     return store
 
 
+@pytest.fixture(params=["c", "python"])
+def kernel(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Each way the planner searches: the C kernel, and the scipy and Python searches it
+    replaces where it is not built (``LSG_NATIVE=0``). Only for tests whose search space and
+    Target bounds are built in the test (a store or view of its own)."""
+    from planner._native import native_kernel
+
+    if request.param == "python":
+        monkeypatch.setenv("LSG_NATIVE", "0")
+    elif native_kernel() is None:
+        pytest.skip("the C search kernel is not built")
+    return str(request.param)
+
+
 @pytest.fixture
 def random_lsg(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[MissionStore]:
     """A random LSG; parametrise indirectly with its seed."""

@@ -71,7 +71,7 @@ def check_path(g: LocalGraph, path: list[int], length: float, a: int, b: int) ->
 
 
 def test_searches_are_the_shortest_walks_of_each_local_graph(
-        missions: list[tuple[MissionStore, list[float]]]) -> None:
+        missions: list[tuple[MissionStore, list[float]]], kernel: str) -> None:
     rng = random.Random(5)
     checked = 0
     for store, _ in missions:

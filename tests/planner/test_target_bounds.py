@@ -114,7 +114,8 @@ def test_the_bound_is_a_consistent_lower_bound(seed: int, n: int) -> None:
 
 
 @pytest.mark.parametrize(("seed", "n"), [(4, 100), (5, 300)])
-def test_landmark_routes_are_networkx_shortest_paths(seed: int, n: int, tmp_path: Path) -> None:
+def test_landmark_routes_are_networkx_shortest_paths(seed: int, n: int, tmp_path: Path,
+                                                    kernel: str) -> None:
     from planner._bounds import target_route
 
     g = random_target_graph(seed, n)
@@ -150,7 +151,7 @@ def test_landmark_routes_are_networkx_shortest_paths(seed: int, n: int, tmp_path
 
 
 def test_the_fast_path_answers_the_common_question_as_the_per_graph_way(
-        tmp_path: Path) -> None:
+        tmp_path: Path, kernel: str) -> None:
     """A robot at a view pose, the goal at another inspected target (its Level-0, another
     level, a view pose): the fast path gives a route (it is not silently skipped), and it is
     the route of plan_route(batched=False) in every segment."""

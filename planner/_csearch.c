@@ -1,0 +1,357 @@
+/* Shortest paths for many (source, target) pairs on one CSR graph, in one call.
+ *
+ * The planner's questions are many small searches: a walk through each local graph a route
+ * crosses, a landmark route through the Target graph. Each costs a few microseconds of
+ * search; through scipy it costs tens for the call and the sub-graph it needs, through
+ * Python's heapq more. This module runs them in C over the kept CSR arrays, with no
+ * sub-graph and no per-call allocation of graph size: the caller lends the scratch arrays
+ * (distances all +inf, flags all 0) and gets them back as they were.
+ *
+ * The search is A* with an optional lower bound computed on demand from anchor distances
+ * (the ALT bound: max over anchors a of |D[a, v] - D[a, t]|; without anchors it is
+ * Dijkstra). The heap orders entries by (f, -g, node), exactly as planner._batch.astar_lists
+ * orders its tuples, so both return the same path. A node `blocked` is never passed
+ * through (it may still be the source or the target).
+ *
+ * Every index read from the graph is checked against its bounds: a wrong array gives a
+ * ValueError, never a read outside it. The GIL is held throughout (the scratch arrays are
+ * shared), and the searches are short.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+
+typedef struct {
+    double f;
+    double g;
+    int64_t node;
+} Entry;
+
+typedef struct {
+    Entry *items;
+    Py_ssize_t size, cap;
+} Heap;
+
+typedef struct {
+    int64_t *items;
+    Py_ssize_t size, cap;
+} Touched;
+
+static inline int entry_less(const Entry *a, const Entry *b)
+{
+    if (a->f != b->f) return a->f < b->f;
+    if (a->g != b->g) return a->g > b->g; /* -g ascending: the deeper node first */
+    return a->node < b->node;
+}
+
+static int heap_push(Heap *h, double f, double g, int64_t node)
+{
+    if (h->size == h->cap) {
+        Py_ssize_t cap = h->cap ? 2 * h->cap : 256;
+        Entry *items = realloc(h->items, (size_t)cap * sizeof(Entry));
+        if (!items) return -1;
+        h->items = items;
+        h->cap = cap;
+    }
+    Py_ssize_t i = h->size++;
+    Entry e = {f, g, node};
+    while (i > 0) {
+        Py_ssize_t up = (i - 1) / 2;
+        if (!entry_less(&e, &h->items[up])) break;
+        h->items[i] = h->items[up];
+        i = up;
+    }
+    h->items[i] = e;
+    return 0;
+}
+
+static Entry heap_pop(Heap *h)
+{
+    Entry top = h->items[0];
+    Entry last = h->items[--h->size];
+    Py_ssize_t i = 0, n = h->size;
+    for (;;) {
+        Py_ssize_t c = 2 * i + 1;
+        if (c >= n) break;
+        if (c + 1 < n && entry_less(&h->items[c + 1], &h->items[c])) c++;
+        if (!entry_less(&h->items[c], &last)) break;
+        h->items[i] = h->items[c];
+        i = c;
+    }
+    if (n) h->items[i] = last;
+    return top;
+}
+
+static int touch(Touched *t, int64_t node)
+{
+    if (t->size == t->cap) {
+        Py_ssize_t cap = t->cap ? 2 * t->cap : 256;
+        int64_t *items = realloc(t->items, (size_t)cap * sizeof(int64_t));
+        if (!items) return -1;
+        t->items = items;
+        t->cap = cap;
+    }
+    t->items[t->size++] = node;
+    return 0;
+}
+
+/* A C-contiguous buffer of `count` items of one kind: 'q' int64, 'i' int32, 'd' float64,
+ * 'B' uint8. count < 0: any length (returned in *count). */
+static int get_buffer(PyObject *obj, Py_buffer *view, char kind, int writable,
+                      const char *name)
+{
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(obj, view, flags) < 0) return -1;
+    const char *fmt = view->format ? view->format : "B";
+    if (*fmt == '<' || *fmt == '=' || *fmt == '@') fmt++;
+    char have = fmt[0];
+    Py_ssize_t size = view->itemsize;
+    int ok;
+    switch (kind) {
+    case 'q': ok = (have == 'q' || have == 'l') && size == 8; break;
+    case 'i': ok = (have == 'i' || (have == 'l' && size == 4)) && size == 4; break;
+    case 'd': ok = have == 'd' && size == 8; break;
+    default: ok = (have == 'B' || have == '?' || have == 'b') && size == 1; break;
+    }
+    if (!ok || fmt[1] != '\0') {
+        PyErr_Format(PyExc_TypeError, "%s: expected a contiguous array of %s, got format '%s'",
+                     name,
+                     kind == 'q' ? "int64" : kind == 'i' ? "int32" : kind == 'd' ? "float64"
+                                                                                 : "uint8",
+                     view->format ? view->format : "B");
+        PyBuffer_Release(view);
+        return -1;
+    }
+    return 0;
+}
+
+static inline double bound_of(const double *anchors, Py_ssize_t k, Py_ssize_t n, int64_t v,
+                              int64_t t)
+{
+    double best = 0.0;
+    for (Py_ssize_t a = 0; a < k; a++) {
+        double d = fabs(anchors[a * n + v] - anchors[a * n + t]);
+        if (d > best) best = d;
+    }
+    return best;
+}
+
+/* One search from s to t; the path (source first) and its length as a new reference, Py_None
+ * when no path joins them, NULL with an exception set. The scratch arrays are restored. */
+static PyObject *search_one(const int64_t *indptr, Py_ssize_t n, const int32_t *indices,
+                            const double *weights, Py_ssize_t arcs, double *dist,
+                            int32_t *pred, uint8_t *done, int64_t s, int64_t t,
+                            int64_t blocked, const double *anchors, Py_ssize_t k, Heap *heap,
+                            Touched *touched)
+{
+    PyObject *result = NULL;
+    heap->size = 0;
+    touched->size = 0;
+    if (s == t) return Py_BuildValue("([L]d)", (long long)s, 0.0);
+    if (touch(touched, s) < 0) goto nomem;
+    dist[s] = 0.0;
+    if (heap_push(heap, anchors ? bound_of(anchors, k, n, s, t) : 0.0, 0.0, s) < 0)
+        goto nomem;
+    while (heap->size) {
+        Entry e = heap_pop(heap);
+        int64_t u = e.node;
+        if (u == t) break;
+        if (done[u] || (u == blocked && u != s)) continue;
+        done[u] = 1;
+        double d = dist[u];
+        int64_t a0 = indptr[u], a1 = indptr[u + 1];
+        if (a0 < 0 || a1 < a0 || a1 > arcs) {
+            PyErr_Format(PyExc_ValueError, "indptr: node %lld has arcs %lld to %lld of %zd",
+                         (long long)u, (long long)a0, (long long)a1, arcs);
+            goto cleanup;
+        }
+        for (int64_t a = a0; a < a1; a++) {
+            int64_t v = indices[a];
+            double w = weights[a];
+            if (v < 0 || v >= n) {
+                PyErr_Format(PyExc_ValueError, "indices: arc %lld goes to node %lld of %zd",
+                             (long long)a, (long long)v, n);
+                goto cleanup;
+            }
+            if (!(w >= 0.0)) {
+                PyErr_Format(PyExc_ValueError, "weights: arc %lld has a negative or NaN length",
+                             (long long)a);
+                goto cleanup;
+            }
+            double nd = d + w;
+            if (nd < dist[v]) {
+                if (dist[v] == INFINITY && touch(touched, v) < 0) goto nomem;
+                dist[v] = nd;
+                pred[v] = (int32_t)u;
+                if (heap_push(heap, anchors ? nd + bound_of(anchors, k, n, v, t) : nd, nd,
+                              v) < 0)
+                    goto nomem;
+            }
+        }
+    }
+    if (dist[t] == INFINITY) {
+        result = Py_NewRef(Py_None);
+        goto cleanup;
+    }
+    {
+        Py_ssize_t hops = 0;
+        for (int64_t v = t; v != s; v = pred[v]) {
+            if (++hops > n) {
+                PyErr_SetString(PyExc_RuntimeError, "a path longer than the graph");
+                goto cleanup;
+            }
+        }
+        PyObject *path = PyList_New(hops + 1);
+        if (!path) goto cleanup;
+        int64_t v = t;
+        for (Py_ssize_t i = hops; i >= 0; i--) {
+            PyObject *node = PyLong_FromLongLong(v);
+            if (!node) {
+                Py_DECREF(path);
+                goto cleanup;
+            }
+            PyList_SET_ITEM(path, i, node);
+            if (i) v = pred[v];
+        }
+        result = Py_BuildValue("(Nd)", path, dist[t]);
+    }
+    goto cleanup;
+nomem:
+    PyErr_NoMemory();
+cleanup:
+    for (Py_ssize_t i = 0; i < touched->size; i++) {
+        dist[touched->items[i]] = INFINITY;
+        done[touched->items[i]] = 0;
+    }
+    return result;
+}
+
+static int64_t node_arg(PyObject *seq, Py_ssize_t i, Py_ssize_t n, const char *name)
+{
+    PyObject *item = PySequence_Fast_GET_ITEM(seq, i);
+    long long v = PyLong_AsLongLong(item);
+    if (v == -1 && PyErr_Occurred()) return -1;
+    if (v < 0 || v >= n) {
+        PyErr_Format(PyExc_ValueError, "%s[%zd] = %lld is not a node of the graph (0 to %zd)",
+                     name, i, v, n - 1);
+        return -1;
+    }
+    return (int64_t)v;
+}
+
+PyDoc_STRVAR(paths_doc,
+"paths(indptr, indices, weights, dist, pred, done, sources, targets, blocked=-1, anchors=None)\n"
+"--\n\n"
+"Shortest path (source first) and length for each (sources[k], targets[k]) pair of a CSR\n"
+"graph (indptr int64, indices int32, weights float64), or None where no path joins them.\n"
+"dist (float64, all +inf), pred (int32) and done (uint8, all 0) are scratch arrays of at\n"
+"least the node count, given back as they came. blocked: a node never passed through.\n"
+"anchors: float64 distances from k anchors (k x n, row-major) for the A* bound.");
+
+static PyObject *paths(PyObject *self, PyObject *args, PyObject *kwargs)
+{
+    static char *names[] = {"indptr", "indices", "weights", "dist", "pred", "done", "sources",
+                            "targets", "blocked", "anchors", NULL};
+    PyObject *o_indptr, *o_indices, *o_weights, *o_dist, *o_pred, *o_done, *o_src, *o_dst;
+    PyObject *o_anchors = Py_None;
+    long long blocked = -1;
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OOOOOOOO|LO", names, &o_indptr,
+                                     &o_indices, &o_weights, &o_dist, &o_pred, &o_done, &o_src,
+                                     &o_dst, &blocked, &o_anchors))
+        return NULL;
+    Py_buffer b[7];
+    int held = 0;
+    PyObject *src = NULL, *dst = NULL, *out = NULL;
+    Heap heap = {NULL, 0, 0};
+    Touched touched = {NULL, 0, 0};
+    if (get_buffer(o_indptr, &b[0], 'q', 0, "indptr") < 0) goto end;
+    held++;
+    if (get_buffer(o_indices, &b[1], 'i', 0, "indices") < 0) goto end;
+    held++;
+    if (get_buffer(o_weights, &b[2], 'd', 0, "weights") < 0) goto end;
+    held++;
+    if (get_buffer(o_dist, &b[3], 'd', 1, "dist") < 0) goto end;
+    held++;
+    if (get_buffer(o_pred, &b[4], 'i', 1, "pred") < 0) goto end;
+    held++;
+    if (get_buffer(o_done, &b[5], 'B', 1, "done") < 0) goto end;
+    held++;
+    Py_ssize_t n = b[0].len / 8 - 1;
+    Py_ssize_t arcs = b[1].len / 4;
+    if (n < 0 || b[2].len / 8 != arcs) {
+        PyErr_Format(PyExc_ValueError, "indices (%zd arcs) and weights (%zd) differ, or indptr "
+                     "is empty", arcs, b[2].len / 8);
+        goto end;
+    }
+    if (b[3].len / 8 < n || b[4].len / 4 < n || b[5].len < n) {
+        PyErr_Format(PyExc_ValueError, "scratch arrays shorter than the graph's %zd nodes", n);
+        goto end;
+    }
+    const double *anchors = NULL;
+    Py_ssize_t k = 0;
+    if (o_anchors != Py_None) {
+        if (get_buffer(o_anchors, &b[6], 'd', 0, "anchors") < 0) goto end;
+        held++;
+        Py_ssize_t cells = b[6].len / 8;
+        if (n == 0 || cells % n) {
+            PyErr_Format(PyExc_ValueError, "anchors: %zd distances is not a whole number of "
+                         "rows of %zd nodes", cells, n);
+            goto end;
+        }
+        k = cells / n;
+        anchors = b[6].buf;
+    }
+    src = PySequence_Fast(o_src, "sources must be a sequence of node numbers");
+    if (!src) goto end;
+    dst = PySequence_Fast(o_dst, "targets must be a sequence of node numbers");
+    if (!dst) goto end;
+    Py_ssize_t pairs = PySequence_Fast_GET_SIZE(src);
+    if (PySequence_Fast_GET_SIZE(dst) != pairs) {
+        PyErr_Format(PyExc_ValueError, "%zd sources but %zd targets", pairs,
+                     PySequence_Fast_GET_SIZE(dst));
+        goto end;
+    }
+    double *dist = b[3].buf;
+    uint8_t *done = b[5].buf;
+    out = PyList_New(pairs);
+    if (!out) goto end;
+    for (Py_ssize_t i = 0; i < pairs; i++) {
+        int64_t s = node_arg(src, i, n, "sources");
+        if (s < 0) goto fail;
+        int64_t t = node_arg(dst, i, n, "targets");
+        if (t < 0) goto fail;
+        if (dist[s] != INFINITY || dist[t] != INFINITY || done[s] || done[t]) {
+            PyErr_SetString(PyExc_ValueError, "dist must be all +inf and done all 0");
+            goto fail;
+        }
+        PyObject *found = search_one(b[0].buf, n, b[1].buf, b[2].buf, arcs, dist, b[4].buf,
+                                     done, s, t, (int64_t)blocked, anchors, k, &heap, &touched);
+        if (!found) goto fail;
+        PyList_SET_ITEM(out, i, found);
+    }
+    goto end;
+fail:
+    Py_CLEAR(out);
+end:
+    free(heap.items);
+    free(touched.items);
+    Py_XDECREF(src);
+    Py_XDECREF(dst);
+    for (int i = 0; i < held; i++) PyBuffer_Release(&b[i]);
+    return out;
+}
+
+static PyMethodDef methods[] = {
+    {"paths", (PyCFunction)(void (*)(void))paths, METH_VARARGS | METH_KEYWORDS, paths_doc},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_csearch",
+    "Shortest paths for many pairs on one CSR graph, in C (see planner/_csearch.c).", -1,
+    methods,
+};
+
+PyMODINIT_FUNC PyInit__csearch(void) { return PyModule_Create(&module); }

@@ -1,0 +1,7 @@
+# The C search kernel (planner/_csearch.c), built at install time; see planner/_native.py.
+from collections.abc import Sequence
+from typing import Any
+
+def paths(indptr: Any, indices: Any, weights: Any, dist: Any, pred: Any, done: Any,
+          sources: Sequence[int], targets: Sequence[int], blocked: int = -1,
+          anchors: Any = None) -> list[tuple[list[int], float] | None]: ...

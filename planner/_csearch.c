@@ -7,6 +7,9 @@
  * sub-graph and no per-call allocation of graph size: the caller lends the scratch arrays
  * (distances all +inf, flags all 0) and gets them back as they were.
  *
+ * It also finds, for many points at once, the nearest of a run of positions (the hand-over
+ * poses of a route: the exit pose of one Level-0 nearest the next landmark).
+ *
  * The search is A* with an optional lower bound computed on demand from anchor distances
  * (the ALT bound: max over anchors a of |D[a, v] - D[a, t]|; without anchors it is
  * Dijkstra). The heap orders entries by (f, -g, node), exactly as planner._batch.astar_lists
@@ -143,13 +146,13 @@ static inline double bound_of(const double *anchors, Py_ssize_t k, Py_ssize_t n,
 static PyObject *search_one(const int64_t *indptr, Py_ssize_t n, const int32_t *indices,
                             const double *weights, Py_ssize_t arcs, double *dist,
                             int32_t *pred, uint8_t *done, int64_t s, int64_t t,
-                            int64_t blocked, const double *anchors, Py_ssize_t k, Heap *heap,
-                            Touched *touched)
+                            int64_t blocked, const double *anchors, Py_ssize_t k,
+                            int64_t shift, Heap *heap, Touched *touched)
 {
     PyObject *result = NULL;
     heap->size = 0;
     touched->size = 0;
-    if (s == t) return Py_BuildValue("([L]d)", (long long)s, 0.0);
+    if (s == t) return Py_BuildValue("([L]d)", (long long)(s + shift), 0.0);
     if (touch(touched, s) < 0) goto nomem;
     dist[s] = 0.0;
     if (heap_push(heap, anchors ? bound_of(anchors, k, n, s, t) : 0.0, 0.0, s) < 0)
@@ -207,7 +210,7 @@ static PyObject *search_one(const int64_t *indptr, Py_ssize_t n, const int32_t *
         if (!path) goto cleanup;
         int64_t v = t;
         for (Py_ssize_t i = hops; i >= 0; i--) {
-            PyObject *node = PyLong_FromLongLong(v);
+            PyObject *node = PyLong_FromLongLong(v + shift);
             if (!node) {
                 Py_DECREF(path);
                 goto cleanup;
@@ -242,28 +245,30 @@ static int64_t node_arg(PyObject *seq, Py_ssize_t i, Py_ssize_t n, const char *n
 }
 
 PyDoc_STRVAR(paths_doc,
-"paths(indptr, indices, weights, dist, pred, done, sources, targets, blocked=-1, anchors=None)\n"
+"paths(indptr, indices, weights, dist, pred, done, sources, targets, blocked=-1, anchors=None,\n"
+"      shifts=None)\n"
 "--\n\n"
 "Shortest path (source first) and length for each (sources[k], targets[k]) pair of a CSR\n"
 "graph (indptr int64, indices int32, weights float64), or None where no path joins them.\n"
 "dist (float64, all +inf), pred (int32) and done (uint8, all 0) are scratch arrays of at\n"
 "least the node count, given back as they came. blocked: a node never passed through.\n"
-"anchors: float64 distances from k anchors (k x n, row-major) for the A* bound.");
+"anchors: float64 distances from k anchors (k x n, row-major) for the A* bound. shifts: a\n"
+"number added to every node of pair k's path (the caller's own numbering).");
 
 static PyObject *paths(PyObject *self, PyObject *args, PyObject *kwargs)
 {
     static char *names[] = {"indptr", "indices", "weights", "dist", "pred", "done", "sources",
-                            "targets", "blocked", "anchors", NULL};
+                            "targets", "blocked", "anchors", "shifts", NULL};
     PyObject *o_indptr, *o_indices, *o_weights, *o_dist, *o_pred, *o_done, *o_src, *o_dst;
-    PyObject *o_anchors = Py_None;
+    PyObject *o_anchors = Py_None, *o_shifts = Py_None;
     long long blocked = -1;
-    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OOOOOOOO|LO", names, &o_indptr,
+    if (!PyArg_ParseTupleAndKeywords(args, kwargs, "OOOOOOOO|LOO", names, &o_indptr,
                                      &o_indices, &o_weights, &o_dist, &o_pred, &o_done, &o_src,
-                                     &o_dst, &blocked, &o_anchors))
+                                     &o_dst, &blocked, &o_anchors, &o_shifts))
         return NULL;
     Py_buffer b[7];
     int held = 0;
-    PyObject *src = NULL, *dst = NULL, *out = NULL;
+    PyObject *src = NULL, *dst = NULL, *shifts = NULL, *out = NULL;
     Heap heap = {NULL, 0, 0};
     Touched touched = {NULL, 0, 0};
     if (get_buffer(o_indptr, &b[0], 'q', 0, "indptr") < 0) goto end;
@@ -313,6 +318,15 @@ static PyObject *paths(PyObject *self, PyObject *args, PyObject *kwargs)
                      PySequence_Fast_GET_SIZE(dst));
         goto end;
     }
+    if (o_shifts != Py_None) {
+        shifts = PySequence_Fast(o_shifts, "shifts must be a sequence of integers");
+        if (!shifts) goto end;
+        if (PySequence_Fast_GET_SIZE(shifts) != pairs) {
+            PyErr_Format(PyExc_ValueError, "%zd pairs but %zd shifts", pairs,
+                         PySequence_Fast_GET_SIZE(shifts));
+            goto end;
+        }
+    }
     double *dist = b[3].buf;
     uint8_t *done = b[5].buf;
     out = PyList_New(pairs);
@@ -326,8 +340,14 @@ static PyObject *paths(PyObject *self, PyObject *args, PyObject *kwargs)
             PyErr_SetString(PyExc_ValueError, "dist must be all +inf and done all 0");
             goto fail;
         }
+        long long shift = 0;
+        if (shifts) {
+            shift = PyLong_AsLongLong(PySequence_Fast_GET_ITEM(shifts, i));
+            if (shift == -1 && PyErr_Occurred()) goto fail;
+        }
         PyObject *found = search_one(b[0].buf, n, b[1].buf, b[2].buf, arcs, dist, b[4].buf,
-                                     done, s, t, (int64_t)blocked, anchors, k, &heap, &touched);
+                                     done, s, t, (int64_t)blocked, anchors, k, (int64_t)shift,
+                                     &heap, &touched);
         if (!found) goto fail;
         PyList_SET_ITEM(out, i, found);
     }
@@ -339,12 +359,81 @@ end:
     free(touched.items);
     Py_XDECREF(src);
     Py_XDECREF(dst);
+    Py_XDECREF(shifts);
     for (int i = 0; i < held; i++) PyBuffer_Release(&b[i]);
+    return out;
+}
+
+PyDoc_STRVAR(nearest_doc,
+"nearest(positions, lo, counts, points)\n"
+"--\n\n"
+"For each k, the row of positions (float64, n x 3, row-major) nearest points[k] (float64,\n"
+"k x 3) among rows lo[k] to lo[k] + counts[k] - 1: the first of equal squared distances,\n"
+"as numpy's argmin gives.");
+
+static PyObject *nearest(PyObject *self, PyObject *args)
+{
+    PyObject *o_pos, *o_lo, *o_counts, *o_points;
+    if (!PyArg_ParseTuple(args, "OOOO", &o_pos, &o_lo, &o_counts, &o_points)) return NULL;
+    Py_buffer pos, pts;
+    PyObject *lo = NULL, *counts = NULL, *out = NULL;
+    if (get_buffer(o_pos, &pos, 'd', 0, "positions") < 0) return NULL;
+    if (get_buffer(o_points, &pts, 'd', 0, "points") < 0) {
+        PyBuffer_Release(&pos);
+        return NULL;
+    }
+    lo = PySequence_Fast(o_lo, "lo must be a sequence of row numbers");
+    if (!lo) goto end;
+    counts = PySequence_Fast(o_counts, "counts must be a sequence of row counts");
+    if (!counts) goto end;
+    Py_ssize_t rows = pos.len / 24, k = PySequence_Fast_GET_SIZE(lo);
+    if (pos.len % 24 || PySequence_Fast_GET_SIZE(counts) != k || pts.len != 24 * k) {
+        PyErr_Format(PyExc_ValueError, "positions must be n x 3, and lo, counts and points "
+                     "(x 3) of one length: %zd, %zd and %zd", k,
+                     PySequence_Fast_GET_SIZE(counts), pts.len / 24);
+        goto end;
+    }
+    const double *p = pos.buf, *q = pts.buf;
+    out = PyList_New(k);
+    if (!out) goto end;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        long long first = PyLong_AsLongLong(PySequence_Fast_GET_ITEM(lo, i));
+        if (first == -1 && PyErr_Occurred()) goto fail;
+        long long count = PyLong_AsLongLong(PySequence_Fast_GET_ITEM(counts, i));
+        if (count == -1 && PyErr_Occurred()) goto fail;
+        if (first < 0 || count < 1 || first + count > rows) {
+            PyErr_Format(PyExc_ValueError, "rows %lld to %lld (k = %zd) are not rows of the "
+                         "%zd positions", first, first + count - 1, i, rows);
+            goto fail;
+        }
+        double x = q[3 * i], y = q[3 * i + 1], z = q[3 * i + 2], best = INFINITY;
+        long long at = first;
+        for (long long r = first; r < first + count; r++) {
+            double dx = p[3 * r] - x, dy = p[3 * r + 1] - y, dz = p[3 * r + 2] - z;
+            double d = dx * dx + dy * dy + dz * dz;
+            if (d < best) {
+                best = d;
+                at = r;
+            }
+        }
+        PyObject *row = PyLong_FromLongLong(at);
+        if (!row) goto fail;
+        PyList_SET_ITEM(out, i, row);
+    }
+    goto end;
+fail:
+    Py_CLEAR(out);
+end:
+    Py_XDECREF(lo);
+    Py_XDECREF(counts);
+    PyBuffer_Release(&pos);
+    PyBuffer_Release(&pts);
     return out;
 }
 
 static PyMethodDef methods[] = {
     {"paths", (PyCFunction)(void (*)(void))paths, METH_VARARGS | METH_KEYWORDS, paths_doc},
+    {"nearest", nearest, METH_VARARGS, nearest_doc},
     {NULL, NULL, 0, NULL},
 };
 

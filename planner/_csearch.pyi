@@ -2,6 +2,10 @@
 from collections.abc import Sequence
 from typing import Any
 
-def paths(indptr: Any, indices: Any, weights: Any, dist: Any, pred: Any, done: Any,
-          sources: Sequence[int], targets: Sequence[int], blocked: int = -1,
-          anchors: Any = None) -> list[tuple[list[int], float] | None]: ...
+def paths(
+    indptr: Any, indices: Any, weights: Any, dist: Any, pred: Any, done: Any,
+    sources: Sequence[int], targets: Sequence[int], blocked: int = -1, anchors: Any = None,
+    shifts: Sequence[int] | None = None,
+) -> list[tuple[list[int], float] | None]: ...
+def nearest(positions: Any, lo: Sequence[int], counts: Sequence[int],
+            points: Any) -> list[int]: ...

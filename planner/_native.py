@@ -74,11 +74,19 @@ class CSRPaths:
         self._pred = np.zeros(self.nodes, dtype=np.int32)
         self._done = np.zeros(self.nodes, dtype=np.uint8)
 
-    def paths(self, sources: Sequence[int], targets: Sequence[int]) -> list[Found]:
-        """Per pair, the shortest path (node numbers, source first) and its length, or None
-        where no path joins the two. Raises ValueError naming a node number outside the
-        graph."""
+    def paths(self, sources: Sequence[int], targets: Sequence[int],
+              shifts: Sequence[int] | None = None) -> list[Found]:
+        """Per pair, the shortest path (node numbers, source first; ``shifts[k]`` added to
+        every node of pair k's) and its length, or None where no path joins the two. Raises
+        ValueError naming a node number outside the graph."""
         found: list[Found] = self._kernel.paths(
             self.indptr, self.indices, self.weights, self._dist, self._pred, self._done,
-            sources, targets, self.blocked, self.anchors)
+            sources, targets, self.blocked, self.anchors, shifts)
         return found
+
+    def nearest(self, positions: npt.NDArray[np.float64], lo: Sequence[int],
+                counts: Sequence[int], points: npt.NDArray[np.float64]) -> list[int]:
+        """Per k, the row of ``positions`` (n x 3, C-contiguous) nearest ``points[k]`` among
+        rows ``lo[k]`` to ``lo[k] + counts[k] - 1`` (the first of equal distances, as
+        ``np.argmin`` gives). Raises ValueError naming a run outside ``positions``."""
+        return self._kernel.nearest(positions, lo, counts, points)

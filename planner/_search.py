@@ -16,9 +16,11 @@ copy only sends them, so a walk may start or end at the parent but never passes 
 indices, with ``order`` for the source copy. Parallel edges stay as parallel arcs (a search
 takes the shortest); symbolic edges carry no length and are left out; self-loops are dropped.
 
-A question's walks are searched together: the blocks they use are cut out of the CSR arrays
-into one small graph and searched by one call of scipy's C Dijkstra (a handful of walks, a
-question asked again, go through a Python Dijkstra over the block alone instead). Lengths are
+A question's walks are searched together, in one call of the planner's C kernel
+(:mod:`planner._native`) over the whole CSR arrays: a search from a node never leaves its block.
+Where the kernel is not built, the blocks they use are cut out of the CSR arrays into one small
+graph and searched by one call of scipy's C Dijkstra (a handful of walks, a question asked
+again, go through a Python Dijkstra over the block alone instead). Lengths are
 summed along the path from the source as :func:`planner.shortest_path` sums them; between
 paths of equal length the choice may differ from it.
 """
@@ -189,7 +191,8 @@ class SearchSpace:
         Each graph's children are padded to the widest by repeating its last child
         (``argmin`` takes the first of equal distances, so a repeat never wins over the
         child it repeats); graphs are sorted by size and cut into runs of at most about a
-        million candidate poses when one large level would otherwise pad them all."""
+        million candidate poses when one large level would otherwise pad them all. The C
+        kernel, where it is built, measures graph by graph instead."""
         start = self.starts[0]
         lo = [start[g] + 1 for g in graphs]
         counts = [start[g + 1] - first for g, first in zip(graphs, lo, strict=True)]
@@ -198,6 +201,10 @@ class SearchSpace:
                 raise PlanningError(f"level {levels[k]!r} has no view poses")
         if not counts:
             return np.empty(0, dtype=np.int64)
+        if self._native is not None:  # graph by graph in C: nothing padded
+            return np.array(self._native.nearest(self._positions, lo, counts,
+                                                 np.ascontiguousarray(points, dtype=np.float64)),
+                            dtype=np.int64)
         budget = self.pad_budget
         if max(counts) * len(counts) <= budget:
             return self._nearest_run(np.array(lo), np.array(counts), points)
@@ -335,6 +342,11 @@ class SearchSpace:
             return None
         return CSRPaths(self.indptr, self.indices, self.weights)
 
+    @functools.cached_property
+    def _positions(self) -> FloatArray:
+        """:attr:`poses` positions as one C-contiguous array, as the C kernel reads them."""
+        return np.ascontiguousarray(self.poses.positions, dtype=np.float64)
+
     def _search_native(self, native: CSRPaths,
                        walks: Sequence[tuple[int, int, int, int]]) -> list[Found]:
         """:meth:`search` by the C kernel, in search-node numbers: the blocks are disjoint,
@@ -342,7 +354,8 @@ class SearchSpace:
         out: list[Found] = [None] * len(walks)
         sources: list[int] = []
         targets: list[int] = []
-        todo: list[tuple[int, int, int]] = []  # walk, batch index - search node, parent or -1
+        shifts: list[int] = []  # batch index - search node
+        todo: list[tuple[int, int]] = []  # walk, parent or -1
         starts, orders, firsts = self.starts, self.orders, self._firsts
         for k, (b, p, s, t) in enumerate(walks):
             if s == t:
@@ -352,14 +365,13 @@ class SearchSpace:
             # a walk from the parent leaves from its source copy (block-local ``order``)
             sources.append(f + orders[b][p] if s == lo else f + s - lo)
             targets.append(f + t - lo)
-            todo.append((k, lo - f, lo if s == lo else -1))
-        for (k, shift, parent), hit in zip(todo, native.paths(sources, targets), strict=True):
-            if hit is None:
-                continue
-            path = [j + shift for j in hit[0]]
-            if parent >= 0:  # the source copy: the parent itself
-                path[0] = parent
-            out[k] = (path, hit[1])
+            shifts.append(lo - f)
+            todo.append((k, lo if s == lo else -1))
+        for (k, parent), hit in zip(todo, native.paths(sources, targets, shifts), strict=True):
+            if hit is not None:
+                if parent >= 0:  # the source copy: the parent itself
+                    hit[0][0] = parent
+                out[k] = hit
         return out
 
     def _to_batch(self, b: int, p: int, path: list[int]) -> list[int]:

@@ -51,10 +51,12 @@ class Edge:
 
 
 def module_names(root: Path, packages: Iterable[str]) -> dict[str, Path]:
-    """Every module of the packages under ``root``: dotted name -> file."""
+    """Every module of the packages under ``root``: dotted name -> file (a compiled module
+    by its ``.pyi`` stub)."""
     out: dict[str, Path] = {}
     for package in packages:
-        for path in sorted((root / package).rglob("*.py")):
+        stubs = [p for p in (root / package).rglob("*.pyi") if not p.with_suffix(".py").exists()]
+        for path in sorted([*(root / package).rglob("*.py"), *stubs]):
             parts = list(path.relative_to(root).with_suffix("").parts)
             if parts[-1] == "__init__":
                 parts.pop()
@@ -216,6 +218,8 @@ def test_the_checker_finds_each_kind_of_bad_import(tmp_path: Path) -> None:
         "dsl/_a.py": "from ._b import y\nimport lsg_db\nx = 1\n",
         "dsl/_b.py": "from . import _a\nfrom ._a import _hidden\n",   # circle, private name
         "planner/__init__.py": "from dsl._a import x\nfrom lsg_db import Store\n",
+        "planner/_ext.pyi": "def f() -> None: ...\n",                 # a compiled module
+        "planner/_use.py": "from . import _ext\n",
         "sim/__init__.py": "import planner\n",                        # sim imports nothing
         "sim/_x.py": "",
         "adapters/__init__.py": "import sim\ndef f():\n    from sim import _x\n",
@@ -230,6 +234,9 @@ def test_the_checker_finds_each_kind_of_bad_import(tmp_path: Path) -> None:
     }
     assert [[str(e) for e in c] for c in import_cycles(edges)] == [
         ["dsl/_a.py:1: dsl._a -> dsl._b.y", "dsl/_b.py:1: dsl._b -> dsl._a"]]
+    # a compiled module (its stub) is a module of its package, not a name of the package
+    assert ("planner._ext", None) in {(e.target, e.name) for e in edges
+                                      if e.importer == "planner._use"}
 
 
 # ----------------------------------------------------------------------------- the project

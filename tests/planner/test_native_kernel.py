@@ -174,3 +174,43 @@ def test_bad_input_raises_and_leaves_the_scratch_as_it_was() -> None:
     with pytest.raises(ValueError, match="scratch arrays shorter"):
         native_kernel().paths(indptr, indices, weights, np.full(3, np.inf),  # type: ignore[union-attr]
                               kernel._pred, kernel._done, [0], [1])
+
+
+def test_nearest_is_the_argmin_of_each_run() -> None:
+    """Runs of every length (one row included), points on a row (distance 0), and exact
+    ties (a run holding the same position twice: the first wins, as np.argmin has it)."""
+    rng = np.random.default_rng(11)
+    positions = rng.normal(0.0, 5.0, (400, 3))
+    positions[50] = positions[57]  # a tie inside the run 40..69
+    kernel = CSRPaths(np.zeros(1, dtype=np.int64), np.empty(0, dtype=np.int32), np.empty(0))
+    lo = [int(x) for x in rng.integers(0, 350, 200)] + [40, 0, 399]
+    counts = [int(x) for x in rng.integers(1, 50, 200)] + [30, 400, 1]
+    points = rng.normal(0.0, 6.0, (len(lo), 3))
+    points[::4] = positions[[a for a in lo[::4]]]
+    points[-3] = positions[57]
+    got = kernel.nearest(np.ascontiguousarray(positions), lo, counts, points)
+    for a, c, q, i in zip(lo, counts, points, got, strict=True):
+        d = ((positions[a : a + c] - q) ** 2).sum(axis=1)
+        assert i == a + int(np.argmin(d))
+    assert got[-3] == 50
+    with pytest.raises(ValueError, match=r"rows 390 to 409 \(k = 1\) are not rows"):
+        kernel.nearest(positions, [0, 390], [1, 20], points[:2])
+    with pytest.raises(ValueError, match="of one length"):
+        kernel.nearest(positions, [0, 1], [1, 1], points[:3])
+
+
+def test_shifts_renumber_each_path() -> None:
+    _, indptr, indices, weights = random_arcs(9, 40)
+    kernel = CSRPaths(indptr, indices, weights)
+    pairs = [(s, t) for s in range(0, 30, 3) for t in range(0, 40, 7)]
+    sources, targets = [s for s, _ in pairs], [t for _, t in pairs]
+    plain = kernel.paths(sources, targets)
+    shifts = [1000 * k - 7 for k in range(len(pairs))]
+    moved = kernel.paths(sources, targets, shifts)
+    assert sum(hit is not None for hit in plain) > 10
+    for a, b, shift in zip(plain, moved, shifts, strict=True):
+        assert (a is None) == (b is None)
+        if a is not None and b is not None:
+            assert b == ([j + shift for j in a[0]], a[1])
+    with pytest.raises(ValueError, match="2 pairs but 1 shifts"):
+        kernel.paths([0, 1], [2, 3], [5])

@@ -179,7 +179,7 @@ def test_the_nearest_view_pose_is_the_brute_force_one(
 
 @pytest.mark.parametrize("budget", [SearchSpace.pad_budget, 1, 40])
 def test_nearest_children_are_the_brute_force_ones(
-        missions: list[tuple[MissionStore, list[float]]], budget: int) -> None:
+        missions: list[tuple[MissionStore, list[float]]], budget: int, kernel: str) -> None:
     """Each graph's child nearest a point, as an argmin over that graph's LocalGraph gives
     (the first of equal distances), in one padded run and cut into runs of every size."""
     rng = np.random.default_rng(5)

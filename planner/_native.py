@@ -89,4 +89,5 @@ class CSRPaths:
         """Per k, the row of ``positions`` (n x 3, C-contiguous) nearest ``points[k]`` among
         rows ``lo[k]`` to ``lo[k] + counts[k] - 1`` (the first of equal distances, as
         ``np.argmin`` gives). Raises ValueError naming a run outside ``positions``."""
-        return self._kernel.nearest(positions, lo, counts, points)
+        rows: list[int] = self._kernel.nearest(positions, lo, counts, points)
+        return rows

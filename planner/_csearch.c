@@ -150,6 +150,9 @@ static PyObject *search_one(const int64_t *indptr, Py_ssize_t n, const int32_t *
                             int64_t shift, Heap *heap, Touched *touched)
 {
     PyObject *result = NULL;
+    int64_t *nodes = NULL;
+    Py_ssize_t hops = 0;
+    double length = 0.0;
     heap->size = 0;
     touched->size = 0;
     if (s == t) return Py_BuildValue("([L]d)", (long long)(s + shift), 0.0);
@@ -198,28 +201,25 @@ static PyObject *search_one(const int64_t *indptr, Py_ssize_t n, const int32_t *
         result = Py_NewRef(Py_None);
         goto cleanup;
     }
-    {
-        Py_ssize_t hops = 0;
-        for (int64_t v = t; v != s; v = pred[v]) {
-            if (++hops > n) {
-                PyErr_SetString(PyExc_RuntimeError, "a path longer than the graph");
-                goto cleanup;
-            }
+    hops = 0;
+    /* the path into C memory, the scratch given back, and only then Python objects: making
+     * one may run a collection, and with it Python code that plans on the same arrays */
+    for (int64_t v = t; v != s; v = pred[v]) {
+        if (++hops > n) {
+            PyErr_SetString(PyExc_RuntimeError, "a path longer than the graph");
+            goto cleanup;
         }
-        PyObject *path = PyList_New(hops + 1);
-        if (!path) goto cleanup;
+    }
+    nodes = malloc((size_t)(hops + 1) * sizeof(int64_t));
+    if (!nodes) goto nomem;
+    {
         int64_t v = t;
         for (Py_ssize_t i = hops; i >= 0; i--) {
-            PyObject *node = PyLong_FromLongLong(v + shift);
-            if (!node) {
-                Py_DECREF(path);
-                goto cleanup;
-            }
-            PyList_SET_ITEM(path, i, node);
+            nodes[i] = v + shift;
             if (i) v = pred[v];
         }
-        result = Py_BuildValue("(Nd)", path, dist[t]);
     }
+    length = dist[t];
     goto cleanup;
 nomem:
     PyErr_NoMemory();
@@ -227,6 +227,19 @@ cleanup:
     for (Py_ssize_t i = 0; i < touched->size; i++) {
         dist[touched->items[i]] = INFINITY;
         done[touched->items[i]] = 0;
+    }
+    if (nodes) {
+        PyObject *path = PyList_New(hops + 1);
+        for (Py_ssize_t i = 0; path && i <= hops; i++) {
+            PyObject *node = PyLong_FromLongLong(nodes[i]);
+            if (!node) {
+                Py_CLEAR(path);
+                break;
+            }
+            PyList_SET_ITEM(path, i, node);
+        }
+        free(nodes);
+        if (path) result = Py_BuildValue("(Nd)", path, length);
     }
     return result;
 }

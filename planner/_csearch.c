@@ -444,7 +444,70 @@ end:
     return out;
 }
 
+PyDoc_STRVAR(nearest_pose_doc,
+"nearest_pose(positions, lo, hi, boxes, x, y, z)\n"
+"--\n\n"
+"The row of positions (float64, n x 3) nearest (x, y, z) among the boxes k in `boxes` (a\n"
+"sequence of box numbers) of rows lo[k] to hi[k] - 1 (int64): its squared distance and row,\n"
+"the lowest row of equal distances; (inf, -1) when the boxes hold no row.");
+
+static PyObject *nearest_pose(PyObject *self, PyObject *args)
+{
+    PyObject *o_pos, *o_lo, *o_hi, *o_boxes;
+    double x, y, z;
+    if (!PyArg_ParseTuple(args, "OOOOddd", &o_pos, &o_lo, &o_hi, &o_boxes, &x, &y, &z))
+        return NULL;
+    Py_buffer b[3];
+    int held = 0;
+    PyObject *boxes = NULL, *out = NULL;
+    if (get_buffer(o_pos, &b[0], 'd', 0, "positions") < 0) goto end;
+    held++;
+    if (get_buffer(o_lo, &b[1], 'q', 0, "lo") < 0) goto end;
+    held++;
+    if (get_buffer(o_hi, &b[2], 'q', 0, "hi") < 0) goto end;
+    held++;
+    boxes = PySequence_Fast(o_boxes, "boxes must be a sequence of box numbers");
+    if (!boxes) goto end;
+    Py_ssize_t rows = b[0].len / 24, count = b[1].len / 8;
+    if (b[0].len % 24 || b[2].len != b[1].len) {
+        PyErr_SetString(PyExc_ValueError, "positions must be n x 3, lo and hi of one length");
+        goto end;
+    }
+    const double *p = b[0].buf;
+    const int64_t *lo = b[1].buf, *hi = b[2].buf;
+    double best = INFINITY;
+    long long at = -1;
+    for (Py_ssize_t i = 0; i < PySequence_Fast_GET_SIZE(boxes); i++) {
+        long long k = PyLong_AsLongLong(PySequence_Fast_GET_ITEM(boxes, i));
+        if (k == -1 && PyErr_Occurred()) goto end;
+        if (k < 0 || k >= count) {
+            PyErr_Format(PyExc_ValueError, "boxes[%zd] = %lld is not a box (0 to %zd)", i, k,
+                         count - 1);
+            goto end;
+        }
+        if (lo[k] < 0 || hi[k] < lo[k] || hi[k] > rows) {
+            PyErr_Format(PyExc_ValueError, "box %lld holds rows %lld to %lld of %zd positions",
+                         k, (long long)lo[k], (long long)hi[k] - 1, rows);
+            goto end;
+        }
+        for (int64_t r = lo[k]; r < hi[k]; r++) {
+            double dx = p[3 * r] - x, dy = p[3 * r + 1] - y, dz = p[3 * r + 2] - z;
+            double d = dx * dx + dy * dy + dz * dz;
+            if (d < best || (d == best && r < at)) {
+                best = d;
+                at = r;
+            }
+        }
+    }
+    out = Py_BuildValue("(dL)", best, at);
+end:
+    Py_XDECREF(boxes);
+    for (int i = 0; i < held; i++) PyBuffer_Release(&b[i]);
+    return out;
+}
+
 static PyMethodDef methods[] = {
+    {"nearest_pose", nearest_pose, METH_VARARGS, nearest_pose_doc},
     {"paths", (PyCFunction)(void (*)(void))paths, METH_VARARGS | METH_KEYWORDS, paths_doc},
     {"nearest", nearest, METH_VARARGS, nearest_doc},
     {NULL, NULL, 0, NULL},

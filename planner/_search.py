@@ -31,6 +31,7 @@ import functools
 import itertools
 import math
 from collections.abc import Sequence
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -448,7 +449,15 @@ class ViewPoses:
             box_lo[:, axis] = np.minimum.reduceat(column, firsts)
             box_hi[:, axis] = np.maximum.reduceat(column, firsts)
         self.reach = float(np.linalg.norm(box_hi - box_lo, axis=1).max()) / 2.0
-        self.tree = cKDTree((box_lo + box_hi) / 2.0)
+        centres = (box_lo + box_hi) / 2.0
+        self.tree = cKDTree(centres)
+        #: what the C kernel reads (None: it is not built), as contiguous arrays
+        kernel = native_kernel()
+        self._native: tuple[ModuleType, FloatArray, IntArray, IntArray] | None = (
+            None if kernel is None else (
+                kernel, np.ascontiguousarray(positions, dtype=np.float64),
+                np.ascontiguousarray(lo, dtype=np.int64),
+                np.ascontiguousarray(hi, dtype=np.int64)))
         # for a guessed query: the boxes as Python ints, and inf at every node of
         # ``positions`` that is in no box (parents, poses of other targets)
         self._lo, self._hi = lo.tolist(), hi.tolist()
@@ -478,6 +487,26 @@ class ViewPoses:
         i = int(np.argmin(d2))
         return float(d2[i]), int(rows[i])
 
+    def _measure(self, boxes: list[int], point: FloatArray) -> tuple[float, int]:
+        """Squared distance to the nearest pose of ``boxes`` and its index (between equal
+        distances the first in order)."""
+        if self._native is not None:  # in C, box by box
+            kernel, positions, lo, hi = self._native
+            found: tuple[float, int] = kernel.nearest_pose(
+                positions, lo, hi, boxes, float(point[0]), float(point[1]), float(point[2]))
+            return found
+        # the run of nodes from the first box to the last, measured at once when it is
+        # short: nodes in no box are at infinity, and poses of boxes not asked for are real
+        # poses (the nearest of a superset is no farther)
+        first = min(self._lo[k] for k in boxes)
+        end = max(self._hi[k] for k in boxes)
+        if end - first <= 4 * sum(self._hi[k] - self._lo[k] for k in boxes) + 64:
+            diff = self.positions[first:end] - point
+            d = np.einsum("ij,ij->i", diff, diff) + self._outside[first:end]
+            i = int(np.argmin(d))
+            return float(d[i]), first + i
+        return self._closest(sorted(boxes), point)
+
     def nearest(self, point: FloatArray, within: float = 0.0) -> tuple[float, int]:
         """Distance to the nearest view pose and its index in ``positions`` (between poses
         at the same distance, the first in order). ``within``: a distance the nearest
@@ -489,26 +518,14 @@ class ViewPoses:
             radius = (within + 2.0 * self.reach) * (1.0 + 1e-9) + 1e-9
             boxes = self.tree.query_ball_point(point, radius)
             if boxes:
-                # the run of nodes from the first box to the last, measured at once when
-                # it is short: nodes in no box are at infinity, and poses of boxes not
-                # asked for are real poses (the nearest of a superset is no farther)
-                first = min(self._lo[k] for k in boxes)
-                end = max(self._hi[k] for k in boxes)
-                if end - first <= 4 * sum(self._hi[k] - self._lo[k] for k in boxes) + 64:
-                    diff = self.positions[first:end] - point
-                    d = np.einsum("ij,ij->i", diff, diff) + self._outside[first:end]
-                    i = int(np.argmin(d))
-                    d2, i = float(d[i]), first + i
-                else:
-                    d2, i = self._closest(sorted(boxes), point)
+                d2, i = self._measure(boxes, point)
                 if math.sqrt(d2) + self.reach <= radius / (1.0 + 1e-9) - 1e-9:
                     return math.sqrt(d2), i
         # the box with the nearest centre c holds a pose within |c - point| + reach; every box
         # with a pose that near has its centre within that plus reach
         centre, _ = self.tree.query(point)
         radius = (float(centre) + 2.0 * self.reach) * (1.0 + 1e-9) + 1e-9
-        boxes = sorted(self.tree.query_ball_point(point, radius))
-        d2, i = self._closest(boxes, point)
+        d2, i = self._measure(self.tree.query_ball_point(point, radius), point)
         return math.sqrt(d2), i
 
 

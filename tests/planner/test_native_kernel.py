@@ -214,3 +214,30 @@ def test_shifts_renumber_each_path() -> None:
             assert b == ([j + shift for j in a[0]], a[1])
     with pytest.raises(ValueError, match="2 pairs but 1 shifts"):
         kernel.paths([0, 1], [2, 3], [5])
+
+
+def test_nearest_pose_is_the_argmin_over_the_boxes_rows() -> None:
+    """Over the listed boxes only (in any order), the lowest row among equal distances."""
+    rng = np.random.default_rng(12)
+    positions = rng.normal(0.0, 4.0, (300, 3))
+    positions[120] = positions[40]  # the same pose in two boxes: row 40 wins
+    lo = np.arange(0, 300, 20, dtype=np.int64)
+    hi = lo + rng.integers(0, 21, len(lo))  # some boxes empty
+    hi[2], hi[6] = 60, 140
+    kernel = native_kernel()
+    assert kernel is not None
+    for _ in range(200):
+        boxes = [int(k) for k in rng.permutation(len(lo))[: rng.integers(1, len(lo))]]
+        q = rng.normal(0.0, 5.0, 3)
+        rows = np.concatenate([np.arange(lo[k], hi[k]) for k in boxes])
+        d2, row = kernel.nearest_pose(positions, lo, hi, boxes, *map(float, q))
+        if not len(rows):
+            assert (d2, row) == (np.inf, -1)
+            continue
+        d = ((positions[rows] - q) ** 2).sum(axis=1)
+        want = int(rows[d == d.min()].min())
+        assert row == want and d2 == pytest.approx(float(d.min()), rel=1e-12)
+    d2, row = kernel.nearest_pose(positions, lo, hi, [6, 2], *map(float, positions[40]))
+    assert (d2, row) == (0.0, 40)
+    with pytest.raises(ValueError, match=r"boxes\[1\] = 99 is not a box"):
+        kernel.nearest_pose(positions, lo, hi, [0, 99], 0.0, 0.0, 0.0)

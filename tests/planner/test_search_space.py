@@ -154,7 +154,7 @@ def brute_force_poses(store: MissionStore) -> tuple[np.ndarray, list[str]]:
 
 
 def test_the_nearest_view_pose_is_the_brute_force_one(
-        missions: list[tuple[MissionStore, list[float]]]) -> None:
+        missions: list[tuple[MissionStore, list[float]]], kernel: str) -> None:
     rng = np.random.default_rng(3)
     for store, _ in missions:
         xyz, ids = brute_force_poses(store)

@@ -506,7 +506,92 @@ end:
     return out;
 }
 
+PyDoc_STRVAR(handovers_doc,
+"handovers(positions, exit_lo, exit_counts, points, entry_lo, entry_counts)\n"
+"--\n\n"
+"For each k, the row e of positions (float64, n x 3) nearest points[k] among rows\n"
+"exit_lo[k] to exit_lo[k] + exit_counts[k] - 1, and the row nearest positions[e] among rows\n"
+"entry_lo[k] onwards: a list of (e, entry) pairs, the first of equal distances each time.");
+
+static int64_t argmin_run(const double *p, int64_t first, int64_t count, double x, double y,
+                          double z)
+{
+    double best = INFINITY;
+    int64_t at = first;
+    for (int64_t r = first; r < first + count; r++) {
+        double dx = p[3 * r] - x, dy = p[3 * r + 1] - y, dz = p[3 * r + 2] - z;
+        double d = dx * dx + dy * dy + dz * dz;
+        if (d < best) {
+            best = d;
+            at = r;
+        }
+    }
+    return at;
+}
+
+static PyObject *handovers(PyObject *self, PyObject *args)
+{
+    PyObject *o_pos, *o_points, *seqs[4], *fast[4] = {NULL, NULL, NULL, NULL}, *out = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOOO", &o_pos, &seqs[0], &seqs[1], &o_points, &seqs[2],
+                          &seqs[3]))
+        return NULL;
+    Py_buffer pos, pts;
+    if (get_buffer(o_pos, &pos, 'd', 0, "positions") < 0) return NULL;
+    if (get_buffer(o_points, &pts, 'd', 0, "points") < 0) {
+        PyBuffer_Release(&pos);
+        return NULL;
+    }
+    static const char *names[] = {"exit_lo", "exit_counts", "entry_lo", "entry_counts"};
+    for (int j = 0; j < 4; j++) {
+        fast[j] = PySequence_Fast(seqs[j], "runs must be sequences of integers");
+        if (!fast[j]) goto end;
+    }
+    Py_ssize_t rows = pos.len / 24, k = PySequence_Fast_GET_SIZE(fast[0]);
+    for (int j = 1; j < 4; j++) {
+        if (PySequence_Fast_GET_SIZE(fast[j]) != k) {
+            PyErr_Format(PyExc_ValueError, "%s has %zd entries, exit_lo %zd", names[j],
+                         PySequence_Fast_GET_SIZE(fast[j]), k);
+            goto end;
+        }
+    }
+    if (pos.len % 24 || pts.len != 24 * k) {
+        PyErr_Format(PyExc_ValueError, "positions must be n x 3 and points %zd x 3", k);
+        goto end;
+    }
+    const double *p = pos.buf, *q = pts.buf;
+    out = PyList_New(k);
+    if (!out) goto end;
+    for (Py_ssize_t i = 0; i < k; i++) {
+        long long v[4];
+        for (int j = 0; j < 4; j++) {
+            v[j] = PyLong_AsLongLong(PySequence_Fast_GET_ITEM(fast[j], i));
+            if (v[j] == -1 && PyErr_Occurred()) goto fail;
+        }
+        for (int j = 0; j < 4; j += 2) {
+            if (v[j] < 0 || v[j + 1] < 1 || v[j] + v[j + 1] > rows) {
+                PyErr_Format(PyExc_ValueError, "%s[%zd]: rows %lld to %lld are not rows of the "
+                             "%zd positions", names[j], i, v[j], v[j] + v[j + 1] - 1, rows);
+                goto fail;
+            }
+        }
+        int64_t e = argmin_run(p, v[0], v[1], q[3 * i], q[3 * i + 1], q[3 * i + 2]);
+        int64_t m = argmin_run(p, v[2], v[3], p[3 * e], p[3 * e + 1], p[3 * e + 2]);
+        PyObject *pair = Py_BuildValue("(LL)", (long long)e, (long long)m);
+        if (!pair) goto fail;
+        PyList_SET_ITEM(out, i, pair);
+    }
+    goto end;
+fail:
+    Py_CLEAR(out);
+end:
+    for (int j = 0; j < 4; j++) Py_XDECREF(fast[j]);
+    PyBuffer_Release(&pos);
+    PyBuffer_Release(&pts);
+    return out;
+}
+
 static PyMethodDef methods[] = {
+    {"handovers", handovers, METH_VARARGS, handovers_doc},
     {"nearest_pose", nearest_pose, METH_VARARGS, nearest_pose_doc},
     {"paths", (PyCFunction)(void (*)(void))paths, METH_VARARGS | METH_KEYWORDS, paths_doc},
     {"nearest", nearest, METH_VARARGS, nearest_doc},

@@ -91,3 +91,14 @@ class CSRPaths:
         ``np.argmin`` gives). Raises ValueError naming a run outside ``positions``."""
         rows: list[int] = self._kernel.nearest(positions, lo, counts, points)
         return rows
+
+    def handovers(self, positions: npt.NDArray[np.float64], exit_lo: Sequence[int],
+                  exit_counts: Sequence[int], points: npt.NDArray[np.float64],
+                  entry_lo: Sequence[int], entry_counts: Sequence[int]
+                  ) -> list[tuple[int, int]]:
+        """Per k, the exit: the row of run k of ``exit_lo``/``exit_counts`` nearest
+        ``points[k]``, and the entry: the row of run k of ``entry_lo``/``entry_counts``
+        nearest that exit (the first of equal distances each time)."""
+        pairs: list[tuple[int, int]] = self._kernel.handovers(
+            positions, exit_lo, exit_counts, points, entry_lo, entry_counts)
+        return pairs

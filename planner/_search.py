@@ -253,6 +253,24 @@ class SearchSpace:
         todo = [k for k, h in enumerate(out) if h is None]
         if not todo:
             return out  # type: ignore[return-value]
+        if self._native is not None:  # both steps in one call of the C kernel
+            start = self.starts[0]
+            runs = []
+            for step in (0, 1):  # the exits' levels are checked first, as below
+                lo = [start[graphs[k + step]] + 1 for k in todo]
+                counts = [start[graphs[k + step] + 1] - first for k, first in
+                          zip(todo, lo, strict=True)]
+                for k, count in zip(todo, counts, strict=True):
+                    if count <= 0:
+                        raise PlanningError(f"level {levels[k + step]!r} has no view poses")
+                runs.append((lo, counts))
+            found = self._native.handovers(
+                self._positions, *runs[0],
+                np.ascontiguousarray(positions[[k + 1 for k in todo]], dtype=np.float64),
+                *runs[1])
+            for k, pair in zip(todo, found, strict=True):
+                out[k] = known[keys[k]] = pair
+            return out  # type: ignore[return-value]
         exits = self.nearest_children([graphs[k] for k in todo],
                                       positions[[k + 1 for k in todo]],
                                       [levels[k] for k in todo])

@@ -241,3 +241,28 @@ def test_nearest_pose_is_the_argmin_over_the_boxes_rows() -> None:
     assert (d2, row) == (0.0, 40)
     with pytest.raises(ValueError, match=r"boxes\[1\] = 99 is not a box"):
         kernel.nearest_pose(positions, lo, hi, [0, 99], 0.0, 0.0, 0.0)
+
+
+def test_handovers_are_two_argmins() -> None:
+    """The exit: the row of its run nearest the point; the entry: the row of the other run
+    nearest that exit (first of equal distances, as np.argmin has it)."""
+    rng = np.random.default_rng(13)
+    positions = rng.normal(0.0, 5.0, (500, 3))
+    kernel = CSRPaths(np.zeros(1, dtype=np.int64), np.empty(0, dtype=np.int32), np.empty(0))
+    k = 120
+    exit_lo = [int(x) for x in rng.integers(0, 450, k)]
+    exit_counts = [int(x) for x in rng.integers(1, 50, k)]
+    entry_lo = [int(x) for x in rng.integers(0, 450, k)]
+    entry_counts = [int(x) for x in rng.integers(1, 50, k)]
+    points = rng.normal(0.0, 6.0, (k, 3))
+    got = kernel.handovers(positions, exit_lo, exit_counts, points, entry_lo, entry_counts)
+    for i, (e, m) in enumerate(got):
+        a, n = exit_lo[i], exit_counts[i]
+        want_e = a + int(np.argmin(((positions[a : a + n] - points[i]) ** 2).sum(axis=1)))
+        b, c = entry_lo[i], entry_counts[i]
+        want_m = b + int(np.argmin(((positions[b : b + c] - positions[want_e]) ** 2).sum(axis=1)))
+        assert (e, m) == (want_e, want_m)
+    with pytest.raises(ValueError, match=r"entry_lo\[0\]: rows 495 to 504"):
+        kernel.handovers(positions, [0], [3], points[:1], [495], [10])
+    with pytest.raises(ValueError, match="entry_counts has 2 entries, exit_lo 1"):
+        kernel.handovers(positions, [0], [3], points[:1], [5], [1, 1])

@@ -3,8 +3,10 @@
 :class:`CSRPaths` answers many (source, target) shortest-path pairs on one CSR graph in one
 call, with no sub-graph cut out and no Python per relaxed arc: a cold question's two dozen
 walks cost tens of microseconds instead of the few hundred scipy's call and Python's heapq
-take. Without the compiled module (:func:`native_kernel` is None) the planner uses its scipy
-and Python searches, which give paths of the same lengths.
+take. The same module finds nearest poses for the hand-overs and for localisation
+(:meth:`CSRPaths.nearest`, :meth:`CSRPaths.handovers`, ``nearest_pose``). Without the compiled
+module (:func:`native_kernel` is None) the planner uses its scipy, numpy and Python ways, which
+give paths of the same lengths and the same poses.
 """
 
 from __future__ import annotations

@@ -241,9 +241,9 @@ class SearchSpace:
         indices of :attr:`targets`, their Level-0 Pose graphs ``graphs`` named ``levels``,
         their ``positions``): the exit pose of a's Level-0 nearest b, and the entry pose of
         b's Level-0 nearest that exit (batch indices of :attr:`poses`). Pairs met before
-        are read from :attr:`handover`; the others are found in two vectorised steps (the
-        exits, then the entries) and kept. Raises :class:`planner.PlanningError` naming a
-        level without view poses.
+        are read from :attr:`handover`; the others are found in one call of the C kernel
+        (else in two vectorised steps: the exits, then the entries) and kept. Raises
+        :class:`planner.PlanningError` naming a level without view poses.
 
         (Finding every Target edge's hand-over at once costs ~8 ms at 1,000 targets, a
         fifth of the first question after opening; a question's ~20 new pairs ~0.06 ms.)"""

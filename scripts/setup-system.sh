@@ -5,6 +5,7 @@ PY=${PY:-python3}
 need=()
 "$PY" -c 'import venv, ensurepip' 2>/dev/null || need+=(python3-venv)
 command -v g++ >/dev/null 2>&1 || need+=(g++)  # pybullet compiles its extension from source
+command -v gcc >/dev/null 2>&1 || need+=(gcc)  # the planner's C search kernel (hatch_build.py)
 command -v make >/dev/null 2>&1 || need+=(make)
 # open3d (the vision extra) links against libusb at import time on some machines
 ldconfig -p 2>/dev/null | grep "libusb-1.0.so.0" >/dev/null || need+=(libusb-1.0-0)

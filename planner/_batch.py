@@ -1,5 +1,6 @@
 """Many local searches in one call: the walks of one question over batches of local graphs
-(:meth:`lsg_db.LSGView.local_graphs`), searched together by scipy's C Dijkstra.
+(:meth:`lsg_db.LSGView.local_graphs`), searched together by the planner's C kernel
+(:mod:`planner._native`), or where it is not built by scipy's C Dijkstra.
 
 A walk may start or end at its graph's parent but never passes through it (the rule of
 :func:`planner.shortest_path`): each parent is split into a sink that only receives the edges
@@ -23,6 +24,8 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from lsg_db import LocalGraphs
+
+from ._native import CSRPaths, native_kernel
 
 __all__ = ["astar_lists", "csr_of_arcs", "dijkstra_lists", "euclid_bound", "search_batches"]
 
@@ -156,6 +159,16 @@ def search_batches(
         return base[b] + i
 
     sources = [node(walks[k][0], walks[k][1], as_source=True) for k in todo]
+    if graph.native is not None:  # the C kernel: each walk searched until its target
+        found = graph.native.paths(sources, [base[walks[k][0]] + walks[k][2] for k in todo],
+                                   [-base[walks[k][0]] for k in todo])
+        for k, hit in zip(todo, found, strict=True):
+            if hit is not None:
+                g = batches[walks[k][0]]
+                if hit[0][0] >= len(g.positions):  # the source copy: the parent itself
+                    hit[0][0] = int(g.start[hit[0][0] - len(g.positions)])
+                out[k] = hit
+        return out
     if len(todo) <= _FEW:  # a few walks (a question asked again): Python beats the C call
         for k, s in zip(todo, sources, strict=True):
             b, _, t = walks[k]
@@ -246,9 +259,12 @@ def _search_graph(batches: tuple[LocalGraphs, ...], cache: dict[tuple[int, ...],
     dst = np.concatenate(dsts)
     w = np.concatenate(ws)
     matrix = csr_of_arcs(src, dst, w, total)
-    graph = SimpleNamespace(matrix=matrix, lists=(matrix.indptr.tolist(),
-                                                  matrix.indices.tolist(),
-                                                  matrix.data.tolist()))
+    if native_kernel() is not None:  # searched in C: no Python lists needed
+        graph = SimpleNamespace(matrix=matrix, lists=None, native=CSRPaths(
+            matrix.indptr, matrix.indices, matrix.data))
+    else:
+        graph = SimpleNamespace(matrix=matrix, native=None, lists=(
+            matrix.indptr.tolist(), matrix.indices.tolist(), matrix.data.tolist()))
     if cache is not None:
         cache[key] = (batches, graph, starts)  # holds the batches: their ids stay theirs
         while len(cache) > 16:

@@ -949,12 +949,15 @@ def _local(p: _Planner, place: Place, terminal: Terminal) -> None:
 
 
 def _nearest_inspected(view: LSGView, point: FloatArray) -> str:
+    """The inspected target nearest ``point`` (the first of equal distances, in the Target
+    graph's order): one bulk status read and one array step, not a call per target."""
     targets = view.local_graph(Layer.TARGET)
-    inspected = [t for t in targets.children if view.status(t) is Status.INSPECTED]
+    done = set(view.targets(Status.INSPECTED))
+    inspected = [t for t in targets.children if t in done]
     if not inspected:
         raise PlanningError("no inspected target to plan through")
-    d = [float(np.linalg.norm(targets.position_of(t) - point)) for t in inspected]
-    return inspected[int(np.argmin(d))]
+    diff = targets.positions[[targets.index[t] for t in inspected]] - point
+    return inspected[int(np.argmin(np.sqrt(np.einsum("ij,ij->i", diff, diff))))]
 
 
 def _check_terminal(view: LSGView, terminal: Terminal) -> None:

@@ -244,7 +244,8 @@ def test_batched_routes_are_the_per_graph_routes(
     assert checked > 300
 
 
-def test_batched_routes_on_a_cut_pose_graph_fail_as_per_graph(tmp_path: Path) -> None:
+def test_batched_routes_on_a_cut_pose_graph_fail_as_per_graph(tmp_path: Path,
+                                                              kernel: str) -> None:
     """A level whose pose chain is cut (and whose ends reach each other only through the
     level node) has no walk between the two sides: both ways raise the same NoRouteError."""
     store = build_random_lsg(tmp_path / "cut", 3)

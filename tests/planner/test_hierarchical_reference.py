@@ -474,7 +474,7 @@ def test_shortest_path_against_networkx(tmp_path: Path, n: int, shrink: float) -
 
 
 # ----------------------------------------------------------------------------- past views
-def test_routes_over_past_views_use_the_edges_of_then(tmp_path: Path) -> None:
+def test_routes_over_past_views_use_the_edges_of_then(tmp_path: Path, kernel: str) -> None:
     """A traversal edge added at t=5 shortens a landmark route: views before 5 must not see it,
     views from 5 on (and the live store) must, however the calls interleave (the planner keeps
     indexes and hand-over memos per view)."""

@@ -110,6 +110,45 @@ def test_searches_are_the_shortest_walks_of_each_local_graph(
     assert checked > 500
 
 
+def test_the_general_ways_batched_walks_are_the_shortest_walks(
+        missions: list[tuple[MissionStore, list[float]]], kernel: str) -> None:
+    """``planner._batch.search_batches`` (the general way: the base, detected targets, past
+    views) over batches read at every event instant, each way it searches (no cache: each
+    call builds its search graph under the kernel choice): networkx on each local graph."""
+    from planner._batch import search_batches
+
+    rng = random.Random(8)
+    checked = 0
+    for store, times in missions:
+        for view in views(store, times)[::3]:
+            batches = [view.local_graphs(layer, alive_parents(view, layer))
+                       for layer in (Layer.POSE, Layer.LEVEL)]
+            walks, graphs = [], []
+            for b, (layer, batch) in enumerate(zip((Layer.POSE, Layer.LEVEL), batches,
+                                                   strict=True)):
+                for p, parent in enumerate(batch.parent_ids):
+                    g = view.local_graph(layer, parent)
+                    lo = int(batch.start[p])
+                    for _ in range(3):
+                        walks.append((b, lo + rng.randrange(g.order), lo + rng.randrange(g.order)))
+                        graphs.append((g, lo))
+            for chunk in (len(walks), 2):  # many at once, and a few (Python's way)
+                for at in range(0, len(walks), chunk):
+                    part = walks[at : at + chunk]
+                    for (_, s, t), (g, lo), hit in zip(part, graphs[at : at + chunk],
+                                                       search_batches(batches, part),
+                                                       strict=True):
+                        want = reference_walk(g, s - lo, t - lo)
+                        if want is None:
+                            assert hit is None
+                            continue
+                        assert hit is not None
+                        check_path(g, [i - lo for i in hit[0]], hit[1], s - lo, t - lo)
+                        assert hit[1] == pytest.approx(want, rel=1e-12, abs=1e-12)
+                        checked += 1
+    assert checked > 300
+
+
 def test_a_walk_through_the_parent_only_is_no_walk(tmp_path: Path) -> None:
     """Two poses joined only through their level node: no walk joins them, while each
     reaches the level node itself."""

@@ -377,6 +377,24 @@ end:
     return out;
 }
 
+/* The row of p (n x 3) nearest (x, y, z) among rows first to first + count - 1: the first of
+ * equal squared distances, as numpy's argmin gives. */
+static int64_t argmin_run(const double *p, int64_t first, int64_t count, double x, double y,
+                          double z)
+{
+    double best = INFINITY;
+    int64_t at = first;
+    for (int64_t r = first; r < first + count; r++) {
+        double dx = p[3 * r] - x, dy = p[3 * r + 1] - y, dz = p[3 * r + 2] - z;
+        double d = dx * dx + dy * dy + dz * dz;
+        if (d < best) {
+            best = d;
+            at = r;
+        }
+    }
+    return at;
+}
+
 PyDoc_STRVAR(nearest_doc,
 "nearest(positions, lo, counts, points)\n"
 "--\n\n"
@@ -419,16 +437,7 @@ static PyObject *nearest(PyObject *self, PyObject *args)
                          "%zd positions", first, first + count - 1, i, rows);
             goto fail;
         }
-        double x = q[3 * i], y = q[3 * i + 1], z = q[3 * i + 2], best = INFINITY;
-        long long at = first;
-        for (long long r = first; r < first + count; r++) {
-            double dx = p[3 * r] - x, dy = p[3 * r + 1] - y, dz = p[3 * r + 2] - z;
-            double d = dx * dx + dy * dy + dz * dz;
-            if (d < best) {
-                best = d;
-                at = r;
-            }
-        }
+        int64_t at = argmin_run(p, first, count, q[3 * i], q[3 * i + 1], q[3 * i + 2]);
         PyObject *row = PyLong_FromLongLong(at);
         if (!row) goto fail;
         PyList_SET_ITEM(out, i, row);
@@ -512,22 +521,6 @@ PyDoc_STRVAR(handovers_doc,
 "For each k, the row e of positions (float64, n x 3) nearest points[k] among rows\n"
 "exit_lo[k] to exit_lo[k] + exit_counts[k] - 1, and the row nearest positions[e] among rows\n"
 "entry_lo[k] onwards: a list of (e, entry) pairs, the first of equal distances each time.");
-
-static int64_t argmin_run(const double *p, int64_t first, int64_t count, double x, double y,
-                          double z)
-{
-    double best = INFINITY;
-    int64_t at = first;
-    for (int64_t r = first; r < first + count; r++) {
-        double dx = p[3 * r] - x, dy = p[3 * r + 1] - y, dz = p[3 * r + 2] - z;
-        double d = dx * dx + dy * dy + dz * dz;
-        if (d < best) {
-            best = d;
-            at = r;
-        }
-    }
-    return at;
-}
 
 static PyObject *handovers(PyObject *self, PyObject *args)
 {

@@ -194,12 +194,7 @@ class SearchSpace:
         child it repeats); graphs are sorted by size and cut into runs of at most about a
         million candidate poses when one large level would otherwise pad them all. The C
         kernel, where it is built, measures graph by graph instead."""
-        start = self.starts[0]
-        lo = [start[g] + 1 for g in graphs]
-        counts = [start[g + 1] - first for g, first in zip(graphs, lo, strict=True)]
-        for k, count in enumerate(counts):
-            if count <= 0:
-                raise PlanningError(f"level {levels[k]!r} has no view poses")
+        lo, counts = self._children_runs(graphs, levels)
         if not counts:
             return np.empty(0, dtype=np.int64)
         if self._native is not None:  # graph by graph in C: nothing padded
@@ -224,6 +219,18 @@ class SearchSpace:
                                           np.take(points, rows, axis=0))
             k = a
         return out
+
+    def _children_runs(self, graphs: Sequence[int], levels: Sequence[str]
+                       ) -> tuple[list[int], list[int]]:
+        """Each Pose graph's first child (batch index) and child count; raises
+        :class:`planner.PlanningError` naming the first of ``levels`` without children."""
+        start = self.starts[0]
+        lo = [start[g] + 1 for g in graphs]
+        counts = [start[g + 1] - first for g, first in zip(graphs, lo, strict=True)]
+        for k, count in enumerate(counts):
+            if count <= 0:
+                raise PlanningError(f"level {levels[k]!r} has no view poses")
+        return lo, counts
 
     def _nearest_run(self, lo: IntArray, counts: IntArray, points: FloatArray) -> IntArray:
         width = int(counts.max())
@@ -254,16 +261,8 @@ class SearchSpace:
         if not todo:
             return out  # type: ignore[return-value]
         if self._native is not None:  # both steps in one call of the C kernel
-            start = self.starts[0]
-            runs = []
-            for step in (0, 1):  # the exits' levels are checked first, as below
-                lo = [start[graphs[k + step]] + 1 for k in todo]
-                counts = [start[graphs[k + step] + 1] - first for k, first in
-                          zip(todo, lo, strict=True)]
-                for k, count in zip(todo, counts, strict=True):
-                    if count <= 0:
-                        raise PlanningError(f"level {levels[k + step]!r} has no view poses")
-                runs.append((lo, counts))
+            runs = [self._children_runs([graphs[k + step] for k in todo],  # exits checked first
+                                        [levels[k + step] for k in todo]) for step in (0, 1)]
             found = self._native.handovers(
                 self._positions, *runs[0],
                 np.ascontiguousarray(positions[[k + 1 for k in todo]], dtype=np.float64),

@@ -149,6 +149,36 @@ def test_the_general_ways_batched_walks_are_the_shortest_walks(
     assert checked > 300
 
 
+def test_a_level_without_view_poses_is_named(tmp_path: Path, kernel: str) -> None:
+    """Nearest children and hand-overs into a level whose view poses were all pruned raise
+    PlanningError naming that level (each way), never a bare kernel error."""
+    from planner import PlanningError
+
+    from .conftest import build_random_lsg
+
+    store = build_random_lsg(tmp_path / "empty", 4)
+    try:
+        levels = list(store.layer_nodes(Layer.LEVEL).ids)
+        empty = levels[0]
+        with store.transaction(t=1000.0) as tx:
+            for pose in store.local_graph(Layer.POSE, empty).children:
+                tx.prune(pose, reason="test")
+        space = SearchSpace(store)
+        g_empty = space.graph_of["P"][empty]
+        other = next(q for q in levels if q != empty and
+                     store.local_graph(Layer.POSE, q).order > 1)
+        g_other = space.graph_of["P"][other]
+        with pytest.raises(PlanningError, match=f"level {empty!r} has no view poses"):
+            space.nearest_children([g_other, g_empty], np.zeros((2, 3)), [other, empty])
+        n = len(space.targets.positions)
+        for graphs, names in (([g_other, g_empty], [other, empty]),
+                              ([g_empty, g_other], [empty, other])):
+            with pytest.raises(PlanningError, match=f"level {empty!r} has no view poses"):
+                space.handovers([1, n - 1], graphs, names, np.zeros((2, 3)))
+    finally:
+        store.close()
+
+
 def test_a_walk_through_the_parent_only_is_no_walk(tmp_path: Path) -> None:
     """Two poses joined only through their level node: no walk joins them, while each
     reaches the level node itself."""
